@@ -1,0 +1,31 @@
+//! The command line: one subcommand per job. Parsing and printing live here; the work is
+//! done by the library's layers below.
+
+mod progress;
+mod scenario;
+
+use clap::{Parser, Subcommand};
+
+/// sailmpc: sail a boat along a waypoint mission with a sail-and-rudder MPC.
+#[derive(Debug, Parser)]
+#[command(name = "sailmpc", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Work with scenario files (sitl/*.toml).
+    #[command(subcommand)]
+    Scenario(scenario::ScenarioCommand),
+}
+
+impl Cli {
+    /// Runs the chosen subcommand.
+    pub fn run(self) -> anyhow::Result<()> {
+        match self.command {
+            Command::Scenario(cmd) => cmd.run(),
+        }
+    }
+}

@@ -1,0 +1,82 @@
+//! The `scenario run` command end to end: it writes a CSV, two runs of the same scenario give
+//! identical files (gusts included, from the seed), and bad files are refused by name.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn sailmpc() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_sailmpc"))
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("sailmpc-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    dir
+}
+
+fn run(scenario: &Path, out: &Path) -> std::process::Output {
+    sailmpc()
+        .args(["scenario", "run"])
+        .arg(scenario)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .expect("run sailmpc")
+}
+
+#[test]
+fn same_seed_gives_identical_csvs() {
+    let dir = temp_dir("determinism");
+    let gusty = dir.join("gusty.toml");
+    let base = std::fs::read_to_string("sitl/four_point.toml").expect("four_point.toml");
+    let text = base.replace(
+        "segments = [{ start_s = 0.0, speed = 3.0, from_deg = 270.0 }]",
+        "segments = [{ start_s = 0.0, speed = 5.0, from_deg = 270.0 }]\ngusts = { seed = 42, speed_std = 1.0, direction_std_deg = 8.0 }",
+    );
+    assert_ne!(text, base, "the gust edit must apply");
+    std::fs::write(&gusty, text).expect("write scenario");
+    let (a, b) = (dir.join("a.csv"), dir.join("b.csv"));
+    for out in [&a, &b] {
+        let o = run(&gusty, out);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let (ta, tb) = (std::fs::read(&a).expect("a"), std::fs::read(&b).expect("b"));
+    assert!(
+        ta.len() > 100_000,
+        "a 400 s run at 10 Hz should be a large file"
+    );
+    assert_eq!(
+        ta, tb,
+        "same scenario and seed must give byte-identical CSVs"
+    );
+    // And the gusts are really there: the wind speed column varies.
+    let text = String::from_utf8(ta).expect("utf8");
+    let speeds: Vec<f64> = text
+        .lines()
+        .skip(1)
+        .filter_map(|l| l.split(',').nth(11)?.parse().ok())
+        .collect();
+    let (lo, hi) = speeds
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), &s| (a.min(s), b.max(s)));
+    assert!(hi - lo > 1.0, "gusty wind should vary: {lo}..{hi}");
+}
+
+#[test]
+fn malformed_scenario_is_refused_naming_the_field() {
+    let dir = temp_dir("malformed");
+    let bad = dir.join("bad.toml");
+    let text = std::fs::read_to_string("sitl/sidewind.toml").expect("sidewind.toml");
+    std::fs::write(
+        &bad,
+        text.replace("duration_s = 150.0", "duration_s = -1.0"),
+    )
+    .expect("write");
+    let o = run(&bad, &dir.join("x.csv"));
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("duration_s") && err.contains("bad.toml"),
+        "{err}"
+    );
+}
