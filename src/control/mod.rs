@@ -1,0 +1,108 @@
+//! Control: from a measured state, the wind and the heading guidance asks for, to sail and
+//! rudder angles. The collaborative MPC of the paper, its "separation" baseline, an
+//! offset-free variant, and the ArduPilot-style sail and rudder laws that boat owners run
+//! today. All are pure code: time comes in as an argument, nothing reads a clock.
+
+mod baseline;
+mod linearize;
+mod mpc;
+mod qp;
+
+pub use baseline::{ArduPilotConfig, ArduPilotController, HeadingPid};
+pub use linearize::{jacobians, Jacobians};
+pub use mpc::{Mpc, MpcConfig, MpcMode, MpcStep};
+pub use qp::{solve_box_qp, BoxQp, QpLimits, QpSolution, QpStatus};
+
+use crate::model::{Boat, Input, State, TrueWind};
+
+/// What a controller commands for one control period.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Command {
+    /// Sail and rudder, rad, within the boat's limits.
+    pub input: Input,
+    /// True when the controller fell back to its baseline this period.
+    pub fallback: bool,
+}
+
+/// A sail-and-rudder controller, called once per control period.
+pub trait Controller {
+    /// Sail and rudder for the next period, to steer `heading_ref` (rad).
+    fn command(&mut self, t: f64, state: &State, wind: &TrueWind, heading_ref: f64) -> Command;
+    /// How many periods fell back to the baseline so far.
+    fn fallback_count(&self) -> u64 {
+        0
+    }
+}
+
+/// The controllers a user can select (CTRL_TYPE).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ControllerKind {
+    /// MPC on yaw and roll, sail and rudder together (the paper's method).
+    Collaborative,
+    /// MPC on yaw only, sail at the maximum-thrust angle (the paper's baseline).
+    Separated,
+    /// Collaborative MPC with a steady-state rudder target and a yaw disturbance estimate.
+    OffsetFree,
+    /// ArduPilot Rover's sailboat laws: heading PID on the rudder, sail from the wind angle.
+    ArduPilot,
+}
+
+impl ControllerKind {
+    /// Every controller, in report order.
+    pub const ALL: [ControllerKind; 4] = [
+        ControllerKind::Collaborative,
+        ControllerKind::Separated,
+        ControllerKind::OffsetFree,
+        ControllerKind::ArduPilot,
+    ];
+
+    /// A short machine name (files, flags).
+    pub fn slug(&self) -> &'static str {
+        match self {
+            ControllerKind::Collaborative => "collaborative",
+            ControllerKind::Separated => "separated",
+            ControllerKind::OffsetFree => "offset-free",
+            ControllerKind::ArduPilot => "ardupilot",
+        }
+    }
+
+    /// A human name (reports, plots).
+    pub fn label(&self) -> &'static str {
+        match self {
+            ControllerKind::Collaborative => "collaborative MPC",
+            ControllerKind::Separated => "separation MPC",
+            ControllerKind::OffsetFree => "offset-free MPC",
+            ControllerKind::ArduPilot => "ArduPilot-style",
+        }
+    }
+
+    /// The kind with this slug.
+    pub fn from_slug(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.slug() == s)
+    }
+
+    /// The CTRL_TYPE parameter value of this kind.
+    pub fn code(&self) -> u8 {
+        match self {
+            ControllerKind::Collaborative => 0,
+            ControllerKind::Separated => 1,
+            ControllerKind::OffsetFree => 2,
+            ControllerKind::ArduPilot => 3,
+        }
+    }
+
+    /// Builds the controller with default settings for `boat`.
+    pub fn build(&self, boat: &Boat) -> Box<dyn Controller> {
+        let mpc =
+            |mode| Box::new(Mpc::new(boat.clone(), MpcConfig::paper(mode))) as Box<dyn Controller>;
+        match self {
+            ControllerKind::Collaborative => mpc(MpcMode::Collaborative),
+            ControllerKind::Separated => mpc(MpcMode::Separated),
+            ControllerKind::OffsetFree => mpc(MpcMode::OffsetFree),
+            ControllerKind::ArduPilot => Box::new(ArduPilotController::new(
+                boat.clone(),
+                ArduPilotConfig::default(),
+            )),
+        }
+    }
+}

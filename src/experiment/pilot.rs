@@ -1,0 +1,94 @@
+//! A pilot: guidance and a controller joined into the simulation loop's control law. It holds
+//! a fixed heading (the side-wind experiment) or sails the scenario's waypoints with LOS.
+
+use crate::control::{Controller, ControllerKind};
+use crate::guidance::{GuidanceConfig, Point, WaypointTracker};
+use crate::model::{Input, State, TrueWind};
+use crate::scenario::{Annotations, ControlLaw, Scenario};
+
+/// A waypoint reached, and when.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Arrival {
+    /// Index of the waypoint in the scenario.
+    pub waypoint: usize,
+    /// Simulated time of arrival, s.
+    pub t: f64,
+}
+
+enum Course {
+    Heading(f64),
+    Waypoints(WaypointTracker),
+}
+
+/// Guidance plus controller, with the arrival log.
+pub struct Pilot {
+    course: Course,
+    controller: Box<dyn Controller>,
+    /// Arrivals so far.
+    pub arrivals: Vec<Arrival>,
+}
+
+impl Pilot {
+    /// A pilot for `scenario` flying `kind`.
+    pub fn new(scenario: &Scenario, kind: ControllerKind, guidance: GuidanceConfig) -> Self {
+        let course = match scenario.course.heading_deg {
+            Some(h) => Course::Heading(h.to_radians()),
+            None => {
+                let start = Point::new(scenario.initial.north_m, scenario.initial.east_m);
+                let wps: Vec<(Point, Option<f64>)> = scenario
+                    .course
+                    .waypoints
+                    .iter()
+                    .map(|w| {
+                        (
+                            Point::new(w.north, w.east),
+                            Some(scenario.course.acceptance_radius_m),
+                        )
+                    })
+                    .collect();
+                Course::Waypoints(WaypointTracker::new(guidance, start, &wps))
+            }
+        };
+        Pilot {
+            course,
+            controller: kind.build(&scenario.boat),
+            arrivals: Vec::new(),
+        }
+    }
+
+    /// Periods in which the controller fell back to its baseline.
+    pub fn fallbacks(&self) -> u64 {
+        self.controller.fallback_count()
+    }
+}
+
+impl ControlLaw for Pilot {
+    fn control(&mut self, t: f64, state: &State, wind: &TrueWind) -> (Input, Annotations) {
+        let (heading_ref, cross_track, target) = match &mut self.course {
+            Course::Heading(h) => (*h, None, None),
+            Course::Waypoints(tracker) => {
+                match tracker.update(&Point::new(state.north, state.east)) {
+                    Some(s) => {
+                        if let Some(w) = s.reached {
+                            self.arrivals.push(Arrival { waypoint: w, t });
+                        }
+                        (s.heading_ref, Some(s.cross_track), Some(s.target))
+                    }
+                    None => (state.heading, None, None),
+                }
+            }
+        };
+        let cmd = self.controller.command(t, state, wind, heading_ref);
+        let notes = Annotations {
+            heading_ref: Some(heading_ref),
+            cross_track,
+            target,
+            fallback: cmd.fallback,
+        };
+        (cmd.input, notes)
+    }
+
+    fn finished(&self) -> bool {
+        matches!(&self.course, Course::Waypoints(t) if t.complete())
+    }
+}

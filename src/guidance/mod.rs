@@ -1,0 +1,8 @@
+//! Guidance: where to steer. LOS along the current leg and waypoint switching, as pure
+//! functions of the position (no clocks, no I/O).
+
+mod los;
+mod mission;
+
+pub use los::{Leg, LegPosition, Point};
+pub use mission::{GuidanceConfig, Steering, WaypointTracker};
