@@ -1,6 +1,7 @@
 //! The command line: one subcommand per job. Parsing and printing live here; the work is
 //! done by the library's layers below.
 
+mod experiment;
 mod progress;
 mod scenario;
 
@@ -19,6 +20,8 @@ enum Command {
     /// Work with scenario files (sitl/*.toml).
     #[command(subcommand)]
     Scenario(scenario::ScenarioCommand),
+    /// Run the paper's experiments for every controller and write CSVs, SVGs and REPORT.md.
+    Experiment(experiment::ExperimentArgs),
 }
 
 impl Cli {
@@ -26,6 +29,7 @@ impl Cli {
     pub fn run(self) -> anyhow::Result<()> {
         match self.command {
             Command::Scenario(cmd) => cmd.run(),
+            Command::Experiment(args) => args.run(),
         }
     }
 }

@@ -18,6 +18,9 @@ pub struct HeadingPid {
     pub kd: f64,
     /// Largest magnitude the integral term may contribute, rad.
     pub i_max: f64,
+    /// Speed at which the gains apply as given, m/s; the rudder's authority grows with the
+    /// square of the speed, so the gains are scaled by (speed_ref / speed)^2.
+    pub speed_ref: f64,
     integral: f64,
 }
 
@@ -29,26 +32,31 @@ impl HeadingPid {
             ki,
             kd,
             i_max,
+            speed_ref: 2.0,
             integral: 0.0,
         }
     }
 
-    /// Rudder angle (rad, unclamped) for this heading error and yaw rate over a period `dt`.
-    pub fn rudder(&mut self, heading_error: f64, yaw_rate: f64, dt: f64) -> f64 {
+    /// Rudder angle (rad, unclamped) for this heading error, yaw rate and surge speed over a
+    /// period `dt`.
+    pub fn rudder(&mut self, heading_error: f64, yaw_rate: f64, speed: f64, dt: f64) -> f64 {
+        // Without the scaling a 0.5 s loop that is well damped at 2 m/s flips the rudder from
+        // side to side every period at 4 m/s (a sampled-data instability).
+        let scale = (self.speed_ref / speed.max(0.5)).powi(2).clamp(0.1, 4.0);
         // Integrate only near the target: the integral is there for the steady weather helm,
         // not to wind up during a 90 degree turn.
         if heading_error.abs() < 10f64.to_radians() && self.ki > 0.0 {
             self.integral =
                 (self.integral + self.ki * heading_error * dt).clamp(-self.i_max, self.i_max);
         }
-        self.kp * heading_error + self.integral - self.kd * yaw_rate
+        scale * (self.kp * heading_error - self.kd * yaw_rate) + self.integral
     }
 }
 
 impl Default for HeadingPid {
     /// Gains that hold Fujin's heading within a degree on a beam reach (tests/control.rs).
     fn default() -> Self {
-        HeadingPid::new(1.5, 0.1, 1.5, 10f64.to_radians())
+        HeadingPid::new(1.0, 0.1, 1.5, 10f64.to_radians())
     }
 }
 
@@ -126,7 +134,7 @@ impl Controller for ArduPilotController {
         let aw = apparent_wind(state, wind);
         let dt = self.config.period_s;
         let error = wrap_pi(heading_ref - state.heading);
-        let rudder = self.heading.rudder(error, state.yaw_rate, dt);
+        let rudder = self.heading.rudder(error, state.yaw_rate, state.surge, dt);
         let sail = self.sail(aw.angle, state.heel, dt);
         Command {
             input: Input { sail, rudder }.clamped(&self.boat),
@@ -162,8 +170,14 @@ mod tests {
     #[test]
     fn pid_turns_toward_the_target() {
         let mut pid = HeadingPid::default();
-        assert!(pid.rudder(0.3, 0.0, 0.5) > 0.0);
-        assert!(pid.rudder(-0.3, 0.0, 0.5) < 0.0);
-        assert!(pid.rudder(0.0, 0.2, 0.5) < 0.0, "yaw rate damps");
+        assert!(pid.rudder(0.3, 0.0, 2.0, 0.5) > 0.0);
+        assert!(pid.rudder(-0.3, 0.0, 2.0, 0.5) < 0.0);
+        assert!(pid.rudder(0.0, 0.2, 2.0, 0.5) < 0.0, "yaw rate damps");
+        let slow = HeadingPid::default().rudder(0.5, 0.0, 2.0, 0.5);
+        let fast = HeadingPid::default().rudder(0.5, 0.0, 4.0, 0.5);
+        assert!(
+            (slow / fast - 4.0).abs() < 0.5,
+            "gains fall with the square of the speed"
+        );
     }
 }

@@ -3,6 +3,9 @@
 //! physics). The sail polar is C1 (PCHIP), so the differences are well defined everywhere
 //! except at a gybe, where the boom flips.
 
+// Matrix code indexes rows and columns by number, as the equations in the docs do.
+#![allow(clippy::needless_range_loop)]
+
 use crate::model::{derivatives, Boat, Input, State, TrueWind, NU, NX};
 
 /// The model linearised at one point.
@@ -82,8 +85,9 @@ mod tests {
         };
         let u = Input::from_degrees(20.0, -2.0);
         let j = jacobians(&boat, &s, &u, &wind);
-        let dx = [0.0, 0.0, 0.01, 0.005, 0.02, 0.005, 0.002, 0.003];
-        let du = [0.01, 0.01];
+        // Small enough that the second-order terms stay under 5 % of the first-order ones.
+        let dx = [0.0, 0.0, 0.002, 0.001, 0.004, 0.001, 0.0004, 0.0006];
+        let du = [0.002, 0.002];
         let mut x = s.to_array();
         for i in 0..NX {
             x[i] += dx[i];

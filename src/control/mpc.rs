@@ -18,6 +18,9 @@
 //! disturbance from the one-step prediction error and adds it to both the prediction and the
 //! target, so that a model mismatch does not bring the offset back (Pannocchia and Rawlings).
 
+// Matrix code indexes rows and columns by number, as the equations in the docs do.
+#![allow(clippy::needless_range_loop)]
+
 use crate::model::{apparent_wind, wrap_pi, Boat, Input, State, TrueWind, NU, NX};
 
 use super::baseline::HeadingPid;
@@ -182,14 +185,17 @@ impl Mpc {
 
         let mut yaw_target = heading_ref;
         if c.mode == MpcMode::OffsetFree {
-            if let Some(predicted) = self.predicted_yaw_rate {
+            let error = wrap_pi(heading_ref - state.heading);
+            // Both estimates learn only near the reference: in a fast turn the one-step Euler
+            // prediction is poor, and what it misses there is not a steady disturbance.
+            if let (Some(predicted), true) =
+                (self.predicted_yaw_rate, error.abs() < 10f64.to_radians())
+            {
                 let innovation = (state.yaw_rate - predicted) / t;
                 if innovation.is_finite() {
                     self.disturbance += c.disturbance_gain * innovation;
                 }
             }
-            // Integrate only near the reference, so a turn does not wind the integral up.
-            let error = wrap_pi(heading_ref - state.heading);
             if error.abs() < 10f64.to_radians() {
                 let max = c.yaw_integral_max;
                 self.yaw_integral =
@@ -359,9 +365,12 @@ impl Mpc {
             }
             QpStatus::Failed(_) => {
                 self.fallbacks += 1;
-                let rudder =
-                    self.pid
-                        .rudder(wrap_pi(heading_ref - state.heading), state.yaw_rate, t);
+                let rudder = self.pid.rudder(
+                    wrap_pi(heading_ref - state.heading),
+                    state.yaw_rate,
+                    state.surge,
+                    t,
+                );
                 let u = Input {
                     sail: sail_opt,
                     rudder: rudder.clamp(-c.rudder_max, c.rudder_max),

@@ -144,8 +144,10 @@ mod tests {
         assert!((s.heading_ref.to_degrees() - 45.0).abs() < 1e-9);
         let s = g.update(&Point::new(93.0, 93.0)).expect("steering");
         assert_eq!((s.target, s.reached), (1, Some(0)));
+        // On the new leg (course 315) the boat is 9.9 m left of the line: LOS steers right of it.
+        let expected = 315.0 + (7.0 * 2f64.sqrt() / 20.0).atan().to_degrees();
         assert!(
-            (s.heading_ref.to_degrees() - 315.0).abs() < 1.0,
+            (s.heading_ref.to_degrees() - expected).abs() < 1e-6,
             "{}",
             s.heading_ref.to_degrees()
         );

@@ -1,5 +1,6 @@
-//! The `scenario run` command end to end: it writes a CSV, two runs of the same scenario give
-//! identical files (gusts included, from the seed), and bad files are refused by name.
+//! The command line end to end: `scenario run` writes a CSV, two runs of the same scenario give
+//! identical files (gusts included, from the seed), bad files are refused by name, and
+//! `experiment` writes its report, time series and figures.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -77,6 +78,77 @@ fn malformed_scenario_is_refused_naming_the_field() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         err.contains("duration_s") && err.contains("bad.toml"),
+        "{err}"
+    );
+}
+
+#[test]
+fn experiment_writes_the_report_csvs_and_figures() {
+    let dir = temp_dir("experiment");
+    let o = sailmpc()
+        .args([
+            "experiment",
+            "all",
+            "--controllers",
+            "collaborative,separated",
+            "--out",
+        ])
+        .arg(&dir)
+        .output()
+        .expect("run sailmpc");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report = std::fs::read_to_string(dir.join("REPORT.md")).expect("REPORT.md");
+    for needle in [
+        "Metric definitions",
+        "steady roll",
+        "same way?",
+        "Where ours disagrees",
+        "Wall time",
+    ] {
+        assert!(report.contains(needle), "report lacks {needle}");
+    }
+    for f in [
+        "sidewind_collaborative.csv",
+        "sidewind_separated.csv",
+        "four_point_collaborative.csv",
+        "sidewind_roll.svg",
+        "sidewind_yaw.svg",
+        "sidewind_inputs.svg",
+        "sidewind_speed.svg",
+        "four_point_path.svg",
+        "four_point_roll.svg",
+        "four_point_inputs.svg",
+        "four_point_deviation.svg",
+        "four_point_speed.svg",
+    ] {
+        let meta = std::fs::metadata(dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+        assert!(meta.len() > 1000, "{f} is nearly empty");
+    }
+    assert!(
+        !dir.join("four_point_ardupilot.csv").exists(),
+        "only the chosen controllers run"
+    );
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("comparisons"), "{stdout}");
+}
+
+#[test]
+fn an_unknown_controller_is_refused_by_name() {
+    let o = sailmpc()
+        .args([
+            "experiment",
+            "sidewind",
+            "--controllers",
+            "pid2000",
+            "--out",
+        ])
+        .arg(temp_dir("bad"))
+        .output()
+        .expect("run");
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("pid2000") && err.contains("collaborative"),
         "{err}"
     );
 }

@@ -1,0 +1,149 @@
+//! `sailmpc experiment sidewind | four-point | all --out DIR`: the paper's experiments for
+//! every controller, written as CSV time series, SVG figures and REPORT.md.
+
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::{Args, ValueEnum};
+
+use sailmpc::control::ControllerKind;
+use sailmpc::experiment::{self, PaperResults};
+use sailmpc::scenario::{Scenario, TimeSeries};
+
+use super::progress;
+
+/// Which experiment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Which {
+    /// The side-wind heading hold (paper section 4.1-4.2).
+    Sidewind,
+    /// The four-point mission (paper section 4.3).
+    FourPoint,
+    /// Both.
+    All,
+}
+
+/// Arguments of `experiment`.
+#[derive(Debug, Args)]
+pub struct ExperimentArgs {
+    /// Which experiment to run.
+    which: Which,
+    /// Output folder for CSVs, SVGs and REPORT.md.
+    #[arg(long, default_value = "out/experiment")]
+    out: PathBuf,
+    /// Controllers to run, comma separated (collaborative, separated, offset-free, ardupilot).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "collaborative,separated,offset-free,ardupilot"
+    )]
+    controllers: Vec<String>,
+    /// Side-wind scenario file.
+    #[arg(long, default_value = "sitl/sidewind.toml")]
+    sidewind: PathBuf,
+    /// Four-point scenario file.
+    #[arg(long, default_value = "sitl/four_point.toml")]
+    four_point: PathBuf,
+}
+
+impl ExperimentArgs {
+    /// Runs the experiments and writes the outputs.
+    pub fn run(self) -> anyhow::Result<()> {
+        let kinds = self
+            .controllers
+            .iter()
+            .map(|s| {
+                ControllerKind::from_slug(s.trim()).with_context(|| {
+                    let known: Vec<&str> = ControllerKind::ALL.iter().map(|k| k.slug()).collect();
+                    format!(
+                        "--controllers: unknown controller `{s}` (known: {})",
+                        known.join(", ")
+                    )
+                })
+            })
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        std::fs::create_dir_all(&self.out)
+            .with_context(|| format!("creating {}", self.out.display()))?;
+        let paper = PaperResults::load();
+        let started = Instant::now();
+        let (mut sidewind, mut four_point) = (Vec::new(), Vec::new());
+        if matches!(self.which, Which::Sidewind | Which::All) {
+            let scenario = Scenario::from_file(&self.sidewind)?;
+            let bar = progress::bar("side wind");
+            sidewind = experiment::sidewind(&scenario, &kinds, &|f| {
+                bar.set_position((f * 1000.0) as u64)
+            });
+            bar.finish_and_clear();
+            for r in &sidewind {
+                write_csv(
+                    &self.out,
+                    &format!("sidewind_{}.csv", r.run.controller.slug()),
+                    &r.run.series,
+                )?;
+            }
+            write_all(
+                &self.out,
+                experiment::sidewind_figures(&scenario, &sidewind),
+            )?;
+        }
+        if matches!(self.which, Which::FourPoint | Which::All) {
+            let scenario = Scenario::from_file(&self.four_point)?;
+            let bar = progress::bar("four point");
+            four_point = experiment::four_point(&scenario, &kinds, &|f| {
+                bar.set_position((f * 1000.0) as u64)
+            });
+            bar.finish_and_clear();
+            for r in &four_point {
+                write_csv(
+                    &self.out,
+                    &format!("four_point_{}.csv", r.run.controller.slug()),
+                    &r.run.series,
+                )?;
+            }
+            write_all(
+                &self.out,
+                experiment::four_point_figures(&scenario, &four_point),
+            )?;
+        }
+        let runtime = started.elapsed().as_secs_f64();
+        let report = experiment::report_markdown(&paper, &sidewind, &four_point, runtime);
+        let path = self.out.join("REPORT.md");
+        std::fs::write(&path, &report).with_context(|| format!("writing {}", path.display()))?;
+        let comps = experiment::comparisons(&paper, &sidewind, &four_point);
+        println!(
+            "{} runs in {runtime:.2} s wall; ours points the paper's way in {} of {} comparisons; report: {}",
+            sidewind.len() + four_point.len(),
+            comps.iter().filter(|c| c.agrees()).count(),
+            comps.len(),
+            path.display()
+        );
+        for r in &four_point {
+            if !r.metrics.complete() {
+                println!(
+                    "warning: {} did not reach every waypoint",
+                    r.run.controller.label()
+                );
+            }
+        }
+        Ok(())
+    }
+}
+
+fn write_csv(dir: &Path, name: &str, series: &TimeSeries) -> anyhow::Result<()> {
+    let path = dir.join(name);
+    let file = File::create(&path).with_context(|| format!("creating {}", path.display()))?;
+    series
+        .write_csv(BufWriter::new(file))
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+fn write_all(dir: &Path, files: Vec<(String, String)>) -> anyhow::Result<()> {
+    for (name, text) in files {
+        let path = dir.join(name);
+        std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}
