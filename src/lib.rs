@@ -5,9 +5,12 @@
 //! in-process simulation loop), `control` (MPC and baselines), `guidance` (LOS and waypoints),
 //! `model` (the 4-DOF boat). All but `scenario`'s file reading are pure functions.
 
+// Clippy 1.95 flags the index loops of the dense matrix code; they mirror the maths there.
+#[allow(clippy::needless_range_loop)]
 pub mod control;
 pub mod experiment;
 pub mod guidance;
 pub mod model;
 pub mod plot;
+pub mod protocol;
 pub mod scenario;
