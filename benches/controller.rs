@@ -4,7 +4,6 @@
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use sailmpc::control::{ControllerKind, Mpc, MpcConfig, MpcMode};
 use sailmpc::experiment;
-use sailmpc::guidance::GuidanceConfig;
 use sailmpc::model::{Boat, State, TrueWind};
 use sailmpc::scenario::Scenario;
 
@@ -37,11 +36,12 @@ fn four_point(c: &mut Criterion) {
         Ok(s) => s,
         Err(e) => panic!("{e}"),
     };
+    let params = sailmpc::default_params();
     let mut group = c.benchmark_group("experiment");
     group.sample_size(10);
     for kind in [ControllerKind::Collaborative, ControllerKind::Separated] {
         group.bench_function(format!("four_point_{}", kind.slug()), |b| {
-            b.iter(|| experiment::run(&scenario, kind, GuidanceConfig::default(), &mut |_| {}))
+            b.iter(|| experiment::run(&scenario, kind, &params, &mut |_| {}))
         });
     }
     group.finish();

@@ -1,16 +1,101 @@
 //! sailmpc: a MAVLink sailing companion with line-of-sight guidance and a model-predictive
 //! controller that sets sail and rudder together, plus the boat model it is built on.
 //!
-//! Layers, top to bottom (each depends only on those below it): `scenario` (files and the
-//! in-process simulation loop), `control` (MPC and baselines), `guidance` (LOS and waypoints),
-//! `model` (the 4-DOF boat). All but `scenario`'s file reading are pure functions.
+//! Layers, top to bottom (each depends only on those below it): `experiment` (the paper's
+//! runs and report), `protocol` (MAVLink microservices as state machines), `scenario` (files
+//! and the in-process simulation loop), `control` (MPC and baselines), `guidance` (LOS and
+//! waypoints), `params` (parameter tables and `.parm` files), `model` (the 4-DOF boat).
+//! Control, guidance and model are pure functions; time is an argument.
 
-// Clippy 1.95 flags the index loops of the dense matrix code; they mirror the maths there.
-#[allow(clippy::needless_range_loop)]
 pub mod control;
 pub mod experiment;
 pub mod guidance;
 pub mod model;
+pub mod params;
 pub mod plot;
 pub mod protocol;
 pub mod scenario;
+
+/// Every parameter table of the program, in the order the parameters are served.
+pub fn param_tables() -> Vec<&'static [params::ParamDef]> {
+    vec![
+        control::PARAMS,
+        control::MPC_PARAMS,
+        control::SAILBOAT_PARAMS,
+        guidance::GUIDANCE_PARAMS,
+    ]
+}
+
+/// A parameter store with every parameter at its default.
+pub fn default_params() -> params::ParamStore {
+    match params::ParamStore::new(&param_tables()) {
+        Ok(store) => store,
+        // The tables are constants checked by a test; a bad one is a build bug.
+        Err(e) => panic!("the parameter tables are inconsistent: {e}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_table_joins_and_every_parameter_is_documented() {
+        let store = default_params();
+        assert!(store.len() >= 20);
+        for (def, value) in store.iter() {
+            assert_eq!(value, def.default);
+            assert!(
+                !def.description.is_empty(),
+                "{} has no description",
+                def.name
+            );
+        }
+    }
+
+    #[test]
+    fn parameter_defaults_are_the_papers_settings() {
+        let store = default_params();
+        for mode in [
+            control::MpcMode::Collaborative,
+            control::MpcMode::Separated,
+            control::MpcMode::OffsetFree,
+        ] {
+            assert_eq!(
+                control::MpcConfig::from_params(&store, mode),
+                control::MpcConfig::paper(mode)
+            );
+        }
+        assert_eq!(
+            control::ArduPilotConfig::from_params(&store),
+            control::ArduPilotConfig::default()
+        );
+        assert_eq!(
+            guidance::GuidanceConfig::from_params(&store),
+            guidance::GuidanceConfig::default()
+        );
+        assert_eq!(
+            control::ControllerKind::from_params(&store),
+            control::ControllerKind::Collaborative
+        );
+    }
+
+    #[test]
+    fn assignments_apply_all_or_nothing() {
+        let mut store = default_params();
+        let err = store
+            .apply_assignments(&["MPC_QY_ROLL=4".into(), "MPC_N=100".into()])
+            .unwrap_err();
+        assert!(err.contains("MPC_N") && err.contains("100"), "{err}");
+        assert_eq!(store.get("MPC_QY_ROLL"), Some(2.0), "nothing applied");
+        store
+            .apply_assignments(&["MPC_QY_ROLL=4".into()])
+            .expect("valid");
+        assert_eq!(store.get("MPC_QY_ROLL"), Some(4.0));
+        assert!(store.apply_assignments(&["MPC_QY_ROLL".into()]).is_err());
+        assert!(store
+            .apply_assignments(&["NO_SUCH=1".into()])
+            .unwrap_err()
+            .contains("NO_SUCH"));
+    }
+}

@@ -152,3 +152,67 @@ fn an_unknown_controller_is_refused_by_name() {
         "{err}"
     );
 }
+
+#[test]
+fn parameters_can_be_listed_saved_loaded_and_set() {
+    let dir = temp_dir("params");
+    let list = sailmpc().args(["params", "list"]).output().expect("run");
+    let text = String::from_utf8_lossy(&list.stdout);
+    for name in [
+        "MPC_T",
+        "MPC_QY_ROLL",
+        "SAIL_HEEL_MAX",
+        "WP_RADIUS",
+        "CTRL_TYPE",
+    ] {
+        assert!(text.contains(name), "{name} missing from params list");
+    }
+    let file = dir.join("roll4.parm");
+    let o = sailmpc()
+        .args(["params", "save"])
+        .arg(&file)
+        .args(["--set", "MPC_QY_ROLL=4"])
+        .output()
+        .expect("run");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let saved = std::fs::read_to_string(&file).expect("saved file");
+    assert!(
+        saved
+            .lines()
+            .any(|l| l.split_whitespace().collect::<Vec<_>>() == ["MPC_QY_ROLL", "4"]),
+        "{saved}"
+    );
+    // An experiment with that file runs with it, and says so in its report.
+    let out = dir.join("exp");
+    let o = sailmpc()
+        .args([
+            "experiment",
+            "sidewind",
+            "--controllers",
+            "collaborative",
+            "--params",
+        ])
+        .arg(&file)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("run");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report = std::fs::read_to_string(out.join("REPORT.md")).expect("report");
+    assert!(
+        report.contains("defaults except MPC_QY_ROLL = 4"),
+        "report does not record the parameter"
+    );
+    // Out of range: refused, naming the parameter and its range.
+    let o = sailmpc()
+        .args(["experiment", "sidewind", "--set", "MPC_N=100", "--out"])
+        .arg(&out)
+        .output()
+        .expect("run");
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("MPC_N") && err.contains("100") && err.contains("40"),
+        "{err}"
+    );
+}

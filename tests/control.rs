@@ -177,10 +177,15 @@ fn the_ardupilot_heading_pid_holds_a_beam_reach_within_a_degree() {
 
 fn sidewind_metrics() -> Vec<(ControllerKind, SidewindMetrics)> {
     let sc = scenario("sidewind");
-    experiment::sidewind(&sc, &ControllerKind::ALL, &|_| {})
-        .into_iter()
-        .map(|r| (r.run.controller, r.metrics))
-        .collect()
+    experiment::sidewind(
+        &sc,
+        &ControllerKind::ALL,
+        &sailmpc::default_params(),
+        &|_| {},
+    )
+    .into_iter()
+    .map(|r| (r.run.controller, r.metrics))
+    .collect()
 }
 
 fn metrics_of(all: &[(ControllerKind, SidewindMetrics)], k: ControllerKind) -> &SidewindMetrics {
@@ -275,7 +280,12 @@ fn offset_free_removes_the_yaw_error_that_a_model_mismatch_leaves() {
 #[test]
 fn four_point_completes_for_every_controller_and_collaborative_is_steadier() {
     let sc = scenario("four_point");
-    let results = experiment::four_point(&sc, &ControllerKind::ALL, &|_| {});
+    let results = experiment::four_point(
+        &sc,
+        &ControllerKind::ALL,
+        &sailmpc::default_params(),
+        &|_| {},
+    );
     for r in &results {
         assert!(
             r.metrics.complete(),

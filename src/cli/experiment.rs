@@ -13,6 +13,7 @@ use sailmpc::control::ControllerKind;
 use sailmpc::experiment::{self, PaperResults};
 use sailmpc::scenario::{Scenario, TimeSeries};
 
+use super::params::ParamArgs;
 use super::progress;
 
 /// Which experiment.
@@ -47,6 +48,8 @@ pub struct ExperimentArgs {
     /// Four-point scenario file.
     #[arg(long, default_value = "sitl/four_point.toml")]
     four_point: PathBuf,
+    #[command(flatten)]
+    params: ParamArgs,
 }
 
 impl ExperimentArgs {
@@ -67,13 +70,14 @@ impl ExperimentArgs {
             .collect::<anyhow::Result<Vec<_>>>()?;
         std::fs::create_dir_all(&self.out)
             .with_context(|| format!("creating {}", self.out.display()))?;
+        let params = self.params.store()?;
         let paper = PaperResults::load();
         let started = Instant::now();
         let (mut sidewind, mut four_point) = (Vec::new(), Vec::new());
         if matches!(self.which, Which::Sidewind | Which::All) {
             let scenario = Scenario::from_file(&self.sidewind)?;
             let bar = progress::bar("side wind");
-            sidewind = experiment::sidewind(&scenario, &kinds, &|f| {
+            sidewind = experiment::sidewind(&scenario, &kinds, &params, &|f| {
                 bar.set_position((f * 1000.0) as u64)
             });
             bar.finish_and_clear();
@@ -92,7 +96,7 @@ impl ExperimentArgs {
         if matches!(self.which, Which::FourPoint | Which::All) {
             let scenario = Scenario::from_file(&self.four_point)?;
             let bar = progress::bar("four point");
-            four_point = experiment::four_point(&scenario, &kinds, &|f| {
+            four_point = experiment::four_point(&scenario, &kinds, &params, &|f| {
                 bar.set_position((f * 1000.0) as u64)
             });
             bar.finish_and_clear();
@@ -109,7 +113,7 @@ impl ExperimentArgs {
             )?;
         }
         let runtime = started.elapsed().as_secs_f64();
-        let report = experiment::report_markdown(&paper, &sidewind, &four_point, runtime);
+        let report = experiment::report_markdown(&paper, &params, &sidewind, &four_point, runtime);
         let path = self.out.join("REPORT.md");
         std::fs::write(&path, &report).with_context(|| format!("writing {}", path.display()))?;
         let comps = experiment::comparisons(&paper, &sidewind, &four_point);

@@ -2,6 +2,7 @@
 //! done by the library's layers below.
 
 mod experiment;
+mod params;
 mod progress;
 mod scenario;
 
@@ -22,6 +23,9 @@ enum Command {
     Scenario(scenario::ScenarioCommand),
     /// Run the paper's experiments for every controller and write CSVs, SVGs and REPORT.md.
     Experiment(experiment::ExperimentArgs),
+    /// List or save the parameters (ArduPilot-style names, `.parm` files).
+    #[command(subcommand)]
+    Params(params::ParamsCommand),
 }
 
 impl Cli {
@@ -30,6 +34,7 @@ impl Cli {
         match self.command {
             Command::Scenario(cmd) => cmd.run(),
             Command::Experiment(args) => args.run(),
+            Command::Params(cmd) => cmd.run(),
         }
     }
 }

@@ -4,8 +4,104 @@
 //! sail out. The heading PID is also the MPC's fallback for the rudder.
 
 use crate::model::{apparent_wind, wrap_pi, Boat, Input, State, TrueWind};
+use crate::params::{ParamDef, ParamStore};
 
 use super::{Command, Controller};
+
+/// SAIL_ANGLE_MIN: sail angle when sheeted in hardest.
+pub const SAIL_ANGLE_MIN: ParamDef = ParamDef::real(
+    "SAIL_ANGLE_MIN",
+    0.0,
+    0.0,
+    90.0,
+    "deg",
+    "Sail angle when sheeted in hardest",
+);
+/// SAIL_ANGLE_MAX: sail angle when fully eased.
+pub const SAIL_ANGLE_MAX: ParamDef = ParamDef::real(
+    "SAIL_ANGLE_MAX",
+    90.0,
+    0.0,
+    90.0,
+    "deg",
+    "Sail angle when fully eased",
+);
+/// SAIL_ANGLE_IDEAL: angle of attack the ArduPilot-style law trims the sail to.
+pub const SAIL_ANGLE_IDEAL: ParamDef = ParamDef::real(
+    "SAIL_ANGLE_IDEAL",
+    25.0,
+    0.0,
+    90.0,
+    "deg",
+    "ArduPilot-style sail law: angle of attack to trim to",
+);
+/// SAIL_HEEL_MAX: heel above which the ArduPilot-style law eases the sail.
+pub const SAIL_HEEL_MAX: ParamDef = ParamDef::real(
+    "SAIL_HEEL_MAX",
+    15.0,
+    0.0,
+    90.0,
+    "deg",
+    "ArduPilot-style sail law: heel above which the sail is eased",
+);
+/// HDG_KP: heading PID proportional gain.
+pub const HDG_KP: ParamDef = ParamDef::real(
+    "HDG_KP",
+    1.0,
+    0.0,
+    20.0,
+    "",
+    "Heading PID: rudder per unit heading error, at HDG_SPEED_REF",
+);
+/// HDG_KI: heading PID integral gain.
+pub const HDG_KI: ParamDef = ParamDef::real(
+    "HDG_KI",
+    0.1,
+    0.0,
+    10.0,
+    "1/s",
+    "Heading PID: integral gain (within 10 deg of the target)",
+);
+/// HDG_KD: heading PID yaw-rate gain.
+pub const HDG_KD: ParamDef = ParamDef::real(
+    "HDG_KD",
+    1.5,
+    0.0,
+    20.0,
+    "s",
+    "Heading PID: rudder per unit yaw rate, at HDG_SPEED_REF",
+);
+/// HDG_IMAX: heading PID integral limit.
+pub const HDG_IMAX: ParamDef = ParamDef::real(
+    "HDG_IMAX",
+    10.0,
+    0.0,
+    35.0,
+    "deg",
+    "Heading PID: largest rudder from the integral",
+);
+/// HDG_SPEED_REF: speed at which the heading gains apply as given.
+pub const HDG_SPEED_REF: ParamDef = ParamDef::real(
+    "HDG_SPEED_REF",
+    2.0,
+    0.1,
+    20.0,
+    "m/s",
+    "Heading PID: speed at which the gains apply as given (scaled by (ref/speed)^2)",
+);
+
+/// The sailboat laws' parameters (ArduPilot Rover's names where it has them).
+pub const SAILBOAT_PARAMS: &[ParamDef] = &[
+    SAIL_ANGLE_MIN,
+    SAIL_ANGLE_MAX,
+    SAIL_ANGLE_IDEAL,
+    SAIL_HEEL_MAX,
+    HDG_KP,
+    HDG_KI,
+    HDG_KD,
+    HDG_IMAX,
+    HDG_SPEED_REF,
+];
 
 /// Heading-hold PID on the rudder.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -53,10 +149,31 @@ impl HeadingPid {
     }
 }
 
+impl HeadingPid {
+    /// The PID set by the HDG_* parameters.
+    pub fn from_params(params: &ParamStore) -> Self {
+        let mut pid = HeadingPid::new(
+            params.read(&HDG_KP),
+            params.read(&HDG_KI),
+            params.read(&HDG_KD),
+            params.read_deg(&HDG_IMAX),
+        );
+        pid.speed_ref = params.read(&HDG_SPEED_REF);
+        pid
+    }
+}
+
 impl Default for HeadingPid {
-    /// Gains that hold Fujin's heading within a degree on a beam reach (tests/control.rs).
+    /// The HDG_* defaults: they hold Fujin's heading within a degree on a beam reach
+    /// (tests/control.rs).
     fn default() -> Self {
-        HeadingPid::new(1.0, 0.1, 1.5, 10f64.to_radians())
+        let d = |p: &ParamDef| p.default_value();
+        HeadingPid::new(
+            d(&HDG_KP),
+            d(&HDG_KI),
+            d(&HDG_KD),
+            d(&HDG_IMAX).to_radians(),
+        )
     }
 }
 
@@ -81,13 +198,29 @@ pub struct ArduPilotConfig {
     pub period_s: f64,
 }
 
+impl ArduPilotConfig {
+    /// The settings in `params`.
+    pub fn from_params(params: &ParamStore) -> Self {
+        ArduPilotConfig {
+            sail_angle_min: params.read_deg(&SAIL_ANGLE_MIN),
+            sail_angle_max: params.read_deg(&SAIL_ANGLE_MAX),
+            sail_angle_ideal: params.read_deg(&SAIL_ANGLE_IDEAL),
+            sail_heel_max: params.read_deg(&SAIL_HEEL_MAX),
+            heading: HeadingPid::from_params(params),
+            period_s: params.read(&super::mpc::MPC_T),
+            ..ArduPilotConfig::default()
+        }
+    }
+}
+
 impl Default for ArduPilotConfig {
     fn default() -> Self {
+        let deg = |p: &ParamDef| p.default_value().to_radians();
         ArduPilotConfig {
-            sail_angle_min: 0.0,
-            sail_angle_max: 90f64.to_radians(),
-            sail_angle_ideal: 25f64.to_radians(),
-            sail_heel_max: 15f64.to_radians(),
+            sail_angle_min: deg(&SAIL_ANGLE_MIN),
+            sail_angle_max: deg(&SAIL_ANGLE_MAX),
+            sail_angle_ideal: deg(&SAIL_ANGLE_IDEAL),
+            sail_heel_max: deg(&SAIL_HEEL_MAX),
             heel_kp: 2.0,
             heel_ki: 0.5,
             heading: HeadingPid::default(),

@@ -8,12 +8,34 @@ mod linearize;
 mod mpc;
 mod qp;
 
-pub use baseline::{ArduPilotConfig, ArduPilotController, HeadingPid};
+pub use baseline::{ArduPilotConfig, ArduPilotController, HeadingPid, SAILBOAT_PARAMS};
 pub use linearize::{jacobians, Jacobians};
-pub use mpc::{Mpc, MpcConfig, MpcMode, MpcStep};
+pub use mpc::{Mpc, MpcConfig, MpcMode, MpcStep, MPC_PARAMS, MPC_T};
 pub use qp::{solve_box_qp, BoxQp, QpLimits, QpSolution, QpStatus};
 
 use crate::model::{Boat, Input, State, TrueWind};
+use crate::params::{ParamDef, ParamStore};
+
+/// CTRL_TYPE: which controller sails the boat.
+pub const CTRL_TYPE: ParamDef = ParamDef::int(
+    "CTRL_TYPE",
+    0.0,
+    0.0,
+    3.0,
+    "Controller: 0 collaborative MPC, 1 separation MPC, 2 offset-free MPC, 3 ArduPilot-style",
+);
+/// RUD_MAX: rudder travel either side that the controllers may use.
+pub const RUD_MAX: ParamDef = ParamDef::real(
+    "RUD_MAX",
+    35.0,
+    1.0,
+    60.0,
+    "deg",
+    "Rudder travel either side the controllers may use (the boat's own limit still applies)",
+);
+
+/// The parameters declared here and in the controller modules.
+pub const PARAMS: &[ParamDef] = &[CTRL_TYPE, RUD_MAX];
 
 /// What a controller commands for one control period.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -81,6 +103,15 @@ impl ControllerKind {
         Self::ALL.into_iter().find(|k| k.slug() == s)
     }
 
+    /// The kind CTRL_TYPE selects in `params`.
+    pub fn from_params(params: &ParamStore) -> Self {
+        let code = params.read(&CTRL_TYPE) as u8;
+        Self::ALL
+            .into_iter()
+            .find(|k| k.code() == code)
+            .unwrap_or(ControllerKind::Collaborative)
+    }
+
     /// The CTRL_TYPE parameter value of this kind.
     pub fn code(&self) -> u8 {
         match self {
@@ -91,17 +122,19 @@ impl ControllerKind {
         }
     }
 
-    /// Builds the controller with default settings for `boat`.
-    pub fn build(&self, boat: &Boat) -> Box<dyn Controller> {
-        let mpc =
-            |mode| Box::new(Mpc::new(boat.clone(), MpcConfig::paper(mode))) as Box<dyn Controller>;
+    /// Builds the controller for `boat` with the settings in `params`.
+    pub fn build(&self, boat: &Boat, params: &ParamStore) -> Box<dyn Controller> {
+        let mpc = |mode| {
+            Box::new(Mpc::new(boat.clone(), MpcConfig::from_params(params, mode)))
+                as Box<dyn Controller>
+        };
         match self {
             ControllerKind::Collaborative => mpc(MpcMode::Collaborative),
             ControllerKind::Separated => mpc(MpcMode::Separated),
             ControllerKind::OffsetFree => mpc(MpcMode::OffsetFree),
             ControllerKind::ArduPilot => Box::new(ArduPilotController::new(
                 boat.clone(),
-                ArduPilotConfig::default(),
+                ArduPilotConfig::from_params(params),
             )),
         }
     }

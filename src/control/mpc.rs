@@ -23,10 +23,110 @@
 
 use crate::model::{apparent_wind, wrap_pi, Boat, Input, State, TrueWind, NU, NX};
 
-use super::baseline::HeadingPid;
+use crate::params::{ParamDef, ParamStore};
+
+use super::baseline::{HeadingPid, SAIL_ANGLE_MAX, SAIL_ANGLE_MIN};
 use super::linearize::jacobians;
 use super::qp::{solve_box_qp, BoxQp, QpLimits, QpStatus};
 use super::{Command, Controller};
+
+/// MPC_T: sampling period of the MPC.
+pub const MPC_T: ParamDef = ParamDef::real(
+    "MPC_T",
+    0.5,
+    0.1,
+    5.0,
+    "s",
+    "MPC sampling period T (also the control period)",
+);
+/// MPC_N: prediction horizon.
+pub const MPC_N: ParamDef =
+    ParamDef::int("MPC_N", 10.0, 2.0, 40.0, "MPC prediction horizon N, steps");
+/// MPC_QY_YAW: yaw error weight.
+pub const MPC_QY_YAW: ParamDef = ParamDef::real(
+    "MPC_QY_YAW",
+    1.0,
+    0.0,
+    1000.0,
+    "",
+    "MPC weight on the yaw error",
+);
+/// MPC_QY_ROLL: roll weight.
+pub const MPC_QY_ROLL: ParamDef = ParamDef::real(
+    "MPC_QY_ROLL",
+    2.0,
+    0.0,
+    1000.0,
+    "",
+    "MPC weight on the roll angle (collaborative forms)",
+);
+/// MPC_QU_SAIL: sail deviation weight.
+pub const MPC_QU_SAIL: ParamDef = ParamDef::real(
+    "MPC_QU_SAIL",
+    0.1,
+    0.001,
+    1000.0,
+    "",
+    "MPC weight on the sail's deviation from the maximum-thrust angle",
+);
+/// MPC_QU_RUD: rudder deviation weight.
+pub const MPC_QU_RUD: ParamDef = ParamDef::real(
+    "MPC_QU_RUD",
+    1.0,
+    0.001,
+    1000.0,
+    "",
+    "MPC weight on the rudder's deviation from its reference",
+);
+/// MPC_MAX_ITER: solver iteration limit.
+pub const MPC_MAX_ITER: ParamDef = ParamDef::int(
+    "MPC_MAX_ITER",
+    50.0,
+    1.0,
+    500.0,
+    "QP solver iteration limit; beyond it the step falls back to the baseline",
+);
+/// MPC_DIST_GAIN: disturbance estimate gain (offset-free).
+pub const MPC_DIST_GAIN: ParamDef = ParamDef::real(
+    "MPC_DIST_GAIN",
+    0.3,
+    0.0,
+    1.0,
+    "",
+    "Offset-free MPC: yaw disturbance estimate gain per period",
+);
+/// MPC_YAW_I: integral gain on the yaw error (offset-free).
+pub const MPC_YAW_I: ParamDef = ParamDef::real(
+    "MPC_YAW_I",
+    0.1,
+    0.0,
+    2.0,
+    "1/s",
+    "Offset-free MPC: integral gain on the yaw error",
+);
+/// MPC_YAW_IMAX: largest yaw reference shift by the integral (offset-free).
+pub const MPC_YAW_IMAX: ParamDef = ParamDef::real(
+    "MPC_YAW_IMAX",
+    10.0,
+    0.0,
+    45.0,
+    "deg",
+    "Offset-free MPC: largest yaw reference shift the integral may make",
+);
+
+/// The MPC's parameters.
+pub const MPC_PARAMS: &[ParamDef] = &[
+    MPC_T,
+    MPC_N,
+    MPC_QY_YAW,
+    MPC_QY_ROLL,
+    MPC_QU_SAIL,
+    MPC_QU_RUD,
+    MPC_MAX_ITER,
+    MPC_DIST_GAIN,
+    MPC_YAW_I,
+    MPC_YAW_IMAX,
+];
 
 /// Which of the three MPC formulations.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -74,6 +174,29 @@ pub struct MpcConfig {
 }
 
 impl MpcConfig {
+    /// The settings in `params` (the defaults are the paper's, see [`MpcConfig::paper`]).
+    pub fn from_params(params: &ParamStore, mode: MpcMode) -> Self {
+        MpcConfig {
+            mode,
+            period_s: params.read(&MPC_T),
+            horizon: params.read(&MPC_N) as usize,
+            q_yaw: params.read(&MPC_QY_YAW),
+            q_roll: params.read(&MPC_QY_ROLL),
+            r_sail: params.read(&MPC_QU_SAIL),
+            r_rudder: params.read(&MPC_QU_RUD),
+            sail_min: params.read_deg(&SAIL_ANGLE_MIN),
+            sail_max: params.read_deg(&SAIL_ANGLE_MAX),
+            rudder_max: params.read_deg(&super::RUD_MAX),
+            limits: QpLimits {
+                max_iter: params.read(&MPC_MAX_ITER) as u32,
+                ..QpLimits::default()
+            },
+            disturbance_gain: params.read(&MPC_DIST_GAIN),
+            yaw_integral_gain: params.read(&MPC_YAW_I),
+            yaw_integral_max: params.read_deg(&MPC_YAW_IMAX),
+        }
+    }
+
     /// The paper's settings (section 4): T 0.5 s, N 10, Qy diag(1, 2), Qu diag(0.1, 1),
     /// sail 0..90 deg, rudder +-35 deg.
     pub fn paper(mode: MpcMode) -> Self {

@@ -17,7 +17,7 @@ pub use reference::PaperResults;
 pub use report::{comparisons, report_markdown, Comparison};
 
 use crate::control::ControllerKind;
-use crate::guidance::GuidanceConfig;
+use crate::params::ParamStore;
 use crate::scenario::{simulate, Scenario, TimeSeries, Timing};
 
 /// One controller's run of one scenario.
@@ -37,15 +37,19 @@ pub struct Run {
 pub fn run(
     scenario: &Scenario,
     kind: ControllerKind,
-    guidance: GuidanceConfig,
+    params: &ParamStore,
     progress: &mut dyn FnMut(f64),
 ) -> Run {
-    let mut pilot = Pilot::new(scenario, kind, guidance);
+    let mut pilot = Pilot::new(scenario, kind, params);
     let field = scenario.wind.field();
+    let timing = Timing {
+        control_period_s: params.read(&crate::control::MPC_T),
+        ..Timing::default()
+    };
     let series = simulate(
         scenario,
         &field,
-        Timing::default(),
+        timing,
         scenario.duration_s,
         &mut pilot,
         progress,
@@ -81,7 +85,7 @@ pub struct FourPointResult {
 pub fn run_all(
     scenario: &Scenario,
     kinds: &[ControllerKind],
-    guidance: GuidanceConfig,
+    params: &ParamStore,
     progress: &(dyn Fn(f64) + Sync),
 ) -> Vec<Run> {
     let done: Vec<std::sync::atomic::AtomicU32> =
@@ -100,7 +104,7 @@ pub fn run_all(
             .enumerate()
             .map(|(i, &k)| {
                 let report = &report;
-                s.spawn(move || run(scenario, k, guidance, &mut |f| report(i, f)))
+                s.spawn(move || run(scenario, k, params, &mut |f| report(i, f)))
             })
             .collect();
         handles
@@ -118,12 +122,13 @@ pub fn run_all(
 pub fn sidewind(
     scenario: &Scenario,
     kinds: &[ControllerKind],
+    params: &ParamStore,
     progress: &(dyn Fn(f64) + Sync),
 ) -> Vec<SidewindResult> {
     let field = scenario.wind.field();
     let mut starts = vec![0.0];
     starts.extend(field.changes());
-    run_all(scenario, kinds, GuidanceConfig::default(), progress)
+    run_all(scenario, kinds, params, progress)
         .into_iter()
         .map(|run| {
             let metrics = SidewindMetrics::compute(&run.series, &starts, scenario.duration_s);
@@ -136,14 +141,11 @@ pub fn sidewind(
 pub fn four_point(
     scenario: &Scenario,
     kinds: &[ControllerKind],
+    params: &ParamStore,
     progress: &(dyn Fn(f64) + Sync),
 ) -> Vec<FourPointResult> {
-    let guidance = GuidanceConfig {
-        acceptance_radius_m: scenario.course.acceptance_radius_m,
-        ..GuidanceConfig::default()
-    };
     let legs = scenario.course.waypoints.len();
-    run_all(scenario, kinds, guidance, progress)
+    run_all(scenario, kinds, params, progress)
         .into_iter()
         .map(|run| {
             let metrics = FourPointMetrics::compute(&run.series, &run.arrivals, legs);

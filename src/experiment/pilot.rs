@@ -4,6 +4,7 @@
 use crate::control::{Controller, ControllerKind};
 use crate::guidance::{GuidanceConfig, Point, WaypointTracker};
 use crate::model::{Input, State, TrueWind};
+use crate::params::ParamStore;
 use crate::scenario::{Annotations, ControlLaw, Scenario};
 
 /// A waypoint reached, and when.
@@ -29,8 +30,10 @@ pub struct Pilot {
 }
 
 impl Pilot {
-    /// A pilot for `scenario` flying `kind`.
-    pub fn new(scenario: &Scenario, kind: ControllerKind, guidance: GuidanceConfig) -> Self {
+    /// A pilot for `scenario` flying `kind` with the settings in `params` (the scenario's
+    /// acceptance radius applies to its waypoints).
+    pub fn new(scenario: &Scenario, kind: ControllerKind, params: &ParamStore) -> Self {
+        let guidance = GuidanceConfig::from_params(params);
         let course = match scenario.course.heading_deg {
             Some(h) => Course::Heading(h.to_radians()),
             None => {
@@ -51,7 +54,7 @@ impl Pilot {
         };
         Pilot {
             course,
-            controller: kind.build(&scenario.boat),
+            controller: kind.build(&scenario.boat, params),
             arrivals: Vec::new(),
         }
     }

@@ -3,6 +3,29 @@
 //! to steer and whether a waypoint was just reached.
 
 use super::los::{Leg, Point};
+use crate::params::{ParamDef, ParamStore};
+
+/// WP_RADIUS: default acceptance radius of a waypoint.
+pub const WP_RADIUS: ParamDef = ParamDef::real(
+    "WP_RADIUS",
+    10.0,
+    0.5,
+    1000.0,
+    "m",
+    "Waypoint acceptance radius when the mission item gives none",
+);
+/// LOS_LOOKAHEAD: line-of-sight look-ahead distance.
+pub const LOS_LOOKAHEAD: ParamDef = ParamDef::real(
+    "LOS_LOOKAHEAD",
+    20.0,
+    1.0,
+    1000.0,
+    "m",
+    "Line-of-sight look-ahead distance (1.5-2.5 boat lengths)",
+);
+
+/// Guidance parameters.
+pub const GUIDANCE_PARAMS: &[ParamDef] = &[WP_RADIUS, LOS_LOOKAHEAD];
 
 /// Guidance settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -13,11 +36,21 @@ pub struct GuidanceConfig {
     pub acceptance_radius_m: f64,
 }
 
+impl GuidanceConfig {
+    /// The settings in `params`.
+    pub fn from_params(params: &ParamStore) -> Self {
+        GuidanceConfig {
+            lookahead_m: params.read(&LOS_LOOKAHEAD),
+            acceptance_radius_m: params.read(&WP_RADIUS),
+        }
+    }
+}
+
 impl Default for GuidanceConfig {
     fn default() -> Self {
         GuidanceConfig {
-            lookahead_m: 20.0,
-            acceptance_radius_m: 10.0,
+            lookahead_m: LOS_LOOKAHEAD.default_value(),
+            acceptance_radius_m: WP_RADIUS.default_value(),
         }
     }
 }

@@ -5,4 +5,6 @@ mod los;
 mod mission;
 
 pub use los::{Leg, LegPosition, Point};
-pub use mission::{GuidanceConfig, Steering, WaypointTracker};
+pub use mission::{
+    GuidanceConfig, Steering, WaypointTracker, GUIDANCE_PARAMS, LOS_LOOKAHEAD, WP_RADIUS,
+};

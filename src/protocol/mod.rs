@@ -8,7 +8,7 @@ use mavlink::dialects::ardupilotmega::{MavMessage, MavSeverity, STATUSTEXT_DATA}
 
 pub mod mission;
 pub mod params;
-pub mod parm_file;
+pub use crate::params::parm_file;
 
 /// A MAVLink `(system id, component id)` pair.
 pub type Address = (u8, u8);

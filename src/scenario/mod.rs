@@ -72,7 +72,7 @@ pub struct Waypoint {
 }
 
 /// What the boat is asked to do.
-#[derive(Debug, Clone, Deserialize, PartialEq, Default)]
+#[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Course {
     /// Hold this compass heading, deg (the side-wind experiment).
@@ -87,6 +87,17 @@ pub struct Course {
 
 fn default_radius() -> f64 {
     10.0
+}
+
+impl Default for Course {
+    /// No heading, no waypoints, the default acceptance radius (a scenario without `[course]`).
+    fn default() -> Self {
+        Course {
+            heading_deg: None,
+            waypoints: Vec::new(),
+            acceptance_radius_m: default_radius(),
+        }
+    }
 }
 
 /// Sail and rudder held fixed, for runs without a controller.
@@ -326,6 +337,14 @@ mod tests {
             wps,
             vec![(100.0, 100.0), (200.0, 0.0), (100.0, -100.0), (0.0, 0.0)]
         );
+    }
+
+    #[test]
+    fn a_scenario_without_a_course_is_accepted() {
+        let text = SIDEWIND.replace("[course]\nheading_deg = 90.0\n", "");
+        assert_ne!(text, SIDEWIND);
+        let s = Scenario::from_toml(&text, Path::new("sitl/x.toml")).expect("no course is fine");
+        assert_eq!(s.course.acceptance_radius_m, 10.0);
     }
 
     #[test]

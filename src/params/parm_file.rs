@@ -17,7 +17,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use thiserror::Error;
 
-use super::params::{ParamError, ParamStore};
+use super::{ParamError, ParamStore};
 
 /// One `NAME VALUE` line of a file.
 #[derive(Debug, Clone, PartialEq)]
@@ -240,7 +240,7 @@ fn sync_dir(_dir: &Path) -> io::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::protocol::params::{ParamDef, ParamKind};
+    use crate::params::{ParamDef, ParamKind};
 
     const fn def(name: &'static str, default: f32, min: f32, max: f32) -> ParamDef {
         ParamDef {

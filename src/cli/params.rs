@@ -1,0 +1,84 @@
+//! Parameter options shared by the commands (`--params FILE.parm`, `--set NAME=VALUE`), and
+//! `sailmpc params list | save FILE`.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::{Args, Subcommand};
+
+use sailmpc::params::{parm_file, ParamKind, ParamStore};
+
+/// Where a command's parameters come from: defaults, then files, then single assignments.
+#[derive(Debug, Args, Default)]
+pub struct ParamArgs {
+    /// Load parameters from a `.parm` file (ArduPilot/MAVProxy format); repeatable.
+    #[arg(long = "params", value_name = "FILE")]
+    files: Vec<PathBuf>,
+    /// Set one parameter, e.g. `--set MPC_QY_ROLL=4`; repeatable, applied after the files.
+    #[arg(long = "set", value_name = "NAME=VALUE")]
+    assignments: Vec<String>,
+}
+
+impl ParamArgs {
+    /// The defaults with the files and assignments applied; any bad line or value is an error
+    /// naming it, and nothing is half applied.
+    pub fn store(&self) -> anyhow::Result<ParamStore> {
+        let mut store = sailmpc::default_params();
+        for file in &self.files {
+            let entries = parm_file::load(file)?;
+            parm_file::apply(&mut store, &entries)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
+        }
+        store
+            .apply_assignments(&self.assignments)
+            .map_err(|e| anyhow::anyhow!("--set {e}"))?;
+        Ok(store)
+    }
+}
+
+/// Parameter subcommands.
+#[derive(Debug, Subcommand)]
+pub enum ParamsCommand {
+    /// Print every parameter: name, value, unit, range and description.
+    List(ParamArgs),
+    /// Write every parameter to a `.parm` file.
+    Save {
+        /// The file to write.
+        file: PathBuf,
+        #[command(flatten)]
+        params: ParamArgs,
+    },
+}
+
+impl ParamsCommand {
+    /// Runs the subcommand.
+    pub fn run(self) -> anyhow::Result<()> {
+        match self {
+            ParamsCommand::List(args) => {
+                let store = args.store()?;
+                println!(
+                    "{:<16} {:>10} {:<5} {:>18}  description",
+                    "name", "value", "unit", "range"
+                );
+                for (def, value) in store.iter() {
+                    let range = match def.kind {
+                        ParamKind::Int => format!("{}..{}", def.min, def.max),
+                        ParamKind::Real32 => format!("{}..{}", def.min, def.max),
+                    };
+                    println!(
+                        "{:<16} {:>10} {:<5} {:>18}  {}",
+                        def.name, value, def.unit, range, def.description
+                    );
+                }
+                Ok(())
+            }
+            ParamsCommand::Save { file, params } => {
+                let store = params.store()?;
+                parm_file::save(&file, &store)
+                    .with_context(|| format!("writing {}", file.display()))?;
+                println!("{} parameters -> {}", store.len(), file.display());
+                Ok(())
+            }
+        }
+    }
+}
