@@ -10,7 +10,9 @@
 pub mod control;
 pub mod experiment;
 pub mod guidance;
+pub mod link;
 pub mod model;
 pub mod plot;
 pub mod protocol;
 pub mod scenario;
+pub mod sitl;

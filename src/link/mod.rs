@@ -1,0 +1,11 @@
+//! MAVLink transport pieces shared by every socket edge: endpoint strings and framing.
+//!
+//! The `mavlink` crate is used for framing only (its `udpin` mixes peers and answers whoever
+//! sent last, see DESIGN.md), so each server owns its sockets and feeds bytes through
+//! [`framing::Decoder`].
+
+pub mod endpoint;
+pub mod framing;
+
+pub use endpoint::Endpoint;
+pub use framing::{Decoder, Framer};

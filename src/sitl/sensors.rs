@@ -1,0 +1,129 @@
+//! What the emulated flight controller measures: the model's true values plus seeded Gaussian
+//! noise (one ChaCha stream, so a seed and a message schedule give the same numbers every run),
+//! and the local north/east position turned into latitude/longitude around home with the
+//! flat-earth approximation ArduPilot itself uses for short distances.
+
+use std::f64::consts::TAU;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Standard deviations of the measurement noise (SI, radians).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Noise {
+    /// Roll (and pitch), rad.
+    pub attitude: f64,
+    /// Heading, rad.
+    pub heading: f64,
+    /// Horizontal position, m.
+    pub position: f64,
+    /// Wind speed, m/s.
+    pub wind_speed: f64,
+    /// Wind direction, rad.
+    pub wind_direction: f64,
+}
+
+/// The noise source.
+#[derive(Debug, Clone)]
+pub struct Sensors {
+    rng: ChaCha8Rng,
+    /// Noise levels in force.
+    pub noise: Noise,
+}
+
+impl Sensors {
+    /// Sensors with `noise`, drawing from a generator seeded with `seed`.
+    pub fn new(seed: u64, noise: Noise) -> Self {
+        Sensors {
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            noise,
+        }
+    }
+
+    /// A zero-mean Gaussian sample of standard deviation `std` (Box-Muller).
+    ///
+    /// Drawn even when `std` is 0, so changing one noise level does not reshuffle the others.
+    pub fn gaussian(&mut self, std: f64) -> f64 {
+        // 1 - u lies in (0, 1], so the logarithm is finite.
+        let u1 = 1.0 - self.rng.gen::<f64>();
+        let u2 = self.rng.gen::<f64>();
+        std * (-2.0 * u1.ln()).sqrt() * (TAU * u2).cos()
+    }
+}
+
+/// Mean equatorial Earth radius of WGS-84, m (ArduPilot's LOCATION_SCALING_FACTOR basis).
+pub const EARTH_RADIUS_M: f64 = 6_378_137.0;
+
+/// The geographic origin of the local north-east frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GeoOrigin {
+    /// Latitude, rad.
+    pub lat: f64,
+    /// Longitude, rad.
+    pub lon: f64,
+}
+
+impl GeoOrigin {
+    /// An origin given in degrees (the edge: files and flags).
+    pub fn from_degrees(lat_deg: f64, lon_deg: f64) -> Self {
+        GeoOrigin {
+            lat: lat_deg.to_radians(),
+            lon: lon_deg.to_radians(),
+        }
+    }
+
+    /// Latitude and longitude of a point `north`, `east` metres from the origin, rad.
+    pub fn to_global(&self, north: f64, east: f64) -> (f64, f64) {
+        let lat = self.lat + north / EARTH_RADIUS_M;
+        // The east-west metre per radian shrinks with the cosine of the latitude.
+        let lon = self.lon + east / (EARTH_RADIUS_M * self.lat.cos().max(1e-6));
+        (lat, lon)
+    }
+}
+
+/// An angle in rad as MAVLink's degE7, saturated to the i32 range.
+pub fn to_deg_e7(rad: f64) -> i32 {
+    (rad.to_degrees() * 1e7)
+        .round()
+        .clamp(i32::MIN as f64, i32::MAX as f64) as i32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn same_seed_same_noise() {
+        let noise = Noise::default();
+        let mut a = Sensors::new(7, noise);
+        let mut b = Sensors::new(7, noise);
+        let mut c = Sensors::new(8, noise);
+        let xa: Vec<f64> = (0..5).map(|_| a.gaussian(1.0)).collect();
+        let xb: Vec<f64> = (0..5).map(|_| b.gaussian(1.0)).collect();
+        let xc: Vec<f64> = (0..5).map(|_| c.gaussian(1.0)).collect();
+        assert_eq!(xa, xb);
+        assert_ne!(xa, xc);
+        assert_eq!(a.gaussian(0.0), 0.0);
+    }
+
+    #[test]
+    fn noise_has_the_asked_spread() {
+        let mut s = Sensors::new(1, Noise::default());
+        let n = 20_000;
+        let x: Vec<f64> = (0..n).map(|_| s.gaussian(2.0)).collect();
+        let mean = x.iter().sum::<f64>() / n as f64;
+        let var = x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64;
+        assert!(mean.abs() < 0.05, "{mean}");
+        assert!((var.sqrt() - 2.0).abs() < 0.05, "{}", var.sqrt());
+    }
+
+    #[test]
+    fn flat_earth_around_home() {
+        let home = GeoOrigin::from_degrees(60.0, 10.0);
+        let (lat, lon) = home.to_global(1000.0, 1000.0);
+        // 1 km north is 1/111.32 deg of latitude; east, twice that at 60 deg.
+        assert!((lat.to_degrees() - 60.0 - 0.008_983).abs() < 1e-5);
+        assert!((lon.to_degrees() - 10.0 - 0.017_966).abs() < 1e-5);
+        assert_eq!(to_deg_e7(home.lat), 600_000_000);
+    }
+}
