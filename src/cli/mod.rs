@@ -3,6 +3,7 @@
 
 mod progress;
 mod scenario;
+mod sitl;
 
 use clap::{Parser, Subcommand};
 
@@ -19,6 +20,8 @@ enum Command {
     /// Work with scenario files (sitl/*.toml).
     #[command(subcommand)]
     Scenario(scenario::ScenarioCommand),
+    /// Run the boat emulator: an ArduPilot Rover sailboat on a MAVLink endpoint.
+    Sitl(sitl::SitlArgs),
 }
 
 impl Cli {
@@ -26,6 +29,7 @@ impl Cli {
     pub fn run(self) -> anyhow::Result<()> {
         match self.command {
             Command::Scenario(cmd) => cmd.run(),
+            Command::Sitl(args) => args.run(),
         }
     }
 }
