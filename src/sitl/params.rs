@@ -138,4 +138,18 @@ mod tests {
         silence(&mut s);
         assert_eq!(noise(&s), Noise::default());
     }
+
+    #[test]
+    fn the_shipped_parm_file_holds_the_defaults() {
+        let text = include_str!("../../params/sitl.parm");
+        let entries = crate::protocol::parm_file::parse(text).expect("parses");
+        assert_eq!(entries.len(), PARAMS.len());
+        for e in entries {
+            let def = PARAMS
+                .iter()
+                .find(|d| d.name == e.name)
+                .expect("known name");
+            assert_eq!(def.default, e.value, "{}", e.name);
+        }
+    }
 }
