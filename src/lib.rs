@@ -10,11 +10,13 @@
 pub mod control;
 pub mod experiment;
 pub mod guidance;
+pub mod link;
 pub mod model;
 pub mod params;
 pub mod plot;
 pub mod protocol;
 pub mod scenario;
+pub mod sitl;
 
 /// Every parameter table of the program, in the order the parameters are served.
 pub fn param_tables() -> Vec<&'static [params::ParamDef]> {

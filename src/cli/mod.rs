@@ -5,6 +5,7 @@ mod experiment;
 mod params;
 mod progress;
 mod scenario;
+mod sitl;
 
 use clap::{Parser, Subcommand};
 
@@ -26,6 +27,8 @@ enum Command {
     /// List or save the parameters (ArduPilot-style names, `.parm` files).
     #[command(subcommand)]
     Params(params::ParamsCommand),
+    /// Run the boat emulator: an ArduPilot Rover sailboat on a MAVLink endpoint.
+    Sitl(sitl::SitlArgs),
 }
 
 impl Cli {
@@ -35,6 +38,7 @@ impl Cli {
             Command::Scenario(cmd) => cmd.run(),
             Command::Experiment(args) => args.run(),
             Command::Params(cmd) => cmd.run(),
+            Command::Sitl(args) => args.run(),
         }
     }
 }
