@@ -8,7 +8,10 @@ mod linearize;
 mod mpc;
 mod qp;
 
-pub use baseline::{ArduPilotConfig, ArduPilotController, HeadingPid, SAILBOAT_PARAMS};
+pub use baseline::{
+    ArduPilotConfig, ArduPilotController, HeadingPid, SAILBOAT_PARAMS, SAIL_ANGLE_MAX,
+    SAIL_ANGLE_MIN,
+};
 pub use linearize::{jacobians, Jacobians};
 pub use mpc::{Mpc, MpcConfig, MpcMode, MpcStep, MPC_PARAMS, MPC_T};
 pub use qp::{solve_box_qp, BoxQp, QpLimits, QpSolution, QpStatus};

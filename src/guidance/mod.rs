@@ -1,6 +1,7 @@
 //! Guidance: where to steer. LOS along the current leg and waypoint switching, as pure
 //! functions of the position (no clocks, no I/O).
 
+pub mod geo;
 mod los;
 mod mission;
 

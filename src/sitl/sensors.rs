@@ -51,42 +51,7 @@ impl Sensors {
     }
 }
 
-/// Mean equatorial Earth radius of WGS-84, m (ArduPilot's LOCATION_SCALING_FACTOR basis).
-pub const EARTH_RADIUS_M: f64 = 6_378_137.0;
-
-/// The geographic origin of the local north-east frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct GeoOrigin {
-    /// Latitude, rad.
-    pub lat: f64,
-    /// Longitude, rad.
-    pub lon: f64,
-}
-
-impl GeoOrigin {
-    /// An origin given in degrees (the edge: files and flags).
-    pub fn from_degrees(lat_deg: f64, lon_deg: f64) -> Self {
-        GeoOrigin {
-            lat: lat_deg.to_radians(),
-            lon: lon_deg.to_radians(),
-        }
-    }
-
-    /// Latitude and longitude of a point `north`, `east` metres from the origin, rad.
-    pub fn to_global(&self, north: f64, east: f64) -> (f64, f64) {
-        let lat = self.lat + north / EARTH_RADIUS_M;
-        // The east-west metre per radian shrinks with the cosine of the latitude.
-        let lon = self.lon + east / (EARTH_RADIUS_M * self.lat.cos().max(1e-6));
-        (lat, lon)
-    }
-}
-
-/// An angle in rad as MAVLink's degE7, saturated to the i32 range.
-pub fn to_deg_e7(rad: f64) -> i32 {
-    (rad.to_degrees() * 1e7)
-        .round()
-        .clamp(i32::MIN as f64, i32::MAX as f64) as i32
-}
+pub use crate::guidance::geo::{to_deg_e7, GeoOrigin, EARTH_RADIUS_M};
 
 #[cfg(test)]
 mod tests {

@@ -1,0 +1,764 @@
+//! The vehicle's brain as the ground station sees it: arming, ArduPilot Rover's modes, mission
+//! execution and the sailboat behaviours of each mode, around the chosen controller. Pure: the
+//! control loop hands it the time, the boat's state and fix, and the wind; it answers with
+//! sail and rudder (or nothing, when the companion must not command) and what happened.
+//!
+//! Behaviours (ArduPilot Rover's, for a sailboat):
+//! - MANUAL: the companion sends no servo commands (the pilot or the flight controller has them).
+//! - HOLD: sail eased fully out, rudder centred.
+//! - LOITER: sail back to the loiter point when the boat drifts beyond LOIT_RADIUS, then hold.
+//! - AUTO: sail the mission's items from the current one; at the end, hold (mission COMPLETE).
+//! - RTL: sail home, then loiter there. GUIDED: sail to the DO_REPOSITION target, then loiter.
+//! - Disarmed: no servo commands in any mode.
+
+use crate::control::{Controller, ControllerKind};
+use crate::guidance::geo::GeoOrigin;
+use crate::guidance::{Leg, Point, LOS_LOOKAHEAD, WP_RADIUS};
+use crate::model::{Boat, Input, State, TrueWind};
+use crate::params::{ParamDef, ParamStore};
+use crate::protocol::mission::{Mission, MissionItem};
+
+use mavlink::dialects::ardupilotmega::MavCmd;
+
+/// LOIT_RADIUS: how far a loitering boat may drift before it sails back.
+pub const LOIT_RADIUS: ParamDef = ParamDef::real(
+    "LOIT_RADIUS",
+    20.0,
+    1.0,
+    1000.0,
+    "m",
+    "Loiter: distance from the loiter point beyond which the boat sails back",
+);
+
+/// The autopilot's parameters.
+pub const AUTOPILOT_PARAMS: &[ParamDef] = &[LOIT_RADIUS];
+
+/// ArduPilot Rover's flight modes (the numbers are its `custom_mode` values).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// 0: the companion does not command.
+    Manual,
+    /// 4: sail eased, rudder centred.
+    Hold,
+    /// 5: stay near a point.
+    Loiter,
+    /// 10: sail the mission.
+    Auto,
+    /// 11: return to launch.
+    Rtl,
+    /// 15: sail to a commanded point.
+    Guided,
+}
+
+impl Mode {
+    /// Rover's custom_mode number.
+    pub fn number(self) -> u32 {
+        match self {
+            Mode::Manual => 0,
+            Mode::Hold => 4,
+            Mode::Loiter => 5,
+            Mode::Auto => 10,
+            Mode::Rtl => 11,
+            Mode::Guided => 15,
+        }
+    }
+
+    /// The mode with Rover's number `n`, if this companion flies it.
+    pub fn from_number(n: u32) -> Option<Mode> {
+        [
+            Mode::Manual,
+            Mode::Hold,
+            Mode::Loiter,
+            Mode::Auto,
+            Mode::Rtl,
+            Mode::Guided,
+        ]
+        .into_iter()
+        .find(|m| m.number() == n)
+    }
+
+    /// Upper-case name, as ground stations print it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Manual => "MANUAL",
+            Mode::Hold => "HOLD",
+            Mode::Loiter => "LOITER",
+            Mode::Auto => "AUTO",
+            Mode::Rtl => "RTL",
+            Mode::Guided => "GUIDED",
+        }
+    }
+}
+
+/// What happened during a step or a request, for STATUSTEXT, MISSION_ITEM_REACHED and logs.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    /// The mode changed.
+    ModeChanged(Mode),
+    /// Armed (true) or disarmed.
+    Armed(bool),
+    /// Mission item `seq` was reached.
+    ItemReached(u16),
+    /// The mission's current item moved to `seq`.
+    CurrentItem(u16),
+    /// The last mission item is done.
+    MissionComplete,
+    /// RTL or GUIDED arrived at its target.
+    Arrived,
+    /// The controller fell back to its baseline this period.
+    Fallback,
+}
+
+/// Mission progress, as MISSION_CURRENT reports it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Progress {
+    /// No mission loaded.
+    NoMission,
+    /// A mission is loaded but not started.
+    NotStarted,
+    /// AUTO is sailing it.
+    Active,
+    /// Started, but the mode is not AUTO.
+    Paused,
+    /// Every item done.
+    Complete,
+}
+
+/// What the navigator steers for this period, for NAV_CONTROLLER_OUTPUT.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NavStatus {
+    /// Heading asked of the controller, rad.
+    pub heading_ref: f64,
+    /// Bearing to the target, rad.
+    pub target_bearing: f64,
+    /// Distance to the target, m.
+    pub distance: f64,
+    /// Cross-track error from the leg, m (positive = right of it).
+    pub cross_track: f64,
+}
+
+/// One step's answer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Decision {
+    /// Sail and rudder to command, or None to command nothing.
+    pub input: Option<Input>,
+    /// Navigation, when steering for a target.
+    pub nav: Option<NavStatus>,
+    /// Events, oldest first.
+    pub events: Vec<Event>,
+}
+
+/// Where the boat is being sent.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Target {
+    leg: Leg,
+    radius: f64,
+}
+
+/// The autopilot.
+pub struct Autopilot {
+    boat: Boat,
+    params: ParamStore,
+    kind: ControllerKind,
+    controller: Box<dyn Controller>,
+    armed: bool,
+    mode: Mode,
+    origin: Option<GeoOrigin>,
+    mission: Mission,
+    current: u16,
+    progress: Progress,
+    /// Target of the current mission item, RTL or GUIDED.
+    target: Option<Target>,
+    /// Point LOITER (and a finished RTL/GUIDED/loiter item) stays near, with whether it is
+    /// sailing back to it now.
+    loiter: Option<(Point, bool)>,
+    guided: Option<Point>,
+    position: Point,
+    pending: Vec<Event>,
+}
+
+impl Autopilot {
+    /// A disarmed autopilot in HOLD with no mission, flying the controller CTRL_TYPE selects.
+    pub fn new(boat: Boat, params: ParamStore) -> Self {
+        let kind = ControllerKind::from_params(&params);
+        let controller = kind.build(&boat, &params);
+        Autopilot {
+            boat,
+            params,
+            kind,
+            controller,
+            armed: false,
+            mode: Mode::Hold,
+            origin: None,
+            mission: Mission::default(),
+            current: 1,
+            progress: Progress::NoMission,
+            target: None,
+            loiter: None,
+            guided: None,
+            position: Point::default(),
+            pending: Vec::new(),
+        }
+    }
+
+    /// Replaces the parameters; the controller is rebuilt with them (its memory starts afresh).
+    pub fn set_params(&mut self, params: ParamStore) {
+        self.kind = ControllerKind::from_params(&params);
+        self.controller = self.kind.build(&self.boat, &params);
+        self.params = params;
+    }
+
+    /// The parameters in force.
+    pub fn params(&self) -> &ParamStore {
+        &self.params
+    }
+
+    /// The controller flying the boat.
+    pub fn controller_kind(&self) -> ControllerKind {
+        self.kind
+    }
+
+    /// Periods the controller fell back to its baseline.
+    pub fn fallbacks(&self) -> u64 {
+        self.controller.fallback_count()
+    }
+
+    /// Whether the companion may command the servos.
+    pub fn armed(&self) -> bool {
+        self.armed
+    }
+
+    /// The mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// The mission item being sailed to.
+    pub fn current_item(&self) -> u16 {
+        self.current
+    }
+
+    /// Mission progress.
+    pub fn progress(&self) -> Progress {
+        self.progress
+    }
+
+    /// Home (the local frame's origin), rad, once known.
+    pub fn home(&self) -> Option<GeoOrigin> {
+        self.origin
+    }
+
+    /// Sets home; mission item positions are measured from it.
+    pub fn set_home(&mut self, home: GeoOrigin) {
+        self.origin = Some(home);
+        self.target = None;
+    }
+
+    /// Arms or disarms. Arming needs a position fix (home known), unless forced.
+    pub fn arm(&mut self, arm: bool, force: bool) -> Result<(), &'static str> {
+        if arm && self.origin.is_none() && !force {
+            return Err("no position fix yet");
+        }
+        if self.armed != arm {
+            self.armed = arm;
+            self.pending.push(Event::Armed(arm));
+        }
+        Ok(())
+    }
+
+    /// Changes mode; refused with the reason when the mode cannot be flown now.
+    pub fn set_mode(&mut self, mode: Mode) -> Result<(), &'static str> {
+        match mode {
+            Mode::Auto if self.mission_items() == 0 => return Err("no mission loaded"),
+            Mode::Rtl if self.origin.is_none() => return Err("home is not set"),
+            _ => {}
+        }
+        if self.mode != mode {
+            self.mode = mode;
+            self.pending.push(Event::ModeChanged(mode));
+        }
+        self.loiter = None;
+        if mode == Mode::Auto && matches!(self.progress, Progress::NotStarted | Progress::Complete)
+        {
+            self.current = self.current.max(1);
+            if self.progress == Progress::Complete {
+                self.current = 1;
+            }
+        }
+        if mode == Mode::Guided && self.guided.is_none() {
+            self.guided = Some(self.position);
+        }
+        self.target = None;
+        Ok(())
+    }
+
+    /// Installs a new mission (already validated by the mission protocol). Its home item, when
+    /// it has a position, becomes home if none is set yet.
+    pub fn set_mission(&mut self, mission: Mission) {
+        if self.origin.is_none() {
+            if let Some(h) = mission
+                .items
+                .first()
+                .filter(|h| h.has_position() && (h.x != 0 || h.y != 0))
+            {
+                self.origin = Some(GeoOrigin::from_degrees(
+                    f64::from(h.x) / 1e7,
+                    f64::from(h.y) / 1e7,
+                ));
+            }
+        }
+        self.mission = mission;
+        self.progress = if self.mission_items() == 0 {
+            Progress::NoMission
+        } else {
+            Progress::NotStarted
+        };
+        self.current = 1;
+        self.target = None;
+        if self.mode == Mode::Auto {
+            if self.mission_items() == 0 {
+                self.mode = Mode::Hold;
+                self.pending.push(Event::ModeChanged(Mode::Hold));
+            } else {
+                self.progress = Progress::Active;
+            }
+        }
+    }
+
+    /// Makes `seq` the current mission item (MISSION_SET_CURRENT, DO_SET_MISSION_CURRENT).
+    pub fn set_current(&mut self, seq: u16) -> Result<(), &'static str> {
+        if seq == 0 || usize::from(seq) > self.mission_items() {
+            return Err("no such mission item");
+        }
+        self.current = seq;
+        if self.progress == Progress::Complete {
+            self.progress = Progress::NotStarted;
+        }
+        self.target = None;
+        Ok(())
+    }
+
+    /// Sends the boat to a point in GUIDED (DO_REPOSITION, SET_POSITION_TARGET_GLOBAL_INT).
+    pub fn set_guided_target(&mut self, lat_e7: i32, lon_e7: i32) -> Result<(), &'static str> {
+        let origin = self.origin.ok_or("home is not set")?;
+        let (north, east) = origin.to_local_e7(lat_e7, lon_e7);
+        self.guided = Some(Point::new(north, east));
+        if self.mode != Mode::Guided {
+            self.mode = Mode::Guided;
+            self.pending.push(Event::ModeChanged(Mode::Guided));
+        }
+        self.target = None;
+        self.loiter = None;
+        Ok(())
+    }
+
+    fn mission_items(&self) -> usize {
+        self.mission.items.len().saturating_sub(1)
+    }
+
+    fn item(&self, seq: u16) -> Option<&MissionItem> {
+        self.mission.items.get(usize::from(seq))
+    }
+
+    fn local(&self, lat_e7: i32, lon_e7: i32) -> Option<Point> {
+        self.origin.map(|o| {
+            let (n, e) = o.to_local_e7(lat_e7, lon_e7);
+            Point::new(n, e)
+        })
+    }
+
+    fn wp_radius(&self) -> f64 {
+        self.params.read(&WP_RADIUS)
+    }
+
+    /// Sets `target` for the current mode and item, from the boat's present position (so it
+    /// runs in `step`, once the position is known; requests only clear the old target).
+    fn retarget(&mut self) {
+        if self.target.is_some() || self.loiter.is_some() {
+            return;
+        }
+        let from = self.position;
+        let radius = self.wp_radius();
+        self.target = match self.mode {
+            Mode::Auto if self.progress != Progress::Complete => self.mission_target(from),
+            Mode::Rtl => self.origin.map(|_| Target {
+                leg: Leg {
+                    from,
+                    to: Point::new(0.0, 0.0),
+                },
+                radius,
+            }),
+            Mode::Guided => self.guided.map(|to| Target {
+                leg: Leg { from, to },
+                radius,
+            }),
+            _ => None,
+        };
+        if self.mode == Mode::Loiter {
+            self.loiter = Some((from, false));
+        }
+    }
+
+    fn mission_target(&self, from: Point) -> Option<Target> {
+        let item = self.item(self.current)?;
+        let radius = if item.param2 > 0.0 {
+            f64::from(item.param2)
+        } else {
+            self.wp_radius()
+        };
+        let to = if item.command == MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH {
+            Point::new(0.0, 0.0)
+        } else {
+            self.local(item.x, item.y)?
+        };
+        // The leg starts at the previous waypoint when there is one, as in ArduPilot.
+        let prev = self
+            .current
+            .checked_sub(1)
+            .filter(|&s| s >= 1)
+            .and_then(|s| self.item(s))
+            .filter(|p| p.command == MavCmd::MAV_CMD_NAV_WAYPOINT)
+            .and_then(|p| self.local(p.x, p.y));
+        Some(Target {
+            leg: Leg {
+                from: prev.unwrap_or(from),
+                to,
+            },
+            radius,
+        })
+    }
+
+    /// One control period: where the boat is (`lat`, `lon` in rad), how it moves, the wind.
+    pub fn step(&mut self, t: f64, state: &State, lat: f64, lon: f64, wind: &TrueWind) -> Decision {
+        if self.origin.is_none() {
+            self.origin = Some(GeoOrigin { lat, lon });
+        }
+        if let Some(o) = self.origin {
+            let (n, e) = o.to_local(lat, lon);
+            self.position = Point::new(n, e);
+        }
+        if self.mode == Mode::Auto && self.progress == Progress::NotStarted {
+            self.progress = Progress::Active;
+        }
+        if self.mode != Mode::Auto && self.progress == Progress::Active {
+            self.progress = Progress::Paused;
+        }
+        if self.mode == Mode::Auto && self.progress == Progress::Paused {
+            self.progress = Progress::Active;
+        }
+        self.retarget();
+        let mut nav = None;
+        let mut heading_ref = None;
+        if let Some(target) = self.target {
+            let pos = target.leg.locate(&self.position);
+            let distance = self.position.distance(&target.leg.to);
+            if distance <= target.radius || pos.along_track >= pos.length {
+                self.arrive();
+            } else {
+                let lookahead = self.params.read(&LOS_LOOKAHEAD);
+                let h = target.leg.los_heading(&self.position, lookahead);
+                heading_ref = Some(h);
+                nav = Some(NavStatus {
+                    heading_ref: h,
+                    target_bearing: self.position.bearing(&target.leg.to),
+                    distance,
+                    cross_track: pos.cross_track,
+                });
+            }
+        }
+        if heading_ref.is_none() {
+            if let Some((point, returning)) = self.loiter {
+                let distance = self.position.distance(&point);
+                let back = if returning {
+                    distance > self.wp_radius()
+                } else {
+                    distance > self.params.read(&LOIT_RADIUS)
+                };
+                self.loiter = Some((point, back));
+                if back {
+                    let leg = Leg {
+                        from: self.position,
+                        to: point,
+                    };
+                    let h = leg.los_heading(&self.position, self.params.read(&LOS_LOOKAHEAD));
+                    heading_ref = Some(h);
+                    nav = Some(NavStatus {
+                        heading_ref: h,
+                        target_bearing: h,
+                        distance,
+                        cross_track: 0.0,
+                    });
+                }
+            }
+        }
+        let mut events = std::mem::take(&mut self.pending);
+        let input = if !self.armed || self.mode == Mode::Manual {
+            None
+        } else if let Some(h) = heading_ref {
+            let local = State {
+                north: self.position.north,
+                east: self.position.east,
+                ..*state
+            };
+            let cmd = self.controller.command(t, &local, wind, h);
+            if cmd.fallback {
+                events.push(Event::Fallback);
+            }
+            Some(cmd.input)
+        } else {
+            Some(self.hold_input())
+        };
+        events.append(&mut self.pending);
+        Decision { input, nav, events }
+    }
+
+    /// HOLD: sail eased fully out, rudder centred.
+    fn hold_input(&self) -> Input {
+        Input {
+            sail: self.params.read_deg(&crate::control::SAIL_ANGLE_MAX),
+            rudder: 0.0,
+        }
+        .clamped(&self.boat)
+    }
+
+    /// The current target was reached: advance the mission or start loitering.
+    fn arrive(&mut self) {
+        let Some(target) = self.target.take() else {
+            return;
+        };
+        match self.mode {
+            Mode::Auto => {
+                let seq = self.current;
+                self.pending.push(Event::ItemReached(seq));
+                let loiter_item = self
+                    .item(seq)
+                    .map(|i| i.command == MavCmd::MAV_CMD_NAV_LOITER_UNLIM)
+                    .unwrap_or(false);
+                if loiter_item {
+                    self.loiter = Some((target.leg.to, false));
+                } else if usize::from(seq) < self.mission_items() {
+                    self.current = seq + 1;
+                    self.pending.push(Event::CurrentItem(self.current));
+                    self.target = self.mission_target(self.position);
+                } else {
+                    self.progress = Progress::Complete;
+                    self.pending.push(Event::MissionComplete);
+                }
+            }
+            Mode::Rtl | Mode::Guided => {
+                self.pending.push(Event::Arrived);
+                self.loiter = Some((target.leg.to, false));
+            }
+            _ => {}
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::guidance::geo::to_deg_e7;
+    use crate::model::rk4_step;
+    use mavlink::dialects::ardupilotmega::MavFrame;
+
+    const HOME: (f64, f64) = (36.0664, 120.37);
+
+    fn origin() -> GeoOrigin {
+        GeoOrigin::from_degrees(HOME.0, HOME.1)
+    }
+
+    fn item(seq: u16, command: MavCmd, north: f64, east: f64) -> MissionItem {
+        let (lat, lon) = origin().to_global(north, east);
+        let mut it = MissionItem::waypoint(seq, to_deg_e7(lat), to_deg_e7(lon));
+        it.command = command;
+        it.frame = MavFrame::MAV_FRAME_GLOBAL;
+        it
+    }
+
+    /// The paper's four points as a mission, with home at the origin.
+    fn four_point() -> Mission {
+        let wp = MavCmd::MAV_CMD_NAV_WAYPOINT;
+        Mission::new(vec![
+            item(0, wp, 0.0, 0.0),
+            item(1, wp, 100.0, 100.0),
+            item(2, wp, 200.0, 0.0),
+            item(3, wp, 100.0, -100.0),
+            item(4, wp, 0.0, 0.0),
+        ])
+    }
+
+    fn autopilot() -> Autopilot {
+        Autopilot::new(Boat::fujin(), crate::default_params())
+    }
+
+    /// One control period of the log: time, the boat before the step, the decision.
+    type Period = (f64, State, Decision);
+
+    /// Sails the model under the autopilot for `duration` s, one entry per control period.
+    fn sail(ap: &mut Autopilot, start: State, wind: TrueWind, duration: f64) -> Vec<Period> {
+        let boat = Boat::fujin();
+        let (mut s, mut log) = (start, Vec::new());
+        let mut input = Input::default();
+        for k in 0..(duration / 0.5) as usize {
+            let t = k as f64 * 0.5;
+            let (lat, lon) = origin().to_global(s.north, s.east);
+            let d = ap.step(t, &s, lat, lon, &wind);
+            if let Some(u) = d.input {
+                input = u;
+            }
+            log.push((t, s, d));
+            for _ in 0..25 {
+                s = rk4_step(&boat, &s, &input, &wind, 0.02);
+            }
+        }
+        log
+    }
+
+    fn events(log: &[Period]) -> Vec<(f64, State, Event)> {
+        log.iter()
+            .flat_map(|(t, s, d)| d.events.iter().map(move |e| (*t, *s, e.clone())))
+            .collect()
+    }
+
+    fn reached(log: &[Period]) -> Vec<u16> {
+        events(log)
+            .into_iter()
+            .filter_map(|(_, _, e)| {
+                if let Event::ItemReached(s) = e {
+                    Some(s)
+                } else {
+                    None
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn auto_sails_the_four_point_mission_in_order_and_then_holds() {
+        let mut ap = autopilot();
+        ap.set_mission(four_point());
+        assert_eq!(ap.progress(), Progress::NotStarted);
+        ap.arm(true, false).expect("home came from the mission");
+        ap.set_mode(Mode::Auto).expect("mission loaded");
+        let start = State {
+            heading: 315f64.to_radians(),
+            surge: 2.0,
+            ..Default::default()
+        };
+        let log = sail(&mut ap, start, TrueWind::from_degrees(3.0, 270.0), 450.0);
+        assert_eq!(reached(&log), vec![1, 2, 3, 4]);
+        let (_, at_end, _) = events(&log)
+            .into_iter()
+            .find(|(_, _, e)| *e == Event::MissionComplete)
+            .expect("completes");
+        assert!(
+            at_end.north.hypot(at_end.east) <= 10.5,
+            "completes at home: {at_end:?}"
+        );
+        assert_eq!(ap.progress(), Progress::Complete);
+        // After completion: HOLD behaviour, sail fully out and rudder centred.
+        let last = log
+            .last()
+            .and_then(|(_, _, d)| d.input)
+            .expect("armed: commands");
+        assert!((last.sail.to_degrees() - 90.0).abs() < 1e-9 && last.rudder == 0.0);
+    }
+
+    #[test]
+    fn disarmed_or_manual_commands_nothing_and_auto_needs_a_mission() {
+        let mut ap = autopilot();
+        assert_eq!(ap.set_mode(Mode::Auto), Err("no mission loaded"));
+        let s = State {
+            surge: 2.0,
+            ..Default::default()
+        };
+        let (lat, lon) = origin().to_global(0.0, 0.0);
+        assert_eq!(
+            ap.step(0.0, &s, lat, lon, &TrueWind::default()).input,
+            None,
+            "disarmed"
+        );
+        ap.arm(true, false).expect("the first step set home");
+        ap.set_mode(Mode::Manual).expect("manual");
+        let d = ap.step(0.5, &s, lat, lon, &TrueWind::default());
+        assert_eq!(d.input, None, "manual");
+        assert_eq!(
+            d.events,
+            vec![Event::Armed(true), Event::ModeChanged(Mode::Manual)]
+        );
+        ap.set_mode(Mode::Hold).expect("hold");
+        let d = ap.step(1.0, &s, lat, lon, &TrueWind::default());
+        assert_eq!(
+            d.input.map(|u| (u.sail.to_degrees().round(), u.rudder)),
+            Some((90.0, 0.0))
+        );
+        assert_eq!(d.events, vec![Event::ModeChanged(Mode::Hold)]);
+    }
+
+    #[test]
+    fn arming_needs_a_fix_unless_forced() {
+        let mut ap = autopilot();
+        assert_eq!(ap.arm(true, false), Err("no position fix yet"));
+        assert!(ap.arm(true, true).is_ok() && ap.armed());
+    }
+
+    #[test]
+    fn rtl_sails_home() {
+        let mut ap = autopilot();
+        ap.set_home(origin());
+        ap.arm(true, false).expect("home set");
+        ap.set_mode(Mode::Rtl).expect("home known");
+        let start = State {
+            north: 120.0,
+            east: 60.0,
+            heading: 200f64.to_radians(),
+            surge: 2.0,
+            ..Default::default()
+        };
+        let log = sail(&mut ap, start, TrueWind::from_degrees(4.0, 90.0), 300.0);
+        let (_, at, _) = events(&log)
+            .into_iter()
+            .find(|(_, _, e)| *e == Event::Arrived)
+            .expect("arrives");
+        assert!(at.north.hypot(at.east) <= 10.5, "{at:?}");
+    }
+
+    #[test]
+    fn guided_goes_to_the_commanded_point() {
+        let mut ap = autopilot();
+        ap.set_home(origin());
+        ap.arm(true, false).expect("armed");
+        let (lat, lon) = origin().to_global(-80.0, 80.0);
+        ap.set_guided_target(to_deg_e7(lat), to_deg_e7(lon))
+            .expect("home known");
+        assert_eq!(ap.mode(), Mode::Guided);
+        let start = State {
+            heading: 135f64.to_radians(),
+            surge: 2.0,
+            ..Default::default()
+        };
+        let log = sail(&mut ap, start, TrueWind::from_degrees(4.0, 45.0), 200.0);
+        let (_, at, _) = events(&log)
+            .into_iter()
+            .find(|(_, _, e)| *e == Event::Arrived)
+            .expect("arrives");
+        assert!((at.north + 80.0).hypot(at.east - 80.0) <= 10.5, "{at:?}");
+    }
+
+    #[test]
+    fn set_current_skips_ahead() {
+        let mut ap = autopilot();
+        ap.set_mission(four_point());
+        assert!(ap.set_current(5).is_err() && ap.set_current(0).is_err());
+        ap.set_current(3).expect("exists");
+        ap.arm(true, false).expect("armed");
+        ap.set_mode(Mode::Auto).expect("auto");
+        let start = State {
+            heading: 315f64.to_radians(),
+            surge: 2.0,
+            ..Default::default()
+        };
+        let log = sail(&mut ap, start, TrueWind::from_degrees(3.0, 270.0), 400.0);
+        assert_eq!(reached(&log), vec![3, 4]);
+    }
+}

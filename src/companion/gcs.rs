@@ -1,0 +1,497 @@
+//! The ground-station side of the companion as one socket-free state machine: the mission and
+//! parameter microservices, the commands, and the telemetry schedule, wired to the autopilot.
+//! The GCS link hands it each inbound message with the wall time (protocol timeouts are the
+//! GCS's, in wall time); the control loop hands it the vehicle time and the autopilot's events
+//! (telemetry rates are the vehicle's, so they hold in lockstep).
+
+use mavlink::dialects::ardupilotmega::{MavMessage, MavResult, MavSeverity, MissionState};
+
+use crate::params::ParamStore;
+use crate::protocol::commands::{self, Request};
+use crate::protocol::mission::{Mission, MissionEvent, MissionMode, MissionServer};
+use crate::protocol::params::ParamServer;
+use crate::protocol::{status_text, Address, Outgoing};
+
+use super::autopilot::{Autopilot, Event, Mode, Progress};
+use super::streams::Schedule;
+use super::telemetry::{self, Snapshot};
+
+/// What handling a message changed, beyond the messages to send.
+#[derive(Debug, Default)]
+pub struct Effects {
+    /// Messages to send.
+    pub out: Vec<Outgoing>,
+    /// The mission was replaced: persist it.
+    pub mission_changed: bool,
+    /// A parameter changed: persist them.
+    pub params_changed: bool,
+}
+
+/// The GCS-facing vehicle.
+pub struct GcsSession {
+    own: Address,
+    /// The mission microservice.
+    pub missions: MissionServer,
+    /// The parameter microservice.
+    pub params: ParamServer,
+    schedule: Schedule,
+    home_sent: bool,
+    fallbacks_reported: u64,
+}
+
+impl GcsSession {
+    /// A session for the vehicle `own` serving `params`, with `mission` loaded (may be empty).
+    pub fn new(own: Address, params: ParamStore, mission: Mission) -> Self {
+        let mut missions = MissionServer::new(own);
+        // A stored mission was validated when it was saved; one that no longer validates is
+        // reported by the caller that loaded it, and the vehicle starts with none.
+        let _ = missions.set_mission(mission);
+        GcsSession {
+            own,
+            missions,
+            params: ParamServer::new(own, params),
+            schedule: Schedule::default(),
+            home_sent: false,
+            fallbacks_reported: 0,
+        }
+    }
+
+    /// The vehicle's own address on the GCS link.
+    pub fn own(&self) -> Address {
+        self.own
+    }
+
+    /// One message from the GCS at `from`.
+    pub fn handle(
+        &mut self,
+        wall_ms: u64,
+        from: Address,
+        msg: &MavMessage,
+        ap: &mut Autopilot,
+        snap: &Snapshot,
+    ) -> Effects {
+        let mut fx = Effects::default();
+        fx.out.extend(self.missions.handle(wall_ms, from, msg));
+        for event in self.missions.take_events() {
+            match event {
+                MissionEvent::Changed => {
+                    ap.set_mission(self.missions.mission().clone());
+                    fx.mission_changed = true;
+                }
+                MissionEvent::CurrentSet { seq, .. } => {
+                    let _ = ap.set_current(seq.max(1));
+                }
+            }
+        }
+        fx.out.extend(self.params.handle(wall_ms, from, msg));
+        if self.params.take_changed() {
+            ap.set_params(self.params.store().clone());
+            fx.params_changed = true;
+        }
+        if let Some(decoded) = commands::decode(self.own, msg) {
+            let (result, mut extra) = self.apply(decoded.request, ap, snap);
+            if let Some(cmd) = decoded.ack {
+                fx.out.push(commands::ack(from, cmd, result));
+            }
+            fx.out.append(&mut extra);
+        }
+        fx
+    }
+
+    /// Carries out a request; the ACK result and any messages it asks for.
+    fn apply(
+        &mut self,
+        request: Request,
+        ap: &mut Autopilot,
+        snap: &Snapshot,
+    ) -> (MavResult, Vec<Outgoing>) {
+        use MavResult::*;
+        let refused = |why: &str| {
+            (
+                MAV_RESULT_DENIED,
+                vec![status_text(MavSeverity::MAV_SEVERITY_WARNING, why)],
+            )
+        };
+        let mode = |ap: &mut Autopilot, m: Mode| match ap.set_mode(m) {
+            Ok(()) => (MAV_RESULT_ACCEPTED, vec![]),
+            Err(why) => (
+                MAV_RESULT_DENIED,
+                vec![status_text(
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    &format!("{}: {why}", m.name()),
+                )],
+            ),
+        };
+        match request {
+            Request::Arm { arm, force } => match ap.arm(arm, force) {
+                Ok(()) => (MAV_RESULT_ACCEPTED, vec![]),
+                Err(why) => refused(&format!("Arm: {why}")),
+            },
+            Request::SetMode(n) => match Mode::from_number(n) {
+                Some(m) => mode(ap, m),
+                None => refused(&format!("Mode {n} is not supported")),
+            },
+            Request::MissionStart => mode(ap, Mode::Auto),
+            Request::ReturnToLaunch => mode(ap, Mode::Rtl),
+            Request::LoiterUnlimited => mode(ap, Mode::Loiter),
+            Request::Reposition { lat_e7, lon_e7 } => match ap.set_guided_target(lat_e7, lon_e7) {
+                Ok(()) => (MAV_RESULT_ACCEPTED, vec![]),
+                Err(why) => refused(&format!("Reposition: {why}")),
+            },
+            Request::MessageInterval { id, interval_us } => {
+                if self.schedule.set_interval(id, interval_us, snap.time_ms) {
+                    (MAV_RESULT_ACCEPTED, vec![])
+                } else {
+                    (MAV_RESULT_DENIED, vec![])
+                }
+            }
+            Request::RequestMessage(id) => match self.one_message(id, ap, snap) {
+                Some(msgs) => (MAV_RESULT_ACCEPTED, msgs),
+                None => (MAV_RESULT_DENIED, vec![]),
+            },
+            Request::Capabilities => (
+                MAV_RESULT_ACCEPTED,
+                vec![Outgoing::broadcast(telemetry::autopilot_version())],
+            ),
+            Request::HomePosition => match ap.home() {
+                Some(h) => (
+                    MAV_RESULT_ACCEPTED,
+                    vec![Outgoing::broadcast(telemetry::home_position(
+                        &h,
+                        snap.time_ms,
+                    ))],
+                ),
+                None => (MAV_RESULT_FAILED, vec![]),
+            },
+            Request::SetMissionCurrent(seq) => {
+                match (self.missions.set_current(seq), ap.set_current(seq.max(1))) {
+                    (Ok(current), Ok(())) => (MAV_RESULT_ACCEPTED, vec![current]),
+                    _ => (MAV_RESULT_DENIED, vec![]),
+                }
+            }
+            Request::DataStream { rate_hz, start, .. } => {
+                // Every legacy group maps onto the whole schedule: a GCS that asks for any
+                // group at some rate wants telemetry at about that rate.
+                self.schedule
+                    .set_all(if start { rate_hz } else { 0 }, snap.time_ms);
+                (MAV_RESULT_ACCEPTED, vec![])
+            }
+            Request::Unsupported => (MAV_RESULT_UNSUPPORTED, vec![]),
+        }
+    }
+
+    /// The messages REQUEST_MESSAGE `id` asks for, if this vehicle has them.
+    fn one_message(&self, id: u32, ap: &Autopilot, snap: &Snapshot) -> Option<Vec<Outgoing>> {
+        let msgs = match id {
+            0 => vec![telemetry::heartbeat(ap)],
+            148 => vec![telemetry::autopilot_version()],
+            242 => vec![telemetry::home_position(&ap.home()?, snap.time_ms)],
+            42 => return Some(vec![self.missions.mission_current()]),
+            id if self.schedule.streams(id) => telemetry::stream(id, snap, ap),
+            _ => return None,
+        };
+        Some(msgs.into_iter().map(Outgoing::broadcast).collect())
+    }
+
+    /// Mission re-requests and paced parameter lists due at `wall_ms`.
+    pub fn poll(&mut self, wall_ms: u64) -> Vec<Outgoing> {
+        let mut out = self.missions.poll(wall_ms);
+        out.extend(self.params.poll(wall_ms));
+        out
+    }
+
+    /// After a control step: the autopilot's events as messages, then the streams due at the
+    /// snapshot's vehicle time.
+    pub fn telemetry(
+        &mut self,
+        snap: &Snapshot,
+        ap: &Autopilot,
+        events: &[Event],
+    ) -> Vec<Outgoing> {
+        let mut out = Vec::new();
+        let info = |text: String| status_text(MavSeverity::MAV_SEVERITY_INFO, &text);
+        for e in events {
+            match e {
+                Event::ItemReached(seq) => {
+                    out.push(MissionServer::item_reached(*seq));
+                    out.push(info(format!("Reached waypoint #{seq}")));
+                }
+                Event::CurrentItem(seq) => {
+                    if let Ok(current) = self.missions.set_current(*seq) {
+                        out.push(current);
+                    }
+                }
+                Event::MissionComplete => out.push(info("Mission complete".into())),
+                Event::ModeChanged(m) => out.push(info(format!("Mode {}", m.name()))),
+                Event::Armed(true) => out.push(info("Armed".into())),
+                Event::Armed(false) => out.push(info("Disarmed".into())),
+                Event::Arrived => out.push(info("Arrived".into())),
+                Event::Fallback => {
+                    // Once at the first fallback and then at every hundredth, not every period.
+                    let n = ap.fallbacks();
+                    if self.fallbacks_reported == 0 || n >= self.fallbacks_reported + 100 {
+                        self.fallbacks_reported = n;
+                        out.push(status_text(
+                            MavSeverity::MAV_SEVERITY_WARNING,
+                            &format!("MPC fallback engaged ({n} periods)"),
+                        ));
+                    }
+                }
+            }
+        }
+        let (state, mode) = match ap.progress() {
+            Progress::NoMission => (
+                MissionState::MISSION_STATE_NO_MISSION,
+                MissionMode::Suspended,
+            ),
+            Progress::NotStarted => (
+                MissionState::MISSION_STATE_NOT_STARTED,
+                MissionMode::Suspended,
+            ),
+            Progress::Active => (
+                MissionState::MISSION_STATE_ACTIVE,
+                MissionMode::InMissionMode,
+            ),
+            Progress::Paused => (MissionState::MISSION_STATE_PAUSED, MissionMode::Suspended),
+            Progress::Complete => (MissionState::MISSION_STATE_COMPLETE, MissionMode::Suspended),
+        };
+        self.missions.set_status(
+            state,
+            if ap.mode() == Mode::Auto {
+                MissionMode::InMissionMode
+            } else {
+                mode
+            },
+        );
+        if !self.home_sent {
+            if let Some(h) = ap.home() {
+                out.push(Outgoing::broadcast(telemetry::home_position(
+                    &h,
+                    snap.time_ms,
+                )));
+                self.home_sent = true;
+            }
+        }
+        for id in self.schedule.due(snap.time_ms) {
+            if id == 42 {
+                out.push(self.missions.mission_current());
+            } else {
+                out.extend(
+                    telemetry::stream(id, snap, ap)
+                        .into_iter()
+                        .map(Outgoing::broadcast),
+                );
+            }
+        }
+        out
+    }
+
+    /// Whether a mission upload is under way (the caller may want to say so on the status line).
+    pub fn uploading(&self) -> bool {
+        self.missions.is_uploading()
+    }
+}
+
+#[cfg(test)]
+#[allow(deprecated)] // REQUEST_AUTOPILOT_CAPABILITIES: QGC still sends it
+mod tests {
+    use super::*;
+    use crate::guidance::geo::GeoOrigin;
+    use crate::model::{Boat, State};
+    use mavlink::dialects::ardupilotmega::{
+        MavCmd, MavFrame, MavMissionResult, MavMissionType, COMMAND_LONG_DATA, MISSION_COUNT_DATA,
+        MISSION_ITEM_INT_DATA, PARAM_SET_DATA,
+    };
+
+    const GCS: Address = (255, 190);
+    const OWN: Address = (1, 1);
+
+    fn setup() -> (GcsSession, Autopilot, Snapshot) {
+        let ap = Autopilot::new(Boat::fujin(), crate::default_params());
+        let gcs = GcsSession::new(OWN, crate::default_params(), Mission::default());
+        (gcs, ap, Snapshot::default())
+    }
+
+    fn command(command: MavCmd, p: [f32; 7]) -> MavMessage {
+        MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: p[0],
+            param2: p[1],
+            param3: p[2],
+            param4: p[3],
+            param5: p[4],
+            param6: p[5],
+            param7: p[6],
+            command,
+            target_system: 1,
+            target_component: 1,
+            confirmation: 0,
+        })
+    }
+
+    fn ack_of(fx: &Effects) -> Option<MavResult> {
+        fx.out.iter().find_map(|o| match &o.msg {
+            MavMessage::COMMAND_ACK(a) => Some(a.result),
+            _ => None,
+        })
+    }
+
+    fn upload(gcs: &mut GcsSession, ap: &mut Autopilot, snap: &Snapshot, n: u16) -> Effects {
+        let count = MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count: n,
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            opaque_id: 0,
+        });
+        gcs.handle(0, GCS, &count, ap, snap);
+        let mut last = Effects::default();
+        for seq in 0..n {
+            let item = MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+                seq,
+                x: 360_664_000 + i32::from(seq) * 9_000,
+                y: 1_203_700_000,
+                command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+                frame: MavFrame::MAV_FRAME_GLOBAL,
+                target_system: 1,
+                target_component: 1,
+                autocontinue: 1,
+                mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+                ..Default::default()
+            });
+            last = gcs.handle(10 + u64::from(seq), GCS, &item, ap, snap);
+        }
+        last
+    }
+
+    #[test]
+    fn every_command_is_acked_and_unknown_ones_are_unsupported() {
+        let (mut gcs, mut ap, snap) = setup();
+        let fx = gcs.handle(
+            0,
+            GCS,
+            &command(MavCmd::MAV_CMD_PREFLIGHT_CALIBRATION, [0.0; 7]),
+            &mut ap,
+            &snap,
+        );
+        assert_eq!(ack_of(&fx), Some(MavResult::MAV_RESULT_UNSUPPORTED));
+        assert_eq!(fx.out[0].target, GCS, "the ACK goes to the asker");
+        let fx = gcs.handle(
+            0,
+            GCS,
+            &command(MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, [1.0; 7]),
+            &mut ap,
+            &snap,
+        );
+        assert_eq!(ack_of(&fx), Some(MavResult::MAV_RESULT_ACCEPTED));
+        assert!(fx
+            .out
+            .iter()
+            .any(|o| matches!(o.msg, MavMessage::AUTOPILOT_VERSION(_))));
+    }
+
+    #[test]
+    fn arming_and_modes_follow_the_autopilot() {
+        let (mut gcs, mut ap, snap) = setup();
+        let arm = command(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
+        let fx = gcs.handle(0, GCS, &arm, &mut ap, &snap);
+        assert_eq!(
+            ack_of(&fx),
+            Some(MavResult::MAV_RESULT_DENIED),
+            "no fix yet"
+        );
+        assert!(fx.out.iter().any(|o| matches!(&o.msg, MavMessage::STATUSTEXT(t) if t.text.to_str().unwrap_or("").contains("fix"))));
+        ap.set_home(GeoOrigin::from_degrees(36.0664, 120.37));
+        assert_eq!(
+            ack_of(&gcs.handle(0, GCS, &arm, &mut ap, &snap)),
+            Some(MavResult::MAV_RESULT_ACCEPTED)
+        );
+        assert!(ap.armed());
+        let auto = command(
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [1.0, 10.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
+        assert_eq!(
+            ack_of(&gcs.handle(0, GCS, &auto, &mut ap, &snap)),
+            Some(MavResult::MAV_RESULT_DENIED),
+            "no mission"
+        );
+        let fx = upload(&mut gcs, &mut ap, &snap, 3);
+        assert!(fx.mission_changed);
+        assert!(fx.out.iter().any(|o| matches!(&o.msg, MavMessage::MISSION_ACK(a) if a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED)));
+        assert_eq!(
+            ack_of(&gcs.handle(0, GCS, &auto, &mut ap, &snap)),
+            Some(MavResult::MAV_RESULT_ACCEPTED)
+        );
+        assert_eq!(ap.mode(), Mode::Auto);
+        let bogus = command(
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [1.0, 99.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
+        assert_eq!(
+            ack_of(&gcs.handle(0, GCS, &bogus, &mut ap, &snap)),
+            Some(MavResult::MAV_RESULT_DENIED)
+        );
+        assert_eq!(ap.mode(), Mode::Auto, "a refused mode changes nothing");
+    }
+
+    #[test]
+    fn parameter_changes_reach_the_controller_and_are_flagged_for_saving() {
+        let (mut gcs, mut ap, snap) = setup();
+        let set = MavMessage::PARAM_SET(PARAM_SET_DATA {
+            param_value: 3.0,
+            target_system: 1,
+            target_component: 1,
+            param_id: crate::protocol::params::param_id("CTRL_TYPE"),
+            param_type: mavlink::dialects::ardupilotmega::MavParamType::MAV_PARAM_TYPE_INT32,
+        });
+        let fx = gcs.handle(0, GCS, &set, &mut ap, &snap);
+        assert!(fx.params_changed);
+        assert_eq!(
+            ap.controller_kind(),
+            crate::control::ControllerKind::ArduPilot
+        );
+    }
+
+    #[test]
+    fn streams_go_at_their_interval_on_the_vehicle_clock() {
+        let (mut gcs, mut ap, mut snap) = setup();
+        snap.state = Some(State {
+            surge: 2.0,
+            ..Default::default()
+        });
+        let interval = command(
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            [30.0, 100_000.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
+        assert_eq!(
+            ack_of(&gcs.handle(0, GCS, &interval, &mut ap, &snap)),
+            Some(MavResult::MAV_RESULT_ACCEPTED)
+        );
+        let mut attitudes = 0;
+        for ms in (0..5000).step_by(50) {
+            snap.time_ms = ms;
+            attitudes += gcs
+                .telemetry(&snap, &ap, &[])
+                .iter()
+                .filter(|o| matches!(o.msg, MavMessage::ATTITUDE(_)))
+                .count();
+        }
+        assert_eq!(attitudes, 50, "10 Hz for 5 s of vehicle time");
+    }
+
+    #[test]
+    fn reached_items_become_mission_item_reached_and_mission_current() {
+        let (mut gcs, mut ap, snap) = setup();
+        upload(&mut gcs, &mut ap, &snap, 3);
+        let out = gcs.telemetry(&snap, &ap, &[Event::ItemReached(1), Event::CurrentItem(2)]);
+        assert!(out
+            .iter()
+            .any(|o| matches!(&o.msg, MavMessage::MISSION_ITEM_REACHED(r) if r.seq == 1)));
+        assert!(out
+            .iter()
+            .any(|o| matches!(&o.msg, MavMessage::MISSION_CURRENT(c) if c.seq == 2)));
+    }
+}

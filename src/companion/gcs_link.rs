@@ -1,0 +1,153 @@
+//! The GCS link's socket: UDP, with a table of peers. The `mavlink` crate's own `udpin`
+//! answers whoever sent the last datagram (one junk datagram redirects the telemetry) and mixes
+//! peers in one buffer, so this link owns its socket and uses the crate for framing only: each
+//! peer has its own parse buffer, a sender becomes a peer only once it has sent a valid MAVLink
+//! frame, telemetry goes to every live peer, replies go to the peer that asked, and peers that
+//! fall silent expire. `udpout:HOST:PORT` (the default, 127.0.0.1:14550 where QGC and pymavlink
+//! listen) adds one fixed peer that always receives telemetry.
+
+use std::collections::HashMap;
+use std::io;
+use std::net::SocketAddr;
+use std::time::{Duration, Instant};
+
+use mavlink::dialects::ardupilotmega::MavMessage;
+use mavlink::MavHeader;
+use tokio::net::UdpSocket;
+
+use crate::link::{Decoder, Endpoint, Framer};
+use crate::protocol::{Address, Outgoing, BROADCAST};
+
+/// How long a peer may be silent before it stops receiving telemetry.
+pub const PEER_TIMEOUT: Duration = Duration::from_secs(30);
+
+struct Peer {
+    decoder: Decoder,
+    last_heard: Instant,
+    /// MAVLink addresses seen from this peer, to route replies.
+    ids: Vec<Address>,
+}
+
+/// The ground-station UDP link.
+pub struct GcsLink {
+    socket: UdpSocket,
+    fixed: Option<SocketAddr>,
+    peers: HashMap<SocketAddr, Peer>,
+    framer: Framer,
+    buf: Vec<u8>,
+    /// Datagrams that held no valid MAVLink frame.
+    pub junk: u64,
+}
+
+impl GcsLink {
+    /// Opens the link as `own` on `endpoint` (udpin or udpout).
+    pub async fn bind(endpoint: &Endpoint, own: Address) -> io::Result<GcsLink> {
+        let (socket, fixed) = match endpoint {
+            Endpoint::UdpIn(addr) => (UdpSocket::bind(addr).await?, None),
+            Endpoint::UdpOut(addr) => {
+                let target = tokio::net::lookup_host(addr.as_str())
+                    .await?
+                    .next()
+                    .ok_or_else(|| {
+                        io::Error::new(io::ErrorKind::NotFound, format!("no address for {addr}"))
+                    })?;
+                let local = if target.is_ipv4() {
+                    "0.0.0.0:0"
+                } else {
+                    "[::]:0"
+                };
+                (UdpSocket::bind(local).await?, Some(target))
+            }
+            other => {
+                return Err(io::Error::new(
+                    io::ErrorKind::InvalidInput,
+                    format!("GCS link {other}: use udpin:HOST:PORT or udpout:HOST:PORT"),
+                ))
+            }
+        };
+        Ok(GcsLink {
+            socket,
+            fixed,
+            peers: HashMap::new(),
+            framer: Framer::new(own.0, own.1),
+            buf: vec![0; 65536],
+            junk: 0,
+        })
+    }
+
+    /// The local address the socket is bound to.
+    pub fn local_addr(&self) -> io::Result<SocketAddr> {
+        self.socket.local_addr()
+    }
+
+    /// Number of live peers (not counting a fixed udpout target that has not spoken).
+    pub fn peers(&self) -> usize {
+        self.peers.len()
+    }
+
+    /// Waits for one datagram and returns the messages in it with their senders' headers.
+    /// Cancel-safe: nothing is lost if the future is dropped while waiting.
+    pub async fn recv(&mut self) -> io::Result<Vec<(MavHeader, MavMessage)>> {
+        let (n, from) = self.socket.recv_from(&mut self.buf).await?;
+        let now = Instant::now();
+        let known = self.peers.contains_key(&from);
+        let mut peer = self.peers.remove(&from).unwrap_or_else(|| Peer {
+            decoder: Decoder::new(),
+            last_heard: now,
+            ids: Vec::new(),
+        });
+        peer.decoder.push(&self.buf[..n]);
+        let mut msgs = Vec::new();
+        while let Some((header, msg)) = peer.decoder.next_message() {
+            let id = (
+                u8::try_from(header.system_id).unwrap_or(0),
+                header.component_id,
+            );
+            if !peer.ids.contains(&id) {
+                peer.ids.push(id);
+            }
+            msgs.push((header, msg));
+        }
+        if msgs.is_empty() && !known {
+            // A stranger that sent nothing valid gets nothing, and no buffer kept for it.
+            self.junk += 1;
+        } else {
+            if msgs.is_empty() {
+                self.junk += 1;
+            }
+            peer.last_heard = now;
+            self.peers.insert(from, peer);
+        }
+        Ok(msgs)
+    }
+
+    /// Sends each message: to the peers that have the target address, or to every live peer
+    /// (and the fixed target) when it is broadcast. Returns the encoded frames, for the tlog.
+    pub async fn send(&mut self, out: &[Outgoing]) -> io::Result<Vec<Vec<u8>>> {
+        let now = Instant::now();
+        self.peers
+            .retain(|_, p| now.duration_since(p.last_heard) < PEER_TIMEOUT);
+        let mut frames = Vec::with_capacity(out.len());
+        for o in out {
+            let bytes = self.framer.frame(&o.msg);
+            let mut targets: Vec<SocketAddr> = self
+                .peers
+                .iter()
+                .filter(|(_, p)| o.target == BROADCAST || p.ids.iter().any(|id| id.0 == o.target.0))
+                .map(|(a, _)| *a)
+                .collect();
+            if let Some(f) = self.fixed {
+                if !targets.contains(&f) && (o.target == BROADCAST || targets.is_empty()) {
+                    targets.push(f);
+                }
+            }
+            for t in targets {
+                // A GCS that went away makes the OS report an error on the next send; that must
+                // not stop the telemetry to the others.
+                let _ = self.socket.send_to(&bytes, t).await;
+            }
+            frames.push(bytes);
+        }
+        Ok(frames)
+    }
+}

@@ -1,0 +1,80 @@
+//! Telemetry logs in the `.tlog` format that MAVProxy writes and pymavlink's tools
+//! (`mavlogdump.py`, `mavlink_connection("x.tlog")`) read: each record is the time as a
+//! big-endian u64 of microseconds since the Unix epoch, then one MAVLink frame.
+//!
+//! The time written is the vehicle's clock from `epoch_us` on, not the wall clock, so that a log
+//! of a lockstep run at 300x plays back at the pace the boat sailed.
+
+use std::fs::File;
+use std::io::{self, BufWriter, Write};
+use std::path::Path;
+
+use mavlink::dialects::ardupilotmega::MavMessage;
+use mavlink::MavHeader;
+
+/// A `.tlog` being written.
+pub struct Tlog {
+    out: BufWriter<File>,
+    epoch_us: u64,
+}
+
+impl Tlog {
+    /// Creates (truncates) `path`; record times are `epoch_us` plus the vehicle time.
+    pub fn create(path: &Path, epoch_us: u64) -> io::Result<Tlog> {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)?;
+        }
+        Ok(Tlog {
+            out: BufWriter::new(File::create(path)?),
+            epoch_us,
+        })
+    }
+
+    /// Appends one frame (already encoded) at vehicle time `time_ms`.
+    pub fn frame(&mut self, time_ms: u64, bytes: &[u8]) -> io::Result<()> {
+        self.out
+            .write_all(&(self.epoch_us + time_ms * 1000).to_be_bytes())?;
+        self.out.write_all(bytes)
+    }
+
+    /// Appends a decoded message with its sender's header, re-encoded as MAVLink 2.
+    pub fn message(&mut self, time_ms: u64, header: MavHeader, msg: &MavMessage) -> io::Result<()> {
+        let mut bytes = Vec::with_capacity(64);
+        mavlink::write_v2_msg(&mut bytes, header, msg).map_err(io::Error::other)?;
+        self.frame(time_ms, &bytes)
+    }
+
+    /// Pushes buffered records to the file.
+    pub fn flush(&mut self) -> io::Result<()> {
+        self.out.flush()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::link::Decoder;
+
+    #[test]
+    fn records_are_a_timestamp_then_a_frame() {
+        let path = std::env::temp_dir().join(format!("sailmpc-tlog-{}.tlog", std::process::id()));
+        let mut log = Tlog::create(&path, 1_700_000_000_000_000).expect("create");
+        let hb = crate::companion::telemetry::named_float(5, "X", 1.5);
+        let header = MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: 7,
+        };
+        log.message(2500, header, &hb).expect("write");
+        log.flush().expect("flush");
+        let bytes = std::fs::read(&path).expect("read back");
+        let t = u64::from_be_bytes(bytes[..8].try_into().expect("8 bytes"));
+        assert_eq!(t, 1_700_000_002_500_000);
+        let mut d = Decoder::new();
+        d.push(&bytes[8..]);
+        let (h, m) = d.next_message().expect("a frame follows");
+        assert_eq!((h.system_id, h.sequence), (1, 7));
+        assert_eq!(m, hb);
+        let _ = std::fs::remove_file(&path);
+    }
+}
