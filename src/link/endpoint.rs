@@ -1,5 +1,6 @@
 //! Endpoint strings in the MAVProxy / ArduPilot SITL style: `tcpin:HOST:PORT` (listen for TCP
-//! clients), `udpin:HOST:PORT` (listen for UDP peers), `udpout:HOST:PORT` (send to one peer).
+//! clients), `tcpout:HOST:PORT` (connect to a TCP server, as the companion does to ArduPilot
+//! SITL's 5760), `udpin:HOST:PORT` (listen for UDP peers), `udpout:HOST:PORT` (send to one peer).
 
 use std::fmt;
 use std::str::FromStr;
@@ -9,6 +10,8 @@ use std::str::FromStr;
 pub enum Endpoint {
     /// Listen for TCP connections on `host:port`.
     TcpIn(String),
+    /// Connect to a TCP server at `host:port`.
+    TcpOut(String),
     /// Listen for UDP datagrams on `host:port`; every sender becomes a peer.
     UdpIn(String),
     /// Send UDP datagrams to `host:port` (and read its answers) from an ephemeral port.
@@ -17,14 +20,16 @@ pub enum Endpoint {
 
 /// Why an endpoint string was refused.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("endpoint `{0}`: expected tcpin:HOST:PORT, udpin:HOST:PORT or udpout:HOST:PORT")]
+#[error("endpoint `{0}`: expected tcpin:HOST:PORT, tcpout:HOST:PORT, udpin:HOST:PORT or udpout:HOST:PORT")]
 pub struct EndpointError(String);
 
 impl Endpoint {
     /// The `host:port` part.
     pub fn address(&self) -> &str {
         match self {
-            Endpoint::TcpIn(a) | Endpoint::UdpIn(a) | Endpoint::UdpOut(a) => a,
+            Endpoint::TcpIn(a) | Endpoint::TcpOut(a) | Endpoint::UdpIn(a) | Endpoint::UdpOut(a) => {
+                a
+            }
         }
     }
 }
@@ -43,6 +48,7 @@ impl FromStr for Endpoint {
         let address = address.to_string();
         match scheme {
             "tcpin" => Ok(Endpoint::TcpIn(address)),
+            "tcpout" => Ok(Endpoint::TcpOut(address)),
             "udpin" => Ok(Endpoint::UdpIn(address)),
             "udpout" => Ok(Endpoint::UdpOut(address)),
             _ => Err(err()),
@@ -54,6 +60,7 @@ impl fmt::Display for Endpoint {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let scheme = match self {
             Endpoint::TcpIn(_) => "tcpin",
+            Endpoint::TcpOut(_) => "tcpout",
             Endpoint::UdpIn(_) => "udpin",
             Endpoint::UdpOut(_) => "udpout",
         };
@@ -66,10 +73,14 @@ mod tests {
     use super::*;
 
     #[test]
-    fn parses_the_three_schemes() {
+    fn parses_the_four_schemes() {
         let tcp: Endpoint = "tcpin:127.0.0.1:5760".parse().expect("tcp");
         assert_eq!(tcp, Endpoint::TcpIn("127.0.0.1:5760".into()));
         assert_eq!(tcp.to_string(), "tcpin:127.0.0.1:5760");
+        let out: Endpoint = "tcpout:127.0.0.1:5760".parse().expect("tcpout");
+        assert_eq!(out, Endpoint::TcpOut("127.0.0.1:5760".into()));
+        assert_eq!(out.to_string(), "tcpout:127.0.0.1:5760");
+        assert_eq!(out.address(), "127.0.0.1:5760");
         assert_eq!(
             "udpin:0.0.0.0:14550".parse::<Endpoint>(),
             Ok(Endpoint::UdpIn("0.0.0.0:14550".into()))
@@ -86,6 +97,7 @@ mod tests {
             "tcp:127.0.0.1:5760",
             "tcpin:127.0.0.1",
             "tcpin::5760",
+            "tcpout:127.0.0.1",
             "tcpin:127.0.0.1:99999",
             "5760",
         ] {

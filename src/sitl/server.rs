@@ -84,6 +84,12 @@ impl Server {
     pub async fn bind(endpoint: &Endpoint) -> io::Result<Server> {
         let transport = match endpoint {
             Endpoint::TcpIn(addr) => Transport::Tcp(TcpListener::bind(addr.as_str()).await?),
+            Endpoint::TcpOut(_) => {
+                return Err(io::Error::new(
+                    io::ErrorKind::InvalidInput,
+                    format!("{endpoint}: the emulator serves; use tcpin, udpin or udpout"),
+                ))
+            }
             Endpoint::UdpIn(addr) => Transport::Udp {
                 socket: Arc::new(UdpSocket::bind(addr.as_str()).await?),
                 fixed_peer: None,
