@@ -7,6 +7,7 @@
 //! waypoints), `params` (parameter tables and `.parm` files), `model` (the 4-DOF boat).
 //! Control, guidance and model are pure functions; time is an argument.
 
+pub mod companion;
 pub mod control;
 pub mod experiment;
 pub mod guidance;

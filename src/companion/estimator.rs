@@ -1,0 +1,856 @@
+//! What the companion knows about the boat, folded from the flight controller's telemetry:
+//! [`VehicleView`] turns ATTITUDE, GLOBAL_POSITION_INT, LOCAL_POSITION_NED, WIND,
+//! NAMED_VALUE_FLOAT `AppWndSpd`/`AppWndDir`, HOME_POSITION, SYSTEM_TIME, SERVO_OUTPUT_RAW and
+//! the vehicle's HEARTBEAT into the model's [`State`] and [`TrueWind`].
+//!
+//! Pure code: no sockets, no clocks. Time is the vehicle's own (`time_boot_ms`), widened to
+//! a monotonic u64 by [`VehicleClock`]; every field keeps the vehicle time of its last update
+//! ([`Stamped`]) so the caller can judge staleness. Messages that carry no time of their own
+//! (WIND, HEARTBEAT, HOME_POSITION) are stamped with the latest vehicle time seen.
+//!
+//! Conventions (those of src/sitl/telemetry.rs, i.e. ArduPilot Rover's):
+//! - ATTITUDE yaw in (-pi, pi] becomes the compass heading in [0, 2 pi); roll is the heel.
+//! - Positions are north/east metres in a local frame. LOCAL_POSITION_NED is used when it
+//!   streams (it is preferred unless it is more than [`LOCAL_STALE_MS`] older than the latest
+//!   GLOBAL_POSITION_INT); otherwise latitude/longitude are projected flat-earth (as
+//!   src/sitl/sensors.rs does) around home: HOME_POSITION once received, else the first fix.
+//!   On ArduPilot LOCAL_POSITION_NED's origin is the EKF origin, normally where the first GPS
+//!   fix was; use [`VehicleView::to_local`] for waypoints in the home frame.
+//! - Ground velocity (north, east) becomes body surge/sway by inverting the model's kinematics
+//!   `x_dot = u cos psi - v cos phi sin psi`, `y_dot = u sin psi + v cos phi cos psi`.
+//! - WIND `direction` is where the true wind comes FROM, degrees; `speed` m/s.
+//! - `AppWndDir` is relative to the bow, positive from starboard, degrees; kept for logs.
+//!
+//! Non-finite or absurd values are discarded and counted ([`VehicleView::rejected`]); a
+//! message from another system, or from a component other than the autopilot, is ignored.
+
+use mavlink::dialects::ardupilotmega::{MavAutopilot, MavMessage, MavModeFlag, MavType};
+
+use crate::model::{wrap_2pi, ApparentWind, State, TrueWind};
+use crate::sitl::sensors::EARTH_RADIUS_M;
+use crate::sitl::telemetry::float_name;
+
+/// The autopilot's component id (MAV_COMP_ID_AUTOPILOT1): telemetry comes from it.
+pub const AUTOPILOT_COMPONENT: u8 = 1;
+
+/// LOCAL_POSITION_NED is used for position and velocity unless it is older than the latest
+/// GLOBAL_POSITION_INT by more than this, ms (the vehicle stopped sending it).
+pub const LOCAL_STALE_MS: u64 = 1_000;
+
+/// A jump back of vehicle time larger than this is a reboot, not a late message, ms.
+pub const REBOOT_BACKSTEP_MS: u64 = 10_000;
+
+/// Largest believable wind speed, m/s.
+pub const WIND_SPEED_MAX: f64 = 100.0;
+
+/// Largest believable local coordinate, m (farther is a broken estimate, not a boat).
+const LOCAL_MAX_M: f64 = 1.0e7;
+
+/// Largest believable speed over ground, m/s.
+const SPEED_MAX: f64 = 100.0;
+
+/// Largest believable angular rate, rad/s.
+const RATE_MAX: f64 = 50.0;
+
+/// A value and the vehicle time of its last update, ms.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stamped<T> {
+    /// The value.
+    pub value: T,
+    /// Vehicle time of the update, ms since boot (widened by [`VehicleClock`]).
+    pub time_ms: u64,
+}
+
+impl<T> Stamped<T> {
+    /// How old the value is at vehicle time `now_ms`, ms (0 if it is from the future).
+    pub fn age_ms(&self, now_ms: u64) -> u64 {
+        now_ms.saturating_sub(self.time_ms)
+    }
+}
+
+/// The vehicle's 32-bit `time_boot_ms` widened to a monotonic 64-bit time.
+///
+/// Each value is read relative to the latest one: a step forward (modulo 2^32, so the wrap
+/// after 49.7 days is seamless) moves the clock on; a small step back (up to
+/// [`REBOOT_BACKSTEP_MS`]) is a late message and gets its own, older time; a larger step back
+/// is a reboot, and the clock carries on from where it was so it never runs backwards.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct VehicleClock {
+    /// (raw u32, widened) of the latest time seen.
+    anchor: Option<(u32, u64)>,
+    reboots: u64,
+}
+
+impl VehicleClock {
+    /// A clock that has seen nothing.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Folds in a `time_boot_ms` and returns its widened value.
+    pub fn observe(&mut self, raw: u32) -> u64 {
+        let Some((last_raw, last)) = self.anchor else {
+            self.anchor = Some((raw, u64::from(raw)));
+            return u64::from(raw);
+        };
+        let step = raw.wrapping_sub(last_raw);
+        if step < 1 << 31 {
+            let t = last + u64::from(step);
+            self.anchor = Some((raw, t));
+            return t;
+        }
+        let back = u64::from(last_raw.wrapping_sub(raw));
+        if back <= REBOOT_BACKSTEP_MS {
+            return last.saturating_sub(back);
+        }
+        self.reboots += 1;
+        let t = last + 1;
+        self.anchor = Some((raw, t));
+        t
+    }
+
+    /// The latest widened time, ms (0 before any).
+    pub fn now_ms(&self) -> u64 {
+        self.anchor.map_or(0, |(_, t)| t)
+    }
+
+    /// Whether any time has been seen.
+    pub fn started(&self) -> bool {
+        self.anchor.is_some()
+    }
+
+    /// Reboots detected (large backward steps).
+    pub fn reboots(&self) -> u64 {
+        self.reboots
+    }
+}
+
+/// ATTITUDE, as the model reads it.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Attitude {
+    /// Heel (roll), rad, positive starboard side down.
+    pub roll: f64,
+    /// Pitch, rad (logged, unused by the model).
+    pub pitch: f64,
+    /// Compass heading, rad, [0, 2 pi).
+    pub heading: f64,
+    /// Roll rate, rad/s.
+    pub roll_rate: f64,
+    /// Yaw rate, rad/s, positive clockwise.
+    pub yaw_rate: f64,
+}
+
+/// A GLOBAL_POSITION_INT fix.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct GlobalFix {
+    /// Latitude, deg.
+    pub lat_deg: f64,
+    /// Longitude, deg.
+    pub lon_deg: f64,
+    /// Ground velocity north, m/s.
+    pub v_north: f64,
+    /// Ground velocity east, m/s.
+    pub v_east: f64,
+}
+
+/// A LOCAL_POSITION_NED estimate (horizontal part).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LocalFix {
+    /// North of the local origin, m.
+    pub north: f64,
+    /// East of the local origin, m.
+    pub east: f64,
+    /// Ground velocity north, m/s.
+    pub v_north: f64,
+    /// Ground velocity east, m/s.
+    pub v_east: f64,
+}
+
+/// Where the home point came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HomeSource {
+    /// The first valid GLOBAL_POSITION_INT.
+    FirstFix,
+    /// HOME_POSITION from the vehicle.
+    HomePosition,
+}
+
+/// The origin of the flat-earth local frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Home {
+    /// Latitude, deg.
+    pub lat_deg: f64,
+    /// Longitude, deg.
+    pub lon_deg: f64,
+    /// Where it came from.
+    pub source: HomeSource,
+}
+
+/// The vehicle's HEARTBEAT.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VehicleHeartbeat {
+    /// System id the heartbeat came from.
+    pub system_id: u8,
+    /// MAV_TYPE (MAV_TYPE_SURFACE_BOAT for a Rover boat).
+    pub mavtype: MavType,
+    /// MAV_AUTOPILOT.
+    pub autopilot: MavAutopilot,
+    /// Whether MAV_MODE_FLAG_SAFETY_ARMED is set.
+    pub armed: bool,
+    /// The flight mode number (Rover: MANUAL 0, HOLD 4, AUTO 10, GUIDED 15, ...).
+    pub custom_mode: u32,
+}
+
+/// Everything the companion knows about the vehicle, from its telemetry.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VehicleView {
+    vehicle_sysid: u8,
+    clock: VehicleClock,
+    attitude: Option<Stamped<Attitude>>,
+    global: Option<Stamped<GlobalFix>>,
+    local: Option<Stamped<LocalFix>>,
+    home: Option<Home>,
+    wind: Option<Stamped<TrueWind>>,
+    app_wind_speed: Option<Stamped<f64>>,
+    app_wind_angle: Option<Stamped<f64>>,
+    system_time_unix_us: Option<Stamped<u64>>,
+    heartbeat: Option<Stamped<VehicleHeartbeat>>,
+    servo_pwm: Option<Stamped<[u16; 16]>>,
+    rejected: u64,
+    last_rejection: Option<&'static str>,
+}
+
+impl Default for VehicleView {
+    fn default() -> Self {
+        Self::new(0)
+    }
+}
+
+impl VehicleView {
+    /// A view of system `vehicle_sysid` (0: whichever system sends), knowing nothing yet.
+    pub fn new(vehicle_sysid: u8) -> Self {
+        VehicleView {
+            vehicle_sysid,
+            clock: VehicleClock::new(),
+            attitude: None,
+            global: None,
+            local: None,
+            home: None,
+            wind: None,
+            app_wind_speed: None,
+            app_wind_angle: None,
+            system_time_unix_us: None,
+            heartbeat: None,
+            servo_pwm: None,
+            rejected: 0,
+            last_rejection: None,
+        }
+    }
+
+    /// Whether a message from `from` = (system, component) is the vehicle's telemetry.
+    pub fn is_from_vehicle(&self, from: (u8, u8)) -> bool {
+        (self.vehicle_sysid == 0 || from.0 == self.vehicle_sysid) && from.1 == AUTOPILOT_COMPONENT
+    }
+
+    /// Folds one message from `from` = (system, component); true when it changed the view.
+    pub fn fold(&mut self, from: (u8, u8), msg: &MavMessage) -> bool {
+        if !self.is_from_vehicle(from) {
+            return false;
+        }
+        match msg {
+            MavMessage::ATTITUDE(a) => {
+                let v = [a.roll, a.pitch, a.yaw, a.rollspeed, a.yawspeed].map(f64::from);
+                let angles_ok = v[..3].iter().all(|x| x.is_finite() && x.abs() <= 7.0);
+                let rates_ok = v[3..].iter().all(|x| x.is_finite() && x.abs() <= RATE_MAX);
+                if !(angles_ok && rates_ok) {
+                    return self.reject("ATTITUDE not finite or out of range");
+                }
+                let t = self.clock.observe(a.time_boot_ms);
+                let value = Attitude {
+                    roll: v[0],
+                    pitch: v[1],
+                    heading: wrap_2pi(v[2]),
+                    roll_rate: v[3],
+                    yaw_rate: v[4],
+                };
+                put(&mut self.attitude, value, t)
+            }
+            MavMessage::GLOBAL_POSITION_INT(g) => {
+                let lat_deg = f64::from(g.lat) * 1e-7;
+                let lon_deg = f64::from(g.lon) * 1e-7;
+                if lat_deg.abs() > 90.0 || lon_deg.abs() > 180.0 {
+                    return self.reject("GLOBAL_POSITION_INT latitude/longitude out of range");
+                }
+                if g.lat == 0 && g.lon == 0 {
+                    // ArduPilot sends 0, 0 until it has a position.
+                    return self.reject("GLOBAL_POSITION_INT without a fix (0, 0)");
+                }
+                let t = self.clock.observe(g.time_boot_ms);
+                if self.home.is_none() {
+                    self.home = Some(Home {
+                        lat_deg,
+                        lon_deg,
+                        source: HomeSource::FirstFix,
+                    });
+                }
+                let value = GlobalFix {
+                    lat_deg,
+                    lon_deg,
+                    v_north: f64::from(g.vx) * 0.01,
+                    v_east: f64::from(g.vy) * 0.01,
+                };
+                put(&mut self.global, value, t)
+            }
+            MavMessage::LOCAL_POSITION_NED(l) => {
+                let v = [l.x, l.y, l.vx, l.vy].map(f64::from);
+                let pos_ok = v[..2]
+                    .iter()
+                    .all(|x| x.is_finite() && x.abs() <= LOCAL_MAX_M);
+                let vel_ok = v[2..].iter().all(|x| x.is_finite() && x.abs() <= SPEED_MAX);
+                if !(pos_ok && vel_ok) {
+                    return self.reject("LOCAL_POSITION_NED not finite or out of range");
+                }
+                let t = self.clock.observe(l.time_boot_ms);
+                let value = LocalFix {
+                    north: v[0],
+                    east: v[1],
+                    v_north: v[2],
+                    v_east: v[3],
+                };
+                put(&mut self.local, value, t)
+            }
+            MavMessage::HOME_POSITION(h) => {
+                let lat_deg = f64::from(h.latitude) * 1e-7;
+                let lon_deg = f64::from(h.longitude) * 1e-7;
+                if lat_deg.abs() > 90.0 || lon_deg.abs() > 180.0 {
+                    return self.reject("HOME_POSITION latitude/longitude out of range");
+                }
+                self.home = Some(Home {
+                    lat_deg,
+                    lon_deg,
+                    source: HomeSource::HomePosition,
+                });
+                true
+            }
+            MavMessage::WIND(w) => {
+                let (dir, speed) = (f64::from(w.direction), f64::from(w.speed));
+                if !dir.is_finite()
+                    || !speed.is_finite()
+                    || !(0.0..=WIND_SPEED_MAX).contains(&speed)
+                {
+                    return self.reject("WIND not finite or speed out of 0..100 m/s");
+                }
+                let value = TrueWind {
+                    speed,
+                    from: wrap_2pi(dir.to_radians()),
+                };
+                let t = self.clock.now_ms();
+                put(&mut self.wind, value, t)
+            }
+            MavMessage::NAMED_VALUE_FLOAT(n) => {
+                let value = f64::from(n.value);
+                match float_name(&n.name) {
+                    "AppWndSpd" => {
+                        if !value.is_finite() || !(0.0..=WIND_SPEED_MAX).contains(&value) {
+                            return self.reject("AppWndSpd not finite or out of 0..100 m/s");
+                        }
+                        let t = self.clock.observe(n.time_boot_ms);
+                        put(&mut self.app_wind_speed, value, t)
+                    }
+                    "AppWndDir" => {
+                        if !value.is_finite() || value.abs() > 360.0 {
+                            return self.reject("AppWndDir not finite or beyond 360 deg");
+                        }
+                        let t = self.clock.observe(n.time_boot_ms);
+                        put(&mut self.app_wind_angle, value.to_radians(), t)
+                    }
+                    _ => {
+                        // Other named values (the lockstep marker among them) still tell the time.
+                        self.clock.observe(n.time_boot_ms);
+                        false
+                    }
+                }
+            }
+            MavMessage::SYSTEM_TIME(s) => {
+                let t = self.clock.observe(s.time_boot_ms);
+                put(&mut self.system_time_unix_us, s.time_unix_usec, t)
+            }
+            MavMessage::SERVO_OUTPUT_RAW(s) => {
+                if s.port != 0 {
+                    return false;
+                }
+                let pwm = [
+                    s.servo1_raw,
+                    s.servo2_raw,
+                    s.servo3_raw,
+                    s.servo4_raw,
+                    s.servo5_raw,
+                    s.servo6_raw,
+                    s.servo7_raw,
+                    s.servo8_raw,
+                    s.servo9_raw,
+                    s.servo10_raw,
+                    s.servo11_raw,
+                    s.servo12_raw,
+                    s.servo13_raw,
+                    s.servo14_raw,
+                    s.servo15_raw,
+                    s.servo16_raw,
+                ];
+                let t = self.clock.now_ms();
+                put(&mut self.servo_pwm, pwm, t)
+            }
+            MavMessage::HEARTBEAT(h) => {
+                let value = VehicleHeartbeat {
+                    system_id: from.0,
+                    mavtype: h.mavtype,
+                    autopilot: h.autopilot,
+                    armed: h
+                        .base_mode
+                        .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED),
+                    custom_mode: h.custom_mode,
+                };
+                let t = self.clock.now_ms();
+                put(&mut self.heartbeat, value, t)
+            }
+            _ => false,
+        }
+    }
+
+    fn reject(&mut self, why: &'static str) -> bool {
+        self.rejected += 1;
+        self.last_rejection = Some(why);
+        false
+    }
+
+    /// The boat's state, once attitude and a position have both arrived.
+    pub fn state(&self) -> Option<State> {
+        let att = self.attitude?.value;
+        let (north, east, v_north, v_east) = self.position_velocity()?;
+        let (sin_psi, cos_psi) = att.heading.sin_cos();
+        let surge = v_north * cos_psi + v_east * sin_psi;
+        // The horizontal part of sway is v cos(phi); a boat on its beam ends gives no sway.
+        let cos_phi = att.roll.cos().max(0.1);
+        let sway = (-v_north * sin_psi + v_east * cos_psi) / cos_phi;
+        Some(State {
+            north,
+            east,
+            heading: att.heading,
+            heel: att.roll,
+            surge,
+            sway,
+            yaw_rate: att.yaw_rate,
+            roll_rate: att.roll_rate,
+        })
+    }
+
+    /// The vehicle time of the oldest input to [`VehicleView::state`], ms.
+    pub fn state_time_ms(&self) -> Option<u64> {
+        let att = self.attitude?.time_ms;
+        let pos = match self.use_local() {
+            Some(l) => l.time_ms,
+            None => self.global?.time_ms,
+        };
+        Some(att.min(pos))
+    }
+
+    fn use_local(&self) -> Option<Stamped<LocalFix>> {
+        let local = self.local?;
+        match self.global {
+            Some(g) if local.time_ms + LOCAL_STALE_MS < g.time_ms => None,
+            _ => Some(local),
+        }
+    }
+
+    /// (north, east, v_north, v_east) in the local frame.
+    fn position_velocity(&self) -> Option<(f64, f64, f64, f64)> {
+        if let Some(l) = self.use_local() {
+            let l = l.value;
+            return Some((l.north, l.east, l.v_north, l.v_east));
+        }
+        let g = self.global?.value;
+        let (north, east) = self.to_local(g.lat_deg, g.lon_deg)?;
+        Some((north, east, g.v_north, g.v_east))
+    }
+
+    /// A latitude/longitude (deg) as north/east metres from home, flat-earth.
+    pub fn to_local(&self, lat_deg: f64, lon_deg: f64) -> Option<(f64, f64)> {
+        let home = self.home?;
+        let lat0 = home.lat_deg.to_radians();
+        let north = (lat_deg - home.lat_deg).to_radians() * EARTH_RADIUS_M;
+        let east = (lon_deg - home.lon_deg).to_radians() * EARTH_RADIUS_M * lat0.cos().max(1e-6);
+        Some((north, east))
+    }
+
+    /// The true wind, from WIND.
+    pub fn wind(&self) -> Option<TrueWind> {
+        self.wind.map(|w| w.value)
+    }
+
+    /// The true wind with its time.
+    pub fn wind_stamped(&self) -> Option<Stamped<TrueWind>> {
+        self.wind
+    }
+
+    /// The apparent wind (AppWndSpd, AppWndDir), once both have arrived.
+    pub fn apparent_wind(&self) -> Option<ApparentWind> {
+        Some(ApparentWind {
+            speed: self.app_wind_speed?.value,
+            angle: self.app_wind_angle?.value,
+        })
+    }
+
+    /// The latest vehicle time seen, ms since boot (monotonic, see [`VehicleClock`]).
+    pub fn time_ms(&self) -> u64 {
+        self.clock.now_ms()
+    }
+
+    /// The vehicle clock.
+    pub fn clock(&self) -> &VehicleClock {
+        &self.clock
+    }
+
+    /// Widens a `time_boot_ms` of the vehicle's (a lockstep marker's, say) on the view's clock.
+    pub fn observe_time(&mut self, time_boot_ms: u32) -> u64 {
+        self.clock.observe(time_boot_ms)
+    }
+
+    /// Home (lat, lon) in degrees: HOME_POSITION, or the first fix until one arrives.
+    pub fn home(&self) -> Option<(f64, f64)> {
+        self.home.map(|h| (h.lat_deg, h.lon_deg))
+    }
+
+    /// Home with where it came from.
+    pub fn home_point(&self) -> Option<Home> {
+        self.home
+    }
+
+    /// The boat's latitude and longitude, deg, from GLOBAL_POSITION_INT.
+    pub fn lat_lon(&self) -> Option<(f64, f64)> {
+        self.global.map(|g| (g.value.lat_deg, g.value.lon_deg))
+    }
+
+    /// The last ATTITUDE.
+    pub fn attitude(&self) -> Option<Stamped<Attitude>> {
+        self.attitude
+    }
+
+    /// The last GLOBAL_POSITION_INT.
+    pub fn global_fix(&self) -> Option<Stamped<GlobalFix>> {
+        self.global
+    }
+
+    /// The last LOCAL_POSITION_NED.
+    pub fn local_fix(&self) -> Option<Stamped<LocalFix>> {
+        self.local
+    }
+
+    /// The last SYSTEM_TIME's Unix time, us.
+    pub fn system_time_unix_us(&self) -> Option<Stamped<u64>> {
+        self.system_time_unix_us
+    }
+
+    /// The last vehicle HEARTBEAT.
+    pub fn heartbeat(&self) -> Option<Stamped<VehicleHeartbeat>> {
+        self.heartbeat
+    }
+
+    /// Whether the vehicle says it is armed (false until a heartbeat arrives).
+    pub fn armed(&self) -> bool {
+        self.heartbeat.is_some_and(|h| h.value.armed)
+    }
+
+    /// The last SERVO_OUTPUT_RAW (port 0), SERVO1..SERVO16, us.
+    pub fn servo_pwm(&self) -> Option<Stamped<[u16; 16]>> {
+        self.servo_pwm
+    }
+
+    /// Messages or values discarded as non-finite or absurd.
+    pub fn rejected(&self) -> u64 {
+        self.rejected
+    }
+
+    /// Why the last one was discarded.
+    pub fn last_rejection(&self) -> Option<&'static str> {
+        self.last_rejection
+    }
+}
+
+/// Stores `value` at time `t` unless the field already holds something newer (a late message).
+fn put<T>(field: &mut Option<Stamped<T>>, value: T, t: u64) -> bool {
+    if field.as_ref().is_some_and(|f| f.time_ms > t) {
+        return false;
+    }
+    *field = Some(Stamped { value, time_ms: t });
+    true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::wrap_pi;
+    use crate::sitl::sensors::{GeoOrigin, Noise, Sensors};
+    use crate::sitl::streams::Stream;
+    use crate::sitl::telemetry::{self, named_float, Truth};
+    use mavlink::dialects::ardupilotmega::{ATTITUDE_DATA, GLOBAL_POSITION_INT_DATA, WIND_DATA};
+
+    const FC: (u8, u8) = (1, 1);
+
+    fn truth(state: State, t_us: u64) -> Truth {
+        Truth {
+            t_us,
+            state,
+            wind: TrueWind::from_degrees(6.0, 200.0),
+            rudder_pwm: 1600,
+            sail_pwm: 1300,
+            epoch_unix_us: 1_700_000_000_000_000,
+        }
+    }
+
+    fn feed(view: &mut VehicleView, truth: &Truth, origin: &GeoOrigin, streams: &[Stream]) {
+        let mut sensors = Sensors::new(0, Noise::default());
+        for &s in streams {
+            for m in telemetry::messages(s, truth, origin, &mut sensors) {
+                view.fold(FC, &m);
+            }
+        }
+    }
+
+    fn states() -> Vec<State> {
+        let mut out = Vec::new();
+        for (k, heading_deg) in [0.0, 45.0, 90.0, 179.0, 181.0, 270.0, 359.9]
+            .iter()
+            .enumerate()
+        {
+            let k = k as f64;
+            out.push(State {
+                north: 120.0 - 37.0 * k,
+                east: -80.0 + 23.5 * k,
+                heading: f64::to_radians(*heading_deg),
+                heel: (-15.0 + 5.0 * k).to_radians(),
+                surge: 0.5 + 0.4 * k,
+                sway: 0.3 - 0.1 * k,
+                yaw_rate: 0.05 * (k - 3.0),
+                roll_rate: -0.02 * (k - 2.0),
+            });
+        }
+        out
+    }
+
+    fn assert_close(a: &State, b: &State, pos: f64, vel: f64) {
+        let ang = 1e-5;
+        assert!((a.north - b.north).abs() < pos, "north {a:?} vs {b:?}");
+        assert!((a.east - b.east).abs() < pos, "east {a:?} vs {b:?}");
+        assert!(
+            wrap_pi(a.heading - b.heading).abs() < ang,
+            "heading {a:?} vs {b:?}"
+        );
+        assert!((0.0..std::f64::consts::TAU).contains(&a.heading));
+        assert!((a.heel - b.heel).abs() < ang, "heel");
+        assert!((a.surge - b.surge).abs() < vel, "surge {a:?} vs {b:?}");
+        assert!((a.sway - b.sway).abs() < vel, "sway {a:?} vs {b:?}");
+        assert!((a.yaw_rate - b.yaw_rate).abs() < ang, "yaw rate");
+        assert!((a.roll_rate - b.roll_rate).abs() < ang, "roll rate");
+    }
+
+    #[test]
+    fn emulator_telemetry_round_trips_through_local_position() {
+        let origin = GeoOrigin::from_degrees(36.0664, 120.37);
+        for (k, s) in states().into_iter().enumerate() {
+            let mut view = VehicleView::new(1);
+            assert_eq!(view.state(), None);
+            let t = truth(s, 1_000_000 + k as u64 * 100_000);
+            feed(&mut view, &t, &origin, &[Stream::Attitude]);
+            assert_eq!(view.state(), None, "attitude alone is not a state");
+            feed(
+                &mut view,
+                &t,
+                &origin,
+                &[Stream::LocalPositionNed, Stream::Wind, Stream::AppWind],
+            );
+            let got = view.state().expect("state");
+            assert_close(&got, &s, 1e-3, 1e-3);
+            assert_eq!(view.time_ms(), t.t_us / 1000);
+            assert_eq!(view.state_time_ms(), Some(t.t_us / 1000));
+            let aw = view.apparent_wind().expect("apparent wind");
+            let want = crate::model::apparent_wind(&s, &t.wind);
+            assert!((aw.speed - want.speed).abs() < 1e-4);
+            assert!(wrap_pi(aw.angle - want.angle).abs() < 1e-5);
+        }
+    }
+
+    #[test]
+    fn emulator_telemetry_round_trips_through_latitude_and_longitude() {
+        let origin = GeoOrigin::from_degrees(-35.363261, 149.16523);
+        for s in states() {
+            let mut view = VehicleView::new(0);
+            let t = truth(s, 5_000_000);
+            view.fold(FC, &telemetry::home_position(&origin, t.t_us));
+            feed(
+                &mut view,
+                &t,
+                &origin,
+                &[
+                    Stream::Attitude,
+                    Stream::GlobalPositionInt,
+                    Stream::SystemTime,
+                ],
+            );
+            let got = view.state().expect("state");
+            // degE7 is about 1 cm and velocities are whole cm/s.
+            assert_close(&got, &s, 0.015, 0.01);
+            let (lat, lon) = view.lat_lon().expect("fix");
+            let (lat_r, lon_r) = origin.to_global(s.north, s.east);
+            assert!((lat - lat_r.to_degrees()).abs() < 1e-7);
+            assert!((lon - lon_r.to_degrees()).abs() < 1e-7);
+            assert_eq!(
+                view.home_point().map(|h| h.source),
+                Some(HomeSource::HomePosition)
+            );
+            assert_eq!(
+                view.system_time_unix_us().map(|s| s.value),
+                Some(t.epoch_unix_us + t.t_us)
+            );
+        }
+    }
+
+    #[test]
+    fn the_first_fix_is_home_until_home_position_arrives() {
+        let origin = GeoOrigin::from_degrees(60.0, 10.0);
+        let s = State {
+            north: 500.0,
+            east: -300.0,
+            ..Default::default()
+        };
+        let mut view = VehicleView::new(1);
+        feed(
+            &mut view,
+            &truth(s, 1000),
+            &origin,
+            &[Stream::Attitude, Stream::GlobalPositionInt],
+        );
+        let first = view.state().expect("state");
+        assert!(first.north.abs() < 1e-9 && first.east.abs() < 1e-9);
+        assert_eq!(
+            view.home_point().map(|h| h.source),
+            Some(HomeSource::FirstFix)
+        );
+        view.fold(FC, &telemetry::home_position(&origin, 2000));
+        let again = view.state().expect("state");
+        assert!((again.north - 500.0).abs() < 0.02 && (again.east + 300.0).abs() < 0.02);
+        let (lat, lon) = view.home().expect("home");
+        assert!((lat - 60.0).abs() < 1e-9 && (lon - 10.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn wind_is_where_it_comes_from() {
+        let mut view = VehicleView::new(1);
+        let wind = |direction, speed| {
+            MavMessage::WIND(WIND_DATA {
+                direction,
+                speed,
+                speed_z: 0.0,
+            })
+        };
+        assert!(view.fold(FC, &wind(270.0, 8.0)));
+        let w = view.wind().expect("wind");
+        assert!((w.from.to_degrees() - 270.0).abs() < 1e-9 && w.speed == 8.0);
+        // From the west, the air moves east.
+        let (vn, ve) = w.velocity_ned();
+        assert!(vn.abs() < 1e-9 && (ve - 8.0).abs() < 1e-9);
+        view.fold(FC, &wind(-90.0, 3.0));
+        assert!((view.wind().expect("wind").from.to_degrees() - 270.0).abs() < 1e-9);
+        view.fold(FC, &wind(360.0, 3.0));
+        assert_eq!(view.wind().expect("wind").from, 0.0);
+        assert_eq!(view.rejected(), 0);
+    }
+
+    #[test]
+    fn nonsense_is_discarded_and_counted() {
+        let mut view = VehicleView::new(1);
+        let att = |roll: f32| {
+            MavMessage::ATTITUDE(ATTITUDE_DATA {
+                time_boot_ms: 100,
+                roll,
+                ..Default::default()
+            })
+        };
+        assert!(!view.fold(FC, &att(f32::NAN)));
+        assert_eq!(view.attitude(), None);
+        let gpi = |lat: i32| {
+            MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+                time_boot_ms: 100,
+                lat,
+                lon: 100_000_000,
+                ..Default::default()
+            })
+        };
+        // degE7 in an i32 reaches 214.7 deg, so "900 deg" cannot be sent; these are as absurd.
+        assert!(!view.fold(FC, &gpi(i32::MAX)));
+        assert!(!view.fold(FC, &gpi(-910_000_000)));
+        assert_eq!(view.home(), None, "a bad fix is not home");
+        let wind = MavMessage::WIND(WIND_DATA {
+            direction: 90.0,
+            speed: -5.0,
+            speed_z: 0.0,
+        });
+        assert!(!view.fold(FC, &wind));
+        assert!(!view.fold(FC, &named_float(100, "AppWndSpd", 500.0)));
+        assert_eq!(view.rejected(), 5);
+        assert!(view.last_rejection().expect("why").contains("AppWndSpd"));
+        assert_eq!((view.wind(), view.apparent_wind()), (None, None));
+        // Good values still go in; another system or component is not the vehicle.
+        assert!(view.fold(FC, &att(0.1)));
+        assert!(!view.fold((2, 1), &att(0.2)));
+        assert!(!view.fold((1, 191), &att(0.2)));
+        assert!((view.attitude().expect("att").value.roll - 0.1).abs() < 1e-7);
+        assert_eq!(view.rejected(), 5);
+    }
+
+    #[test]
+    fn the_clock_is_monotonic_across_wraps_late_messages_and_reboots() {
+        let mut c = VehicleClock::new();
+        assert!(!c.started());
+        let near = u32::MAX - 50;
+        assert_eq!(c.observe(near), u64::from(near));
+        assert_eq!(
+            c.observe(near - 100),
+            u64::from(near) - 100,
+            "a late message keeps its own time"
+        );
+        assert_eq!(c.now_ms(), u64::from(near));
+        assert_eq!(c.observe(49), (1u64 << 32) + 49, "wraps forward");
+        assert_eq!(
+            c.observe(u32::MAX - 10),
+            (1u64 << 32) - 11,
+            "late, before the wrap"
+        );
+        assert_eq!(c.now_ms(), (1u64 << 32) + 49);
+        c.observe(60_000);
+        let before = c.now_ms();
+        assert_eq!(
+            c.observe(5),
+            before + 1,
+            "a reboot never runs the clock back"
+        );
+        assert_eq!(c.reboots(), 1);
+        assert_eq!(c.observe(105), before + 101);
+    }
+
+    #[test]
+    fn a_late_message_does_not_overwrite_a_newer_one() {
+        let mut view = VehicleView::new(1);
+        let att = |t: u32, roll: f32| {
+            MavMessage::ATTITUDE(ATTITUDE_DATA {
+                time_boot_ms: t,
+                roll,
+                ..Default::default()
+            })
+        };
+        assert!(view.fold(FC, &att(2000, 0.2)));
+        assert!(!view.fold(FC, &att(1900, 0.1)));
+        let a = view.attitude().expect("att");
+        assert_eq!(a.time_ms, 2000);
+        assert_eq!(a.age_ms(2500), 500);
+    }
+}
