@@ -22,10 +22,13 @@ pub mod sitl;
 /// Every parameter table of the program, in the order the parameters are served.
 pub fn param_tables() -> Vec<&'static [params::ParamDef]> {
     vec![
+        companion::run::COMPANION_PARAMS,
         control::PARAMS,
         control::MPC_PARAMS,
         control::SAILBOAT_PARAMS,
         guidance::GUIDANCE_PARAMS,
+        companion::autopilot::AUTOPILOT_PARAMS,
+        companion::vehicle_link::VEHICLE_LINK_PARAMS,
     ]
 }
 

@@ -1,10 +1,12 @@
 //! The command line: one subcommand per job. Parsing and printing live here; the work is
 //! done by the library's layers below.
 
+mod companion;
 mod experiment;
 mod params;
 mod progress;
 mod scenario;
+mod sim;
 mod sitl;
 
 use clap::{Parser, Subcommand};
@@ -27,6 +29,10 @@ enum Command {
     /// List or save the parameters (ArduPilot-style names, `.parm` files).
     #[command(subcommand)]
     Params(params::ParamsCommand),
+    /// Run the emulator and the companion together: the paper's mission, GCS on UDP 14550.
+    Sim(sim::SimArgs),
+    /// Run the companion against a flight controller (ArduPilot Rover or `sailmpc sitl`).
+    Companion(companion::CompanionArgs),
     /// Run the boat emulator: an ArduPilot Rover sailboat on a MAVLink endpoint.
     Sitl(sitl::SitlArgs),
 }
@@ -39,6 +45,8 @@ impl Cli {
             Command::Experiment(args) => args.run(),
             Command::Params(cmd) => cmd.run(),
             Command::Sitl(args) => args.run(),
+            Command::Sim(args) => args.run(),
+            Command::Companion(args) => args.run(),
         }
     }
 }

@@ -50,7 +50,7 @@ pub struct Command {
 }
 
 /// A sail-and-rudder controller, called once per control period.
-pub trait Controller {
+pub trait Controller: Send {
     /// Sail and rudder for the next period, to steer `heading_ref` (rad).
     fn command(&mut self, t: f64, state: &State, wind: &TrueWind, heading_ref: f64) -> Command;
     /// How many periods fell back to the baseline so far.

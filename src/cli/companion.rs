@@ -1,0 +1,79 @@
+//! `sailmpc companion`: the companion alone, pointed at a flight controller (ArduPilot Rover
+//! or `sailmpc sitl`) and serving ground stations.
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use sailmpc::companion::run::{run, CompanionConfig, StopWhen};
+use sailmpc::link::Endpoint;
+use sailmpc::model::Boat;
+
+use super::params::ParamArgs;
+
+/// Arguments of `companion`.
+#[derive(Debug, Args)]
+pub struct CompanionArgs {
+    /// The flight controller: tcpout:HOST:PORT (ArduPilot SITL, `sailmpc sitl`), tcpin, udpin or udpout.
+    #[arg(long, default_value = "tcpout:127.0.0.1:5760")]
+    vehicle: Endpoint,
+    /// The ground-station link: udpout:HOST:PORT (QGC and pymavlink listen on 14550) or udpin:HOST:PORT.
+    #[arg(long, default_value = "udpout:127.0.0.1:14550")]
+    gcs: Endpoint,
+    /// Lockstep with `sailmpc sitl --lockstep`.
+    #[arg(long)]
+    lockstep: bool,
+    /// Boat file the controller predicts with.
+    #[arg(long, default_value = "params/fujin.toml")]
+    boat: PathBuf,
+    /// Where the mission and parameters persist across restarts.
+    #[arg(long, default_value = "state")]
+    state_dir: PathBuf,
+    /// Telemetry log of the GCS link (.tlog).
+    #[arg(long)]
+    tlog: Option<PathBuf>,
+    /// Stop after this much vehicle time, s.
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Print no live status line.
+    #[arg(long)]
+    quiet: bool,
+    #[command(flatten)]
+    params: ParamArgs,
+}
+
+impl CompanionArgs {
+    /// Runs the companion until Ctrl-C (or `--duration`).
+    pub fn run(self) -> anyhow::Result<()> {
+        let boat = Boat::from_file(&self.boat)?;
+        let cfg = CompanionConfig {
+            vehicle: self.vehicle,
+            gcs: self.gcs,
+            lockstep: self.lockstep,
+            boat,
+            params: self.params.store()?,
+            state_dir: Some(self.state_dir),
+            initial_mission: None,
+            tlog: self.tlog,
+            status_line: !self.quiet,
+            stop: StopWhen {
+                duration_s: self.duration,
+                on_complete: false,
+            },
+            auto_start: false,
+            on_complete: None,
+        };
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()?;
+        let summary = runtime.block_on(run(cfg))?;
+        println!(
+            "companion: {:.1} s of vehicle time, {} items reached, {} fallbacks",
+            summary.sim_time_s,
+            summary.arrivals.len(),
+            summary.fallbacks
+        );
+        Ok(())
+    }
+}

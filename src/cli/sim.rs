@@ -1,0 +1,216 @@
+//! `sailmpc sim`: the emulator and the companion together, one command. The scenario's mission
+//! (the paper's four points by default) is loaded, the GCS link sends to UDP 14550, a status
+//! line runs, and the run leaves a `.tlog`, a CSV track, a summary and an SVG of the track.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use clap::Args;
+use mavlink::dialects::ardupilotmega::{MavCmd, MavFrame};
+
+use sailmpc::companion::run::{run, CompanionConfig, RunSummary, StopWhen};
+use sailmpc::companion::summary;
+use sailmpc::guidance::geo::{to_deg_e7, GeoOrigin};
+use sailmpc::link::Endpoint;
+use sailmpc::protocol::mission::{Mission, MissionItem};
+use sailmpc::scenario::Scenario;
+use sailmpc::sitl::vehicle::{DEFAULT_EPOCH_UNIX_US, DEFAULT_HOME};
+use sailmpc::sitl::{params as sitl_params, Server, TimeMode, Vehicle, VehicleConfig};
+
+use super::params::ParamArgs;
+
+/// Arguments of `sim`.
+#[derive(Debug, Args)]
+pub struct SimArgs {
+    /// Scenario: initial state, wind, home and the mission's waypoints.
+    #[arg(long, default_value = "sitl/four_point.toml")]
+    scenario: PathBuf,
+    /// The ground-station link: udpout:HOST:PORT or udpin:HOST:PORT.
+    #[arg(long, default_value = "udpout:127.0.0.1:14550")]
+    gcs: Endpoint,
+    /// Where the emulator serves (the companion connects to it); port 0 picks a free one.
+    #[arg(long, default_value = "tcpin:127.0.0.1:0")]
+    sitl: Endpoint,
+    /// Deterministic and as fast as the CPU allows: time advances on the companion's markers.
+    #[arg(long)]
+    lockstep: bool,
+    /// Simulated time this many times faster than the wall clock (without --lockstep).
+    #[arg(long, default_value_t = 1.0, conflicts_with = "lockstep")]
+    speedup: f64,
+    /// Arm and start the mission at once, and stop when it completes (an unattended run).
+    #[arg(long)]
+    auto: bool,
+    /// Stop after this much simulated time, s.
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Folder for the tlog, track, summary and state.
+    #[arg(long, default_value = "out/sim")]
+    out: PathBuf,
+    /// Where the mission and parameters persist (default: OUT/state).
+    #[arg(long)]
+    state_dir: Option<PathBuf>,
+    /// Seed of the emulator's sensor noise.
+    #[arg(long, default_value_t = 0)]
+    noise_seed: u64,
+    /// No sensor noise.
+    #[arg(long)]
+    no_noise: bool,
+    /// Print no live status line.
+    #[arg(long)]
+    quiet: bool,
+    #[command(flatten)]
+    params: ParamArgs,
+}
+
+/// The scenario's waypoints as a mission: item 0 is home, then one NAV_WAYPOINT each with the
+/// scenario's acceptance radius.
+pub fn scenario_mission(scenario: &Scenario, home: &GeoOrigin) -> Mission {
+    let item = |seq: u16, north: f64, east: f64, radius: f32| {
+        let (lat, lon) = home.to_global(north, east);
+        let mut it = MissionItem::waypoint(seq, to_deg_e7(lat), to_deg_e7(lon));
+        it.frame = if seq == 0 {
+            MavFrame::MAV_FRAME_GLOBAL
+        } else {
+            MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT
+        };
+        it.command = MavCmd::MAV_CMD_NAV_WAYPOINT;
+        it.param2 = radius;
+        it
+    };
+    let mut items = vec![item(0, 0.0, 0.0, 0.0)];
+    let radius = scenario.course.acceptance_radius_m as f32;
+    for (i, w) in scenario.course.waypoints.iter().enumerate() {
+        items.push(item(i as u16 + 1, w.north, w.east, radius));
+    }
+    Mission::new(items)
+}
+
+fn write_outputs(dir: &Path, name: &str, s: &RunSummary) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let track = dir.join("track.csv");
+    let f = File::create(&track).with_context(|| format!("creating {}", track.display()))?;
+    summary::write_track_csv(s, BufWriter::new(f))
+        .with_context(|| format!("writing {}", track.display()))?;
+    let title = format!("sailmpc sim: {name}");
+    std::fs::write(dir.join("summary.md"), summary::markdown(s, &title))?;
+    std::fs::write(dir.join("track.svg"), summary::track_svg(s, &title))?;
+    Ok(())
+}
+
+impl SimArgs {
+    /// Runs emulator and companion until the mission completes (--auto), --duration, or Ctrl-C.
+    pub fn run(self) -> anyhow::Result<()> {
+        anyhow::ensure!(
+            self.speedup.is_finite() && self.speedup > 0.0,
+            "--speedup {}: must be a number > 0",
+            self.speedup
+        );
+        if let Some(d) = self.duration {
+            anyhow::ensure!(
+                d.is_finite() && d > 0.0,
+                "--duration {d}: must be a time > 0 s"
+            );
+        }
+        let scenario = Scenario::from_file(&self.scenario)?;
+        let params = self.params.store()?;
+        let (lat, lon) = scenario
+            .home
+            .map(|h| (h.lat_deg, h.lon_deg))
+            .unwrap_or(DEFAULT_HOME);
+        let home = GeoOrigin::from_degrees(lat, lon);
+        let mut sim_store = sitl_params::store();
+        if self.no_noise {
+            sitl_params::silence(&mut sim_store);
+        }
+        let vehicle = Vehicle::new(
+            &scenario,
+            VehicleConfig {
+                home,
+                noise_seed: self.noise_seed,
+                epoch_unix_us: DEFAULT_EPOCH_UNIX_US,
+                ..Default::default()
+            },
+            sim_store,
+        );
+        let period_s = params.read(&sailmpc::control::MPC_T);
+        let mode = if self.lockstep {
+            TimeMode::Lockstep { period_s }
+        } else {
+            TimeMode::RealTime {
+                speedup: self.speedup,
+            }
+        };
+        let out = self.out.clone();
+        let name = scenario.name.clone();
+        let on_complete_out = out.clone();
+        let on_complete_name = name.clone();
+        let cfg_gcs = self.gcs.clone();
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()?;
+        let summary = runtime.block_on(async move {
+            let server = Server::bind(&self.sitl)
+                .await
+                .with_context(|| format!("binding {}", self.sitl))?;
+            let addr = server.local_addr()?;
+            tokio::spawn(server.run(vehicle, mode));
+            let vehicle_endpoint: Endpoint = format!("tcpout:{addr}").parse()?;
+            eprintln!(
+                "sailmpc sim: {} ({}), emulator on {addr}, GCS link {}; output in {}",
+                scenario.name,
+                if self.lockstep {
+                    "lockstep".to_string()
+                } else {
+                    format!("{}x real time", self.speedup)
+                },
+                cfg_gcs,
+                out.display()
+            );
+            let cfg = CompanionConfig {
+                vehicle: vehicle_endpoint,
+                gcs: self.gcs,
+                lockstep: self.lockstep,
+                boat: scenario.boat.clone(),
+                params,
+                state_dir: Some(self.state_dir.unwrap_or_else(|| out.join("state"))),
+                initial_mission: Some(scenario_mission(&scenario, &home)),
+                tlog: Some(out.join("sim.tlog")),
+                status_line: !self.quiet,
+                stop: StopWhen {
+                    duration_s: self.duration,
+                    on_complete: self.auto,
+                },
+                auto_start: self.auto,
+                on_complete: Some(Box::new(move |s: &RunSummary| {
+                    if let Err(e) = write_outputs(&on_complete_out, &on_complete_name, s) {
+                        eprintln!("sailmpc: error: writing the summary: {e:#}");
+                    }
+                })),
+            };
+            run(cfg).await
+        })?;
+        write_outputs(&self.out, &name, &summary)?;
+        let arrivals: Vec<String> = summary
+            .arrivals
+            .iter()
+            .map(|(s, t)| format!("#{s} {t:.1} s"))
+            .collect();
+        println!(
+            "sim: {}; {:.1} s simulated in {:.2} s ({:.0}x); reached {}; max cross-track {:.2} m; heel max {:.1} deg mean {:.1} deg; {}",
+            if summary.completed { "mission complete" } else { "mission not complete" },
+            summary.sim_time_s,
+            summary.wall_s,
+            summary.speedup(),
+            if arrivals.is_empty() { "nothing".to_string() } else { arrivals.join(", ") },
+            summary.max_cross_track(),
+            summary.max_heel(),
+            summary.mean_heel(),
+            summary.peak_rss_kb.map(|kb| format!("peak memory {:.1} MB", kb as f64 / 1024.0)).unwrap_or_default()
+        );
+        std::io::stdout().flush()?;
+        Ok(())
+    }
+}

@@ -1,0 +1,561 @@
+//! The companion running: the control loop on the vehicle's clock and the GCS task on the wall
+//! clock, sharing the autopilot and the GCS session behind one lock.
+//!
+//! Each tick of the vehicle link (one control period in lockstep, 100 ms in real time):
+//! fold the vehicle's telemetry into the snapshot; when a control period is due, step the
+//! autopilot (guidance, mode, controller); turn its events and the streams due into GCS
+//! messages; send the servo commands (and, in lockstep, the marker that lets simulated time
+//! advance). The GCS task answers the ground stations, paces parameter lists and mission
+//! re-requests, and sends the 1 Hz HEARTBEAT.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use mavlink::dialects::ardupilotmega::MavSeverity;
+use tokio::sync::mpsc;
+
+use crate::control::MPC_T;
+use crate::link::Endpoint;
+use crate::model::{wrap_pi, Boat};
+use crate::params::{ParamDef, ParamStore};
+use crate::protocol::mission::Mission;
+use crate::protocol::{status_text, Outgoing};
+
+use super::autopilot::{Autopilot, Event, Mode};
+use super::gcs::GcsSession;
+use super::gcs_link::GcsLink;
+use super::persist::StateDir;
+use super::telemetry::{self, Snapshot};
+use super::tlog::Tlog;
+use super::vehicle_link::{LinkConfig, VehicleLink};
+
+/// SYSID_THISMAV: this vehicle's MAVLink system id.
+pub const SYSID_THISMAV: ParamDef = ParamDef::int(
+    "SYSID_THISMAV",
+    1.0,
+    1.0,
+    255.0,
+    "MAVLink system id of this vehicle",
+);
+/// GCS_COMP_ID: the companion's component id on the GCS link.
+pub const GCS_COMP_ID: ParamDef = ParamDef::int(
+    "GCS_COMP_ID",
+    1.0,
+    1.0,
+    255.0,
+    "Component id the companion uses toward ground stations (1, as QGC expects, unless a flight controller is there)",
+);
+
+/// The companion's own parameters.
+pub const COMPANION_PARAMS: &[ParamDef] = &[SYSID_THISMAV, GCS_COMP_ID];
+
+/// When a run stops by itself.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StopWhen {
+    /// After this much vehicle time, s.
+    pub duration_s: Option<f64>,
+    /// When the mission completes.
+    pub on_complete: bool,
+}
+
+/// Everything a companion run is set up with.
+pub struct CompanionConfig {
+    /// The flight controller (or emulator).
+    pub vehicle: Endpoint,
+    /// The ground stations.
+    pub gcs: Endpoint,
+    /// Lockstep with the emulator.
+    pub lockstep: bool,
+    /// The boat the controller predicts with.
+    pub boat: Boat,
+    /// Parameters (before the state directory's are applied).
+    pub params: ParamStore,
+    /// Where the mission and parameters persist; None keeps nothing.
+    pub state_dir: Option<PathBuf>,
+    /// A mission to load when the state directory holds none.
+    pub initial_mission: Option<Mission>,
+    /// Telemetry log of the GCS link.
+    pub tlog: Option<PathBuf>,
+    /// Print a live status line on stderr.
+    pub status_line: bool,
+    /// When to stop.
+    pub stop: StopWhen,
+    /// Arm and switch to AUTO as soon as the boat's state is known (unattended runs).
+    pub auto_start: bool,
+    /// Called once when the mission completes (the sim writes its summary there).
+    pub on_complete: Option<Box<dyn FnMut(&RunSummary) + Send>>,
+}
+
+/// One control period of the track.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackPoint {
+    /// Vehicle time, s.
+    pub t: f64,
+    /// North of home, m.
+    pub north: f64,
+    /// East of home, m.
+    pub east: f64,
+    /// Heading, deg.
+    pub heading_deg: f64,
+    /// Heel, deg.
+    pub heel_deg: f64,
+    /// Surge, m/s.
+    pub surge: f64,
+    /// Sail, deg (NaN when not commanding).
+    pub sail_deg: f64,
+    /// Rudder, deg (NaN when not commanding).
+    pub rudder_deg: f64,
+    /// Cross-track error, m (NaN when not steering for a target).
+    pub cross_track: f64,
+    /// Mission item being sailed to.
+    pub item: u16,
+    /// Mode.
+    pub mode: Mode,
+}
+
+/// What a run did.
+#[derive(Debug, Clone, Default)]
+pub struct RunSummary {
+    /// Vehicle time at the end, s.
+    pub sim_time_s: f64,
+    /// Wall time of the run, s.
+    pub wall_s: f64,
+    /// Mission items reached with their vehicle times, s.
+    pub arrivals: Vec<(u16, f64)>,
+    /// Whether the mission completed.
+    pub completed: bool,
+    /// Periods the controller fell back to its baseline.
+    pub fallbacks: u64,
+    /// The track, one point per control period.
+    pub track: Vec<TrackPoint>,
+    /// Mission waypoints in the local frame (north, east, radius), for plots.
+    pub waypoints: Vec<(f64, f64, f64)>,
+    /// Peak resident memory of the process, kB (Linux), at the end.
+    pub peak_rss_kb: Option<u64>,
+}
+
+impl RunSummary {
+    /// Largest |cross-track error| while sailing the mission, m.
+    pub fn max_cross_track(&self) -> f64 {
+        self.track
+            .iter()
+            .filter(|p| p.mode == Mode::Auto && p.cross_track.is_finite())
+            .map(|p| p.cross_track.abs())
+            .fold(0.0, f64::max)
+    }
+
+    /// Largest |heel|, deg.
+    pub fn max_heel(&self) -> f64 {
+        self.track
+            .iter()
+            .map(|p| p.heel_deg.abs())
+            .fold(0.0, f64::max)
+    }
+
+    /// Mean |heel|, deg.
+    pub fn mean_heel(&self) -> f64 {
+        let n = self.track.len().max(1) as f64;
+        self.track.iter().map(|p| p.heel_deg.abs()).sum::<f64>() / n
+    }
+
+    /// Vehicle time per wall time.
+    pub fn speedup(&self) -> f64 {
+        self.sim_time_s / self.wall_s.max(1e-9)
+    }
+}
+
+/// State shared by the control loop and the GCS task.
+struct Core {
+    ap: Autopilot,
+    gcs: GcsSession,
+    snap: Snapshot,
+    store: Option<StateDir>,
+}
+
+fn lock(core: &Mutex<Core>) -> MutexGuard<'_, Core> {
+    // A panic while holding the lock leaves consistent data behind (every update is a plain
+    // assignment), so a poisoned lock is still usable.
+    core.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// The Linux peak resident set size of this process, kB.
+pub fn peak_rss_kb() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// Runs the companion until `cfg.stop` (or Ctrl-C, or a link failure).
+pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
+    let started = Instant::now();
+    let mut params = cfg.params.clone();
+    let store = match &cfg.state_dir {
+        Some(dir) => Some(
+            StateDir::open(dir).with_context(|| format!("state directory {}", dir.display()))?,
+        ),
+        None => None,
+    };
+    let mut boot_texts = Vec::new();
+    let mut mission = cfg.initial_mission.clone().unwrap_or_default();
+    if let Some(s) = &store {
+        let loaded = s.load(&mut params);
+        for p in &loaded.problems {
+            eprintln!("sailmpc: warning: {p}");
+            boot_texts.push(status_text(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "Stored state unreadable; defaults used",
+            ));
+        }
+        if let Some(m) = loaded.mission {
+            mission = m;
+        } else if !mission.is_empty() {
+            // The first run with a state directory stores the initial mission.
+            s.save_mission(&mission)
+                .with_context(|| format!("saving the mission in {}", s.path().display()))?;
+        }
+    }
+    let sysid = params.read(&SYSID_THISMAV) as u8;
+    let own = (sysid, params.read(&GCS_COMP_ID) as u8);
+    let mut ap = Autopilot::new(cfg.boat.clone(), params.clone());
+    ap.set_mission(mission.clone());
+    let core = Arc::new(Mutex::new(Core {
+        ap,
+        gcs: GcsSession::new(own, params.clone(), mission),
+        snap: Snapshot::default(),
+        store,
+    }));
+
+    let gcs_link = GcsLink::bind(&cfg.gcs, own)
+        .await
+        .with_context(|| format!("GCS link {}", cfg.gcs))?;
+    let clock = Arc::new(AtomicU64::new(0));
+    let tlog = match &cfg.tlog {
+        Some(path) => {
+            let epoch = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_micros() as u64)
+                .unwrap_or(0);
+            Some(
+                Tlog::create(path, epoch)
+                    .with_context(|| format!("creating {}", path.display()))?,
+            )
+        }
+        None => None,
+    };
+    let (tx, rx) = mpsc::unbounded_channel::<Vec<Outgoing>>();
+    let _ = tx.send(boot_texts);
+    let gcs_task = tokio::spawn(gcs_loop(gcs_link, core.clone(), rx, tlog, clock.clone()));
+
+    let link_cfg = LinkConfig::from_params(
+        &params,
+        (sysid, super::vehicle_link::COMPANION_COMPONENT),
+        cfg.lockstep,
+    )?;
+    let mut link = VehicleLink::connect_with(&cfg.vehicle, link_cfg).await?;
+    let control_ms = (params.read(&MPC_T) * 1000.0).round() as u64;
+    let tick_ms = if cfg.lockstep {
+        control_ms
+    } else {
+        control_ms.min(100)
+    };
+    let mut next_control = 0u64;
+    let mut summary = RunSummary::default();
+    let mut status = StatusLine::new(cfg.status_line);
+    let mut completion_reported = false;
+    let result: anyhow::Result<()> = loop {
+        let tick = tokio::select! {
+            t = link.next_tick(tick_ms) => match t { Ok(t) => t, Err(e) => break Err(e.into()) },
+            _ = tokio::signal::ctrl_c() => break Ok(()),
+        };
+        let now = tick.time_ms;
+        clock.store(now, Ordering::Relaxed);
+        let mut input = None;
+        let out = {
+            let mut guard = lock(&core);
+            let c = &mut *guard;
+            c.snap.time_ms = now;
+            c.snap.state = tick.view.state();
+            c.snap.lat_lon = tick
+                .view
+                .lat_lon()
+                .map(|(a, b)| (a.to_radians(), b.to_radians()));
+            c.snap.wind = tick.view.wind();
+            c.snap.rejected = tick.view.rejected();
+            let mut events = Vec::new();
+            if now >= next_control {
+                next_control = now + control_ms;
+                if let (Some(state), Some((lat, lon)), Some(wind)) =
+                    (c.snap.state, c.snap.lat_lon, c.snap.wind)
+                {
+                    if cfg.auto_start && !c.ap.armed() && summary.track.is_empty() {
+                        auto_start(&mut c.ap, lat, lon);
+                    }
+                    let t0 = Instant::now();
+                    let d = c.ap.step(now as f64 / 1000.0, &state, lat, lon, &wind);
+                    c.snap.solve_us = Some(t0.elapsed().as_secs_f64() * 1e6);
+                    input = d.input;
+                    c.snap.input = d.input;
+                    c.snap.nav = d.nav;
+                    events = d.events;
+                    record(&mut summary, &c.ap, &c.snap, &events, now);
+                }
+            }
+            let mut out = c.gcs.telemetry(&c.snap, &c.ap, &events);
+            out.extend(
+                tick.forward
+                    .iter()
+                    .filter(|(_, m)| {
+                        matches!(
+                            m,
+                            mavlink::dialects::ardupilotmega::MavMessage::STATUSTEXT(_)
+                        )
+                    })
+                    .map(|(_, m)| Outgoing::broadcast(m.clone())),
+            );
+            out.extend(
+                tick.notices
+                    .iter()
+                    .map(|n| status_text(n.severity(), &n.text())),
+            );
+            status.show(&c.ap, &c.snap);
+            out
+        };
+        let _ = tx.send(out);
+        if summary.completed && !completion_reported {
+            completion_reported = true;
+            if let Some(f) = cfg.on_complete.as_mut() {
+                summary.sim_time_s = now as f64 / 1000.0;
+                summary.wall_s = started.elapsed().as_secs_f64();
+                f(&summary);
+            }
+        }
+        let done = summary.completed && cfg.stop.on_complete;
+        let timed_out = cfg
+            .stop
+            .duration_s
+            .is_some_and(|d| now as f64 / 1000.0 >= d);
+        if let Err(e) = link.command(input).await {
+            break Err(e.into());
+        }
+        if done || timed_out {
+            break Ok(());
+        }
+    };
+    status.finish();
+    {
+        let c = lock(&core);
+        summary.fallbacks = c.ap.fallbacks();
+        summary.waypoints = waypoints(&c.ap, c.gcs.missions.mission(), &params);
+    }
+    summary.sim_time_s = clock.load(Ordering::Relaxed) as f64 / 1000.0;
+    summary.wall_s = started.elapsed().as_secs_f64();
+    summary.peak_rss_kb = peak_rss_kb();
+    // Give the GCS task a moment to send what the last tick queued, then stop it.
+    drop(tx);
+    let _ = tokio::time::timeout(Duration::from_millis(500), gcs_task).await;
+    result.map(|()| summary)
+}
+
+/// Arms and starts the mission (home from the mission, or here).
+fn auto_start(ap: &mut Autopilot, lat: f64, lon: f64) {
+    if ap.home().is_none() {
+        ap.set_home(crate::guidance::geo::GeoOrigin { lat, lon });
+    }
+    let armed = ap.arm(true, false);
+    let auto = ap.set_mode(Mode::Auto);
+    if let Err(why) = armed.and(auto) {
+        eprintln!("sailmpc: warning: could not start the mission: {why}");
+    }
+}
+
+fn record(
+    summary: &mut RunSummary,
+    ap: &Autopilot,
+    snap: &Snapshot,
+    events: &[Event],
+    now_ms: u64,
+) {
+    let t = now_ms as f64 / 1000.0;
+    for e in events {
+        match e {
+            Event::ItemReached(seq) => summary.arrivals.push((*seq, t)),
+            Event::MissionComplete => summary.completed = true,
+            _ => {}
+        }
+    }
+    let (Some(s), Some((lat, lon)), Some(home)) = (snap.state, snap.lat_lon, ap.home()) else {
+        return;
+    };
+    let (north, east) = home.to_local(lat, lon);
+    summary.track.push(TrackPoint {
+        t,
+        north,
+        east,
+        heading_deg: s.heading.to_degrees(),
+        heel_deg: s.heel.to_degrees(),
+        surge: s.surge,
+        sail_deg: snap.input.map(|u| u.sail.to_degrees()).unwrap_or(f64::NAN),
+        rudder_deg: snap
+            .input
+            .map(|u| u.rudder.to_degrees())
+            .unwrap_or(f64::NAN),
+        cross_track: snap.nav.map(|n| n.cross_track).unwrap_or(f64::NAN),
+        item: ap.current_item(),
+        mode: ap.mode(),
+    });
+}
+
+fn waypoints(ap: &Autopilot, mission: &Mission, params: &ParamStore) -> Vec<(f64, f64, f64)> {
+    let Some(home) = ap.home() else {
+        return Vec::new();
+    };
+    let default = params.read(&crate::guidance::WP_RADIUS);
+    mission
+        .items
+        .iter()
+        .skip(1)
+        .filter(|i| i.has_position())
+        .map(|i| {
+            let (n, e) = home.to_local_e7(i.x, i.y);
+            (
+                n,
+                e,
+                if i.param2 > 0.0 {
+                    f64::from(i.param2)
+                } else {
+                    default
+                },
+            )
+        })
+        .collect()
+}
+
+/// The GCS task: inbound messages, the outbox from the control loop, HEARTBEAT, polling.
+async fn gcs_loop(
+    mut link: GcsLink,
+    core: Arc<Mutex<Core>>,
+    mut rx: mpsc::UnboundedReceiver<Vec<Outgoing>>,
+    mut tlog: Option<Tlog>,
+    clock: Arc<AtomicU64>,
+) {
+    let wall = Instant::now();
+    let mut heartbeat = tokio::time::interval(Duration::from_secs(1));
+    let mut poll = tokio::time::interval(Duration::from_millis(50));
+    loop {
+        let out: Vec<Outgoing> = tokio::select! {
+            r = link.recv() => {
+                let Ok(msgs) = r else { continue };
+                let mut out = Vec::new();
+                for (header, msg) in msgs {
+                    if let Some(t) = tlog.as_mut() {
+                        let _ = t.message(clock.load(Ordering::Relaxed), header, &msg);
+                    }
+                    let from = (u8::try_from(header.system_id).unwrap_or(0), header.component_id);
+                    let mut guard = lock(&core);
+                    let c = &mut *guard;
+                    let fx = c.gcs.handle(wall.elapsed().as_millis() as u64, from, &msg, &mut c.ap, &c.snap);
+                    if let Some(store) = &c.store {
+                        if fx.mission_changed {
+                            if let Err(e) = store.save_mission(c.gcs.missions.mission()) {
+                                eprintln!("sailmpc: error: saving the mission: {e}");
+                            }
+                        }
+                        if fx.params_changed {
+                            if let Err(e) = store.save_params(c.gcs.params.store()) {
+                                eprintln!("sailmpc: error: saving the parameters: {e}");
+                            }
+                        }
+                    }
+                    out.extend(fx.out);
+                }
+                out
+            }
+            m = rx.recv() => match m {
+                Some(out) => out,
+                None => break,
+            },
+            _ = heartbeat.tick() => vec![Outgoing::broadcast(telemetry::heartbeat(&lock(&core).ap))],
+            _ = poll.tick() => lock(&core).gcs.poll(wall.elapsed().as_millis() as u64),
+        };
+        if out.is_empty() {
+            continue;
+        }
+        if let Ok(frames) = link.send(&out).await {
+            if let Some(t) = tlog.as_mut() {
+                let now = clock.load(Ordering::Relaxed);
+                for f in frames {
+                    let _ = t.frame(now, &f);
+                }
+            }
+        }
+    }
+    if let Some(t) = tlog.as_mut() {
+        let _ = t.flush();
+    }
+}
+
+/// The live status line: mode, waypoint, speed, heading error, heel, cross-track.
+struct StatusLine {
+    enabled: bool,
+    tty: bool,
+    last: Option<Instant>,
+}
+
+impl StatusLine {
+    fn new(enabled: bool) -> Self {
+        StatusLine {
+            enabled,
+            tty: std::io::stderr().is_terminal(),
+            last: None,
+        }
+    }
+
+    fn show(&mut self, ap: &Autopilot, snap: &Snapshot) {
+        // A terminal gets a line rewritten five times a second; a log a line every 10 s.
+        let every = if self.tty {
+            Duration::from_millis(200)
+        } else {
+            Duration::from_secs(10)
+        };
+        if !self.enabled || self.last.is_some_and(|l| l.elapsed() < every) {
+            return;
+        }
+        self.last = Some(Instant::now());
+        let (speed, heel, err) = match (snap.state, snap.nav) {
+            (Some(s), Some(n)) => (
+                s.surge,
+                s.heel.to_degrees(),
+                wrap_pi(s.heading - n.heading_ref).to_degrees(),
+            ),
+            (Some(s), None) => (s.surge, s.heel.to_degrees(), f64::NAN),
+            _ => (f64::NAN, f64::NAN, f64::NAN),
+        };
+        let xtrack = snap.nav.map(|n| n.cross_track).unwrap_or(f64::NAN);
+        let line = format!(
+            "t {:7.1} s  {:<6} {}  wp {}  speed {:4.2} m/s  hdg err {:6.1} deg  heel {:5.1} deg  xtrack {:6.1} m",
+            snap.time_ms as f64 / 1000.0,
+            ap.mode().name(),
+            if ap.armed() { "ARMED   " } else { "disarmed" },
+            ap.current_item(),
+            speed,
+            err,
+            heel,
+            xtrack
+        );
+        if self.tty {
+            eprint!("\r{line}\x1b[K");
+        } else {
+            eprintln!("{line}");
+        }
+    }
+
+    fn finish(&self) {
+        if self.enabled && self.tty {
+            eprintln!();
+        }
+    }
+}
