@@ -365,6 +365,9 @@ pub struct LinkConfig {
     pub connect_timeout: Duration,
     /// Longest wall time `next_tick` waits for a tick before it gives up with an error.
     pub tick_timeout: Duration,
+    /// Frames the `.tlog` tap holds (0: no tap); take it with [`VehicleLink::take_tap`]. Set
+    /// here, the tap sees every frame from the first HEARTBEAT on.
+    pub tap_capacity: usize,
 }
 
 impl LinkConfig {
@@ -379,6 +382,7 @@ impl LinkConfig {
             streams: StreamRequest::IntervalWithFallback,
             connect_timeout: Duration::from_secs(10),
             tick_timeout: Duration::from_secs(10),
+            tap_capacity: 0,
         }
     }
 
@@ -658,6 +662,7 @@ pub struct VehicleLink {
     out: mpsc::UnboundedSender<Out>,
     writer: tokio::task::JoinHandle<()>,
     tap: Option<mpsc::Sender<LinkFrame>>,
+    tap_rx: Option<mpsc::Receiver<LinkFrame>>,
     tap_dropped: Arc<AtomicU64>,
     view: VehicleView,
     period_ms: u64,
@@ -713,6 +718,7 @@ impl VehicleLink {
             out,
             writer,
             tap: None,
+            tap_rx: None,
             tap_dropped,
             view: VehicleView::new(cfg.target_sysid),
             period_ms: 500,
@@ -730,6 +736,9 @@ impl VehicleLink {
             ticks: 0,
             buf: vec![0u8; 65_536],
         };
+        if cfg.tap_capacity > 0 {
+            link.tap_rx = Some(link.tap_frames(cfg.tap_capacity));
+        }
         link.send(heartbeat())?;
         link.request_streams()?;
         link.request_home()?;
@@ -774,6 +783,11 @@ impl VehicleLink {
     /// Frames the tap lost because its receiver fell behind.
     pub fn tapped_frames_dropped(&self) -> u64 {
         self.tap_dropped.load(Ordering::Relaxed)
+    }
+
+    /// The tap [`LinkConfig::tap_capacity`] asked for, once.
+    pub fn take_tap(&mut self) -> Option<mpsc::Receiver<LinkFrame>> {
+        self.tap_rx.take()
     }
 
     /// Starts copying every frame received and sent into a channel of `capacity` frames (the

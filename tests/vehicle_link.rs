@@ -1,0 +1,423 @@
+//! The companion's vehicle link against the built-in emulator over real loopback TCP: lockstep
+//! ticks on the vehicle's clock, the estimate against the emulator's true state (a shadow
+//! vehicle given the same commands in-process), servo outputs, refused servos, RC override,
+//! real-time ticks, the `.tlog` tap, and the collaborative MPC holding a heading over MAVLink.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use mavlink::dialects::ardupilotmega::{MavAutopilot, MavMessage, MavType};
+
+use common::*;
+use sailmpc::companion::estimator::VehicleView;
+use sailmpc::companion::vehicle_link::{
+    LinkConfig, LinkFrame, Notice, ServoConfig, VehicleLink, VehicleLinkError, VEHICLE_LINK_PARAMS,
+};
+use sailmpc::control::ControllerKind;
+use sailmpc::link::{Decoder, Endpoint};
+use sailmpc::model::{wrap_pi, Input, State};
+use sailmpc::params::ParamStore;
+use sailmpc::scenario::{simulate, Scenario, Timing};
+use sailmpc::sitl::{TimeMode, Vehicle};
+
+const PERIOD_MS: u64 = 500;
+const LOCKSTEP: TimeMode = TimeMode::Lockstep { period_s: 0.5 };
+
+fn sidewind() -> Scenario {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("sitl/sidewind.toml");
+    Scenario::from_file(&path).expect("sidewind scenario")
+}
+
+async fn connect(addr: std::net::SocketAddr, cfg: LinkConfig) -> VehicleLink {
+    let endpoint = Endpoint::TcpOut(addr.to_string());
+    tokio::time::timeout(WAIT, VehicleLink::connect_with(&endpoint, cfg))
+        .await
+        .expect("connect in time")
+        .expect("connect")
+}
+
+/// The emulator's truth, replayed in-process: same scenario, same commands at the same times.
+struct Shadow {
+    vehicle: Vehicle,
+    /// State at every integration step, by ms.
+    states: BTreeMap<u64, State>,
+}
+
+impl Shadow {
+    fn new(scenario: &Scenario) -> Self {
+        let vehicle = vehicle(scenario, None);
+        let states = [(0, *vehicle.state())].into();
+        Shadow { vehicle, states }
+    }
+
+    fn command(&mut self, pwm: &[(u8, u16)]) {
+        for &(ch, us) in pwm {
+            self.vehicle.handle(COMPANION, &set_servo(ch, us));
+        }
+    }
+
+    fn advance_to_ms(&mut self, t_ms: u64) {
+        let step = self.vehicle.step_us();
+        while self.vehicle.time_us() + step <= t_ms * 1000 {
+            self.vehicle.advance_to(self.vehicle.time_us() + step);
+            let s = *self.vehicle.state();
+            self.states.insert(self.vehicle.time_us() / 1000, s);
+        }
+    }
+
+    fn at(&self, t_ms: u64) -> &State {
+        self.states.get(&t_ms).expect("a truth sample at that time")
+    }
+}
+
+fn ground_velocity(s: &State) -> (f64, f64) {
+    let (sin, cos) = s.heading.sin_cos();
+    let sway = s.sway * s.heel.cos();
+    (s.surge * cos - sway * sin, s.surge * sin + sway * cos)
+}
+
+/// Checks the view against the truth at the times its inputs were measured.
+fn check_against_truth(view: &VehicleView, shadow: &Shadow, tick_ms: u64) {
+    let att = view.attitude().expect("attitude");
+    let truth = shadow.at(att.time_ms);
+    assert!(tick_ms - att.time_ms <= 100, "attitude at 10 Hz");
+    let a = att.value;
+    assert!(wrap_pi(a.heading - truth.heading).abs() < 1e-5);
+    assert!((a.roll - truth.heel).abs() < 1e-5);
+    assert!((a.yaw_rate - truth.yaw_rate).abs() < 1e-5);
+    assert!((a.roll_rate - truth.roll_rate).abs() < 1e-5);
+    let local = view.local_fix().expect("LOCAL_POSITION_NED");
+    assert!(tick_ms - local.time_ms <= 200, "position at 5 Hz");
+    let truth = shadow.at(local.time_ms);
+    let (vn, ve) = ground_velocity(truth);
+    let l = local.value;
+    assert!((l.north - truth.north).abs() < 1e-3 && (l.east - truth.east).abs() < 1e-3);
+    assert!((l.v_north - vn).abs() < 1e-4 && (l.v_east - ve).abs() < 1e-4);
+    // When every input is from the tick's instant the whole state must match.
+    if view.state_time_ms() == Some(tick_ms) {
+        let s = view.state().expect("state");
+        let t = shadow.at(tick_ms);
+        for (got, want) in s.to_array().iter().zip(t.to_array()) {
+            assert!((got - want).abs() < 1e-3, "{s:?} vs {t:?}");
+        }
+    }
+}
+
+#[tokio::test]
+async fn lockstep_ticks_are_one_period_apart_and_the_estimate_is_the_emulators_truth() {
+    let scenario = sidewind();
+    let addr = start_tcp(vehicle(&scenario, None), LOCKSTEP).await;
+    let cfg = LinkConfig {
+        tap_capacity: 1 << 16,
+        ..LinkConfig::new(COMPANION, 1, true)
+    };
+    let mut link = connect(addr, cfg).await;
+    let mut tap = link.take_tap().expect("tap");
+    let mut shadow = Shadow::new(&scenario);
+
+    let input = Input::from_degrees(20.0, 5.0);
+    let servos = ServoConfig::default();
+    let (rudder, sail) = (servos.rudder_pwm(input.rudder), servos.sail_pwm(input.sail));
+    assert_eq!((rudder, sail), (1571, 1222));
+
+    let n = 40u64;
+    let mut times = Vec::new();
+    let mut full_checks = 0;
+    let mut last = None;
+    for k in 0..=n {
+        let tick = link.next_tick(PERIOD_MS).await.expect("tick");
+        assert!(tick.lockstep);
+        times.push(tick.time_ms);
+        assert!(
+            tick.view.state().is_some(),
+            "a state from the first tick on"
+        );
+        assert!(tick.view.wind().is_some(), "and the wind");
+        check_against_truth(&tick.view, &shadow, tick.time_ms);
+        if tick.view.state_time_ms() == Some(tick.time_ms) {
+            full_checks += 1;
+        }
+        if k == n {
+            last = Some(tick);
+            break;
+        }
+        link.command(Some(input)).await.expect("command");
+        shadow.command(&[(1, rudder), (4, sail)]);
+        shadow.advance_to_ms(tick.time_ms + PERIOD_MS);
+    }
+    let want: Vec<u64> = (0..=n).map(|k| k * PERIOD_MS).collect();
+    assert_eq!(times, want, "exactly one period apart on the vehicle clock");
+    assert!(full_checks >= 20, "{full_checks}");
+    let last = last.expect("last tick");
+    assert_eq!(
+        last.view.time_ms(),
+        n * PERIOD_MS,
+        "simulated time advanced n periods"
+    );
+    let pwm = last.view.servo_pwm().expect("SERVO_OUTPUT_RAW").value;
+    assert_eq!((pwm[0], pwm[3]), (rudder, sail), "the emulator's servos");
+    assert_eq!(link.refused_servo_commands(), 0);
+    assert_eq!(link.servo_commands_sent(), 2 * n);
+    let hb = last.view.heartbeat().expect("vehicle heartbeat").value;
+    assert_eq!(hb.mavtype, MavType::MAV_TYPE_SURFACE_BOAT);
+    assert!(hb.armed);
+    let home = last.view.home_point().expect("home");
+    assert_eq!(
+        home.source,
+        sailmpc::companion::estimator::HomeSource::HomePosition
+    );
+    // Positive rudder turns the bow to starboard: the truth and the estimate agree it did.
+    let turned = wrap_pi(shadow.at(3000).heading - shadow.at(0).heading);
+    assert!(turned > 0.0, "heading change over 3 s: {turned}");
+    assert_eq!(last.view.rejected(), 0);
+
+    // The tap saw every frame both ways, as .tlog records.
+    let mut frames: Vec<LinkFrame> = Vec::new();
+    while let Ok(f) = tap.try_recv() {
+        frames.push(f);
+    }
+    assert_eq!(link.tapped_frames_dropped(), 0);
+    let decode = |dir| {
+        let mut d = Decoder::new();
+        let mut out = Vec::new();
+        for f in frames.iter().filter(|f| f.direction == dir) {
+            let rec = f.tlog_record();
+            assert_eq!(
+                u64::from_be_bytes(rec[..8].try_into().expect("8")),
+                f.unix_us
+            );
+            d.push(&rec[8..]);
+            while let Some(m) = d.next_message() {
+                out.push(m);
+            }
+        }
+        out
+    };
+    use sailmpc::companion::vehicle_link::Direction;
+    let inbound = decode(Direction::Inbound);
+    let attitudes = inbound
+        .iter()
+        .filter(|(_, m)| matches!(m, MavMessage::ATTITUDE(_)))
+        .count();
+    assert_eq!(
+        attitudes as u64,
+        1 + n * PERIOD_MS / 100,
+        "snapshot + 10 Hz"
+    );
+    let outbound = decode(Direction::Outbound);
+    let (h, first) = &outbound[0];
+    assert_eq!((h.system_id, h.component_id), (1, 191));
+    match first {
+        MavMessage::HEARTBEAT(hb) => {
+            assert_eq!(hb.mavtype, MavType::MAV_TYPE_ONBOARD_CONTROLLER);
+            assert_eq!(hb.autopilot, MavAutopilot::MAV_AUTOPILOT_INVALID);
+        }
+        other => panic!("first frame sent: {other:?}"),
+    }
+    let markers = outbound
+        .iter()
+        .filter(|(_, m)| sailmpc::sitl::Marker::parse(m).is_some())
+        .count();
+    assert_eq!(markers as u64, n);
+}
+
+fn store_with(settings: &[(&str, f32)]) -> ParamStore {
+    let mut store = ParamStore::new(&[VEHICLE_LINK_PARAMS]).expect("table");
+    for (name, value) in settings {
+        store.set(name, *value).expect("in range");
+    }
+    store
+}
+
+#[tokio::test]
+async fn refused_servo_commands_are_counted_and_explained() {
+    let scenario = sidewind();
+    let addr = start_tcp(vehicle(&scenario, None), LOCKSTEP).await;
+    // The emulator drives only SERVO1 and SERVO4: the sail on SERVO2 is refused.
+    let store = store_with(&[("SERVO_SAIL_CH", 2.0)]);
+    let cfg = LinkConfig::from_params(&store, COMPANION, true).expect("config");
+    let mut link = connect(addr, cfg).await;
+    let mut notices = Vec::new();
+    let n = 5;
+    for _ in 0..n {
+        let tick = link.next_tick(PERIOD_MS).await.expect("tick");
+        notices.extend(tick.notices);
+        link.command(Some(Input::from_degrees(30.0, 0.0)))
+            .await
+            .expect("command");
+    }
+    let tick = link.next_tick(PERIOD_MS).await.expect("tick");
+    notices.extend(tick.notices);
+    assert_eq!(
+        link.refused_servo_commands(),
+        n,
+        "every sail command, no rudder one"
+    );
+    let refused: Vec<&Notice> = notices
+        .iter()
+        .filter(|n| matches!(n, Notice::ServoRefused { .. }))
+        .collect();
+    assert_eq!(refused.len(), 1, "explained once: {notices:?}");
+    match refused[0] {
+        Notice::ServoRefused { channel, text, .. } => {
+            assert_eq!(*channel, Some(2));
+            assert!(text.contains("SERVO2_FUNCTION"), "{text}");
+        }
+        _ => unreachable!(),
+    }
+}
+
+#[tokio::test]
+async fn rc_override_drives_the_servos_too() {
+    let scenario = sidewind();
+    let addr = start_tcp(vehicle(&scenario, None), LOCKSTEP).await;
+    let store = store_with(&[("SERVO_MODE", 1.0)]);
+    let cfg = LinkConfig::from_params(&store, COMPANION, true).expect("config");
+    let mut link = connect(addr, cfg).await;
+    let input = Input::from_degrees(45.0, -10.0);
+    let mut last = None;
+    for _ in 0..4 {
+        last = Some(link.next_tick(PERIOD_MS).await.expect("tick"));
+        link.command(Some(input)).await.expect("command");
+    }
+    let tick = link.next_tick(PERIOD_MS).await.expect("tick");
+    assert_eq!(tick.time_ms, 4 * PERIOD_MS);
+    let pwm = tick.view.servo_pwm().expect("servo outputs").value;
+    assert_eq!((pwm[0], pwm[3]), (1357, 1500));
+    assert!(last.is_some());
+}
+
+#[tokio::test]
+async fn ticking_without_a_command_keeps_simulated_time_flowing() {
+    let addr = start_tcp(vehicle(&four_point(), None), LOCKSTEP).await;
+    let mut link = connect(addr, LinkConfig::new(COMPANION, 1, true)).await;
+    // The link's period, not the emulator's 0.5 s, sets the pace.
+    let mut t = Vec::new();
+    for _ in 0..4 {
+        t.push(link.next_tick(200).await.expect("tick").time_ms);
+    }
+    assert_eq!(t, vec![0, 200, 400, 600]);
+    link.command(None).await.expect("nothing to send");
+    // 25 ms is not a whole number of the emulator's 20 ms steps: it advances one step (to
+    // 820 ms), and that early marker is answered with the 5 ms remaining (one more step).
+    let mut t = Vec::new();
+    for _ in 0..5 {
+        t.push(link.next_tick(25).await.expect("tick").time_ms);
+    }
+    assert_eq!(t, vec![800, 840, 860, 880, 900]);
+}
+
+#[tokio::test]
+async fn real_time_ticks_follow_the_vehicle_clock() {
+    let speedup = 20.0;
+    let addr = start_tcp(vehicle(&four_point(), None), TimeMode::RealTime { speedup }).await;
+    let mut link = connect(addr, LinkConfig::new(COMPANION, 1, false)).await;
+    let first = link.next_tick(PERIOD_MS).await.expect("tick");
+    assert!(!first.lockstep);
+    let mut prev = first.time_ms;
+    let mut have_state = false;
+    for k in 1..=8u64 {
+        let tick = link.next_tick(PERIOD_MS).await.expect("tick");
+        // Due times are on the grid t0 + k * period; a late reader skips, never ticks early.
+        assert!(
+            tick.time_ms >= first.time_ms + k * PERIOD_MS,
+            "{k}: {}",
+            tick.time_ms
+        );
+        assert!(tick.time_ms > prev);
+        prev = tick.time_ms;
+        have_state |= tick.view.state().is_some();
+        link.command(Some(Input::from_degrees(30.0, 0.0)))
+            .await
+            .expect("command");
+    }
+    assert!(have_state);
+}
+
+#[tokio::test]
+async fn a_missing_vehicle_is_named_in_the_error() {
+    let port = {
+        let l = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+        l.local_addr().expect("addr").port()
+    };
+    let endpoint: Endpoint = format!("tcpout:127.0.0.1:{port}")
+        .parse()
+        .expect("endpoint");
+    let cfg = LinkConfig {
+        connect_timeout: Duration::from_millis(600),
+        ..LinkConfig::new(COMPANION, 1, true)
+    };
+    let err = match VehicleLink::connect_with(&endpoint, cfg).await {
+        Err(e) => e,
+        Ok(_) => panic!("nothing listens on {port}"),
+    };
+    assert!(matches!(err, VehicleLinkError::Connect { .. }));
+    let text = err.to_string();
+    assert!(text.contains(&format!("tcpout:127.0.0.1:{port}")), "{text}");
+}
+
+#[tokio::test]
+async fn the_collaborative_mpc_holds_heading_90_in_the_side_wind_over_mavlink() {
+    let scenario = sidewind();
+    let heading_ref = 90f64.to_radians();
+    let params = sailmpc::default_params();
+    let addr = start_tcp(vehicle(&scenario, None), LOCKSTEP).await;
+    let mut link = connect(addr, LinkConfig::new(COMPANION, 1, true)).await;
+    let mut controller = ControllerKind::Collaborative.build(&scenario.boat, &params);
+    let end_ms = 45_000;
+    let started = Instant::now();
+    let state = loop {
+        let tick = link.next_tick(PERIOD_MS).await.expect("tick");
+        let state = tick.view.state().expect("state");
+        let wind = tick.view.wind().expect("wind");
+        if tick.time_ms >= end_ms {
+            break state;
+        }
+        let t = tick.time_ms as f64 / 1000.0;
+        let cmd = controller.command(t, &state, &wind, heading_ref);
+        link.command(Some(cmd.input)).await.expect("command");
+    };
+    let wall = started.elapsed().as_secs_f64();
+    let err_deg = wrap_pi(state.heading - heading_ref).to_degrees();
+
+    // The same controller in-process, for reference.
+    let mut reference = ControllerKind::Collaborative.build(&scenario.boat, &params);
+    let mut law = Hold(&mut *reference, heading_ref);
+    let series = simulate(
+        &scenario,
+        &scenario.wind.field(),
+        Timing::default(),
+        45.0,
+        &mut law,
+        &mut |_| {},
+    );
+    let in_process = series.samples.last().expect("samples").state;
+    let ref_err = wrap_pi(in_process.heading - heading_ref).to_degrees();
+    let speedup = 45.0 / wall;
+    eprintln!(
+        "collaborative MPC over MAVLink lockstep: yaw error at 45 s {err_deg:.3} deg \
+         (in-process {ref_err:.3} deg), roll {:.2} deg; 45 s simulated in {wall:.3} s wall \
+         = {speedup:.0}x real time",
+        state.heel.to_degrees()
+    );
+    assert!(err_deg.abs() < 2.0, "yaw error {err_deg} deg");
+    assert!(speedup > 10.0, "speed-up {speedup}");
+}
+
+/// A control law holding one heading with a controller.
+struct Hold<'a>(&'a mut dyn sailmpc::control::Controller, f64);
+
+impl sailmpc::scenario::ControlLaw for Hold<'_> {
+    fn control(
+        &mut self,
+        t: f64,
+        state: &State,
+        wind: &sailmpc::model::TrueWind,
+    ) -> (Input, sailmpc::scenario::Annotations) {
+        let cmd = self.0.command(t, state, wind, self.1);
+        (cmd.input, Default::default())
+    }
+}
