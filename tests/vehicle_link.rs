@@ -421,3 +421,65 @@ impl sailmpc::scenario::ControlLaw for Hold<'_> {
         (cmd.input, Default::default())
     }
 }
+
+// REQUEST_DATA_STREAM is deprecated; old firmware is what this test is about.
+#[allow(deprecated)]
+#[tokio::test]
+async fn legacy_data_streams_set_the_rates_on_old_firmware() {
+    use sailmpc::companion::vehicle_link::{Direction, StreamRequest};
+    let addr = start_tcp(vehicle(&four_point(), None), LOCKSTEP).await;
+    let cfg = LinkConfig {
+        streams: StreamRequest::DataStream,
+        tap_capacity: 1 << 14,
+        ..LinkConfig::new(COMPANION, 1, true)
+    };
+    let mut link = connect(addr, cfg).await;
+    let mut tap = link.take_tap().expect("tap");
+    for _ in 0..=10 {
+        link.next_tick(PERIOD_MS).await.expect("tick");
+        link.command(None).await.expect("marker");
+    }
+    let mut d = Decoder::new();
+    let (mut servo_raw, mut requests) = (0, 0);
+    while let Ok(f) = tap.try_recv() {
+        d.push(&f.bytes);
+        while let Some((_, m)) = d.next_message() {
+            match (f.direction, m) {
+                (Direction::Inbound, MavMessage::SERVO_OUTPUT_RAW(_)) => servo_raw += 1,
+                (Direction::Outbound, MavMessage::REQUEST_DATA_STREAM(_)) => requests += 1,
+                (Direction::Outbound, MavMessage::COMMAND_LONG(c)) => assert_ne!(
+                    c.command,
+                    mavlink::dialects::ardupilotmega::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL
+                ),
+                _ => {}
+            }
+        }
+    }
+    assert_eq!(requests, 4);
+    // RC_CHANNELS at 2 Hz instead of the emulator's default 5 Hz: the snapshot + 5 s * 2 Hz.
+    assert_eq!(servo_raw, 11);
+}
+
+#[tokio::test]
+async fn the_link_also_runs_over_udp() {
+    let endpoint: Endpoint = "udpin:127.0.0.1:0".parse().expect("endpoint");
+    let server = sailmpc::sitl::Server::bind(&endpoint).await.expect("bind");
+    let addr = server.local_addr().expect("addr");
+    tokio::spawn(server.run(vehicle(&sidewind(), None), LOCKSTEP));
+    let out: Endpoint = format!("udpout:{addr}").parse().expect("endpoint");
+    let mut link = tokio::time::timeout(WAIT, VehicleLink::connect(&out, COMPANION, 1, true))
+        .await
+        .expect("in time")
+        .expect("connect");
+    let mut times = Vec::new();
+    for _ in 0..6 {
+        let tick = link.next_tick(PERIOD_MS).await.expect("tick");
+        assert!(tick.view.state().is_some());
+        times.push(tick.time_ms);
+        link.command(Some(Input::from_degrees(20.0, 0.0)))
+            .await
+            .expect("command");
+    }
+    assert_eq!(times, vec![0, 500, 1000, 1500, 2000, 2500]);
+    assert_eq!(link.refused_servo_commands(), 0);
+}
