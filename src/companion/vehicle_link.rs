@@ -60,12 +60,10 @@ use crate::sitl::lockstep::Marker;
 use crate::sitl::servo::ServoMap;
 
 use super::estimator::VehicleView;
+pub use super::estimator::AUTOPILOT_COMPONENT;
 
 /// The companion's component id on the vehicle link (MAV_COMP_ID_ONBOARD_COMPUTER).
 pub const COMPANION_COMPONENT: u8 = 191;
-
-/// The flight controller's component id (MAV_COMP_ID_AUTOPILOT1).
-pub const AUTOPILOT_COMPONENT: u8 = 1;
 
 /// Rudder angle at the SERVO_RUD_MIN / SERVO_RUD_MAX pulses, deg (ArduPilot's sailboat SITL).
 pub const RUDDER_TRAVEL_DEG: f64 = 35.0;
