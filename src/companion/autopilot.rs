@@ -449,22 +449,26 @@ impl Autopilot {
         self.retarget();
         let mut nav = None;
         let mut heading_ref = None;
-        if let Some(target) = self.target {
+        // Arriving hands over to the next item within the same period, as the experiment's
+        // waypoint tracker does; the bound stops a mission of coincident points from spinning.
+        for _ in 0..=self.mission.items.len() {
+            let Some(target) = self.target else { break };
             let pos = target.leg.locate(&self.position);
             let distance = self.position.distance(&target.leg.to);
             if distance <= target.radius || pos.along_track >= pos.length {
                 self.arrive();
-            } else {
-                let lookahead = self.params.read(&LOS_LOOKAHEAD);
-                let h = target.leg.los_heading(&self.position, lookahead);
-                heading_ref = Some(h);
-                nav = Some(NavStatus {
-                    heading_ref: h,
-                    target_bearing: self.position.bearing(&target.leg.to),
-                    distance,
-                    cross_track: pos.cross_track,
-                });
+                continue;
             }
+            let lookahead = self.params.read(&LOS_LOOKAHEAD);
+            let h = target.leg.los_heading(&self.position, lookahead);
+            heading_ref = Some(h);
+            nav = Some(NavStatus {
+                heading_ref: h,
+                target_bearing: self.position.bearing(&target.leg.to),
+                distance,
+                cross_track: pos.cross_track,
+            });
+            break;
         }
         if heading_ref.is_none() {
             if let Some((point, returning)) = self.loiter {

@@ -53,6 +53,9 @@ pub const GCS_COMP_ID: ParamDef = ParamDef::int(
 /// The companion's own parameters.
 pub const COMPANION_PARAMS: &[ParamDef] = &[SYSID_THISMAV, GCS_COMP_ID];
 
+/// A callback run once when the mission completes.
+pub type OnComplete = Box<dyn FnMut(&RunSummary) + Send>;
+
 /// When a run stops by itself.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct StopWhen {
@@ -87,7 +90,7 @@ pub struct CompanionConfig {
     /// Arm and switch to AUTO as soon as the boat's state is known (unattended runs).
     pub auto_start: bool,
     /// Called once when the mission completes (the sim writes its summary there).
-    pub on_complete: Option<Box<dyn FnMut(&RunSummary) + Send>>,
+    pub on_complete: Option<OnComplete>,
 }
 
 /// One control period of the track.

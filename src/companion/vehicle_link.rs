@@ -170,7 +170,9 @@ pub struct StreamRate {
     pub hz: f64,
 }
 
-/// The streams the controller needs and their rates.
+/// The streams the controller needs and their rates. Position and velocity at 10 Hz, like the
+/// attitude, so that every control period (0.5 s, a multiple of 0.1 s) reads a state whose
+/// parts are of one instant: in lockstep the trajectory then matches the in-process run.
 pub const STREAM_RATES: &[StreamRate] = &[
     StreamRate {
         message_id: 30,
@@ -180,12 +182,12 @@ pub const STREAM_RATES: &[StreamRate] = &[
     StreamRate {
         message_id: 33,
         name: "GLOBAL_POSITION_INT",
-        hz: 5.0,
+        hz: 10.0,
     },
     StreamRate {
         message_id: 32,
         name: "LOCAL_POSITION_NED",
-        hz: 5.0,
+        hz: 10.0,
     },
     StreamRate {
         message_id: 168,
