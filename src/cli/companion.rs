@@ -38,6 +38,9 @@ pub struct CompanionArgs {
     /// Print no live status line.
     #[arg(long)]
     quiet: bool,
+    /// Arm and start the stored mission as soon as the boat's state is known (unattended).
+    #[arg(long)]
+    auto: bool,
     #[command(flatten)]
     params: ParamArgs,
 }
@@ -58,9 +61,9 @@ impl CompanionArgs {
             status_line: !self.quiet,
             stop: StopWhen {
                 duration_s: self.duration,
-                on_complete: false,
+                on_complete: self.auto,
             },
-            auto_start: false,
+            auto_start: self.auto,
             on_complete: None,
         };
         let runtime = tokio::runtime::Builder::new_multi_thread()

@@ -260,11 +260,9 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
     )?;
     let mut link = VehicleLink::connect_with(&cfg.vehicle, link_cfg).await?;
     let control_ms = (params.read(&MPC_T) * 1000.0).round() as u64;
-    let tick_ms = if cfg.lockstep {
-        control_ms
-    } else {
-        control_ms.min(100)
-    };
+    // Telemetry goes out at tick granularity, so ticks come every 100 ms (or each control
+    // period, if shorter) in lockstep too: a 4 Hz ATTITUDE stream must not become 2 Hz.
+    let tick_ms = control_ms.min(100);
     let mut next_control = 0u64;
     let mut summary = RunSummary::default();
     let mut status = StatusLine::new(cfg.status_line);
