@@ -3,7 +3,6 @@
 //! the mission complete; and an unattended lockstep run reaches the waypoints at the times
 //! the in-process experiment does.
 
-use std::net::UdpSocket as StdUdp;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -29,11 +28,58 @@ impl Drop for Sim {
     }
 }
 
-fn free_udp_port() -> u16 {
-    StdUdp::bind("127.0.0.1:0")
-        .and_then(|s| s.local_addr())
-        .map(|a| a.port())
-        .expect("a free port")
+/// Starts `sailmpc sim` in lockstep with the GCS link on a port the OS picks, and returns it
+/// with that port (read from the line the program prints on stdout).
+fn start_sim(out: &std::path::Path, state: &std::path::Path) -> (Sim, u16) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sailmpc"))
+        .args([
+            "sim",
+            "--lockstep",
+            "--quiet",
+            "--no-noise",
+            "--duration",
+            "1000000",
+        ])
+        .args(["--gcs", "udpin:127.0.0.1:0", "--out"])
+        .arg(out)
+        .arg("--state-dir")
+        .arg(state)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start sim");
+    let stdout = child.stdout.take().expect("piped stdout");
+    let sim = Sim(child);
+    let mut lines = std::io::BufRead::lines(std::io::BufReader::new(stdout));
+    let port = loop {
+        let line = lines
+            .next()
+            .expect("sim printed its GCS port")
+            .expect("utf-8 stdout");
+        if let Some(addr) = line.strip_prefix("sailmpc: GCS link on ") {
+            break addr
+                .rsplit(':')
+                .next()
+                .and_then(|p| p.parse().ok())
+                .expect("a port");
+        }
+    };
+    // Keep draining stdout so the child never blocks on a full pipe.
+    std::thread::spawn(move || lines.for_each(drop));
+    (sim, port)
+}
+
+/// Turns off the streams this test does not read: in lockstep the sim runs hundreds of times
+/// faster than real time, and a flood of telemetry over loopback UDP can overflow the test's
+/// socket buffer and lose the few messages it waits for (a real GCS on a radio link does the
+/// same with SET_MESSAGE_INTERVAL).
+async fn quiet_streams(c: &mut Client) {
+    for id in [1.0, 30.0, 33.0, 36.0, 74.0, 168.0, 251.0] {
+        let result = c
+            .command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, id, -1.0)
+            .await;
+        assert_eq!(result, MavResult::MAV_RESULT_ACCEPTED);
+    }
 }
 
 fn temp_dir(name: &str) -> std::path::PathBuf {
@@ -160,26 +206,7 @@ fn four_point_items() -> Vec<MISSION_ITEM_INT_DATA> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_ground_station_uploads_arms_and_the_mission_completes() {
-    let port = free_udp_port();
-    let out = temp_dir("gcs");
-    let child = Command::new(env!("CARGO_BIN_EXE_sailmpc"))
-        .args([
-            "sim",
-            "--lockstep",
-            "--quiet",
-            "--no-noise",
-            "--duration",
-            "3000",
-            "--gcs",
-        ])
-        .arg(format!("udpin:127.0.0.1:{port}"))
-        .arg("--out")
-        .arg(&out)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("start sim");
-    let _sim = Sim(child);
+    let (_sim, port) = start_sim(&temp_dir("gcs"), &temp_dir("gcs-state"));
     let started = Instant::now();
     let mut c = Client::connect(port).await;
 
@@ -191,6 +218,7 @@ async fn a_ground_station_uploads_arms_and_the_mission_completes() {
             break h;
         }
     };
+    quiet_streams(&mut c).await;
     assert_eq!(
         (hb.mavtype, hb.autopilot),
         (
@@ -240,6 +268,8 @@ async fn a_ground_station_uploads_arms_and_the_mission_completes() {
         );
         match c.recv(Duration::from_secs(5)).await {
             Some(MavMessage::MISSION_ITEM_REACHED(r)) => reached.push(r.seq),
+            // While the client set up, the disarmed boat drifted for about as long as that
+            // took in wall time (lockstep keeps the wall clock while disarmed).
             Some(MavMessage::NAV_CONTROLLER_OUTPUT(n)) => {
                 max_xtrack = max_xtrack.max(n.xtrack_error.abs())
             }
@@ -254,8 +284,8 @@ async fn a_ground_station_uploads_arms_and_the_mission_completes() {
     }
     println!("reached {reached:?}; largest cross-track error reported {max_xtrack:.2} m");
     assert_eq!(reached, vec![1, 2, 3, 4]);
-    // The boat drifted while the client set up, then sailed the legs; the experiment's per-leg
-    // maximum is the 10 m acceptance radius (a new leg starts at the waypoint just reached).
+    // The experiment's per-leg maximum is about the 10 m acceptance radius: a new leg starts at
+    // the waypoint just reached, up to 10 m from where the boat switched.
     assert!(max_xtrack < 15.0, "cross-track {max_xtrack} m");
 }
 
@@ -303,4 +333,95 @@ fn an_unattended_lockstep_run_matches_the_in_process_experiment() {
     for f in ["sim.tlog", "track.csv", "summary.md", "track.svg"] {
         assert!(out.join(f).exists(), "{f} missing");
     }
+}
+
+async fn greet(c: &mut Client) {
+    let started = Instant::now();
+    loop {
+        assert!(started.elapsed() < DEADLINE, "no HEARTBEAT from the sim");
+        c.send(&gcs_heartbeat()).await;
+        if let Some(MavMessage::HEARTBEAT(_)) = c.recv(Duration::from_millis(300)).await {
+            return;
+        }
+    }
+}
+
+async fn download(c: &mut Client) -> Vec<MISSION_ITEM_INT_DATA> {
+    use mavlink::dialects::ardupilotmega::{MISSION_REQUEST_INT_DATA, MISSION_REQUEST_LIST_DATA};
+    c.send(&MavMessage::MISSION_REQUEST_LIST(
+        MISSION_REQUEST_LIST_DATA {
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        },
+    ))
+    .await;
+    let count = c
+        .expect("MISSION_COUNT", |m| match m {
+            MavMessage::MISSION_COUNT(n) => Some(n.count),
+            _ => None,
+        })
+        .await;
+    let mut items = Vec::new();
+    for seq in 0..count {
+        c.send(&MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+            seq,
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        }))
+        .await;
+        items.push(
+            c.expect("MISSION_ITEM_INT", |m| match m {
+                MavMessage::MISSION_ITEM_INT(i) if i.seq == seq => Some(i.clone()),
+                _ => None,
+            })
+            .await,
+        );
+    }
+    items
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_uploaded_mission_survives_a_restart() {
+    let (out, state) = (temp_dir("restart-out"), temp_dir("restart-state"));
+    let items: Vec<_> = four_point_items().into_iter().take(3).collect();
+    {
+        let (_sim, port) = start_sim(&out, &state);
+        let mut c = Client::connect(port).await;
+        greet(&mut c).await;
+        c.send(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count: items.len() as u16,
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            opaque_id: 0,
+        }))
+        .await;
+        loop {
+            match c.recv(Duration::from_secs(5)).await {
+                Some(MavMessage::MISSION_REQUEST_INT(r)) => {
+                    c.send(&MavMessage::MISSION_ITEM_INT(
+                        items[usize::from(r.seq)].clone(),
+                    ))
+                    .await
+                }
+                Some(MavMessage::MISSION_ACK(a)) => {
+                    assert_eq!(a.mavtype, MavMissionResult::MAV_MISSION_ACCEPTED);
+                    break;
+                }
+                Some(_) => {}
+                None => panic!("upload stalled"),
+            }
+        }
+    } // the sim is killed here, as a power cut would
+    let (_sim, port) = start_sim(&out, &state);
+    let mut c = Client::connect(port).await;
+    greet(&mut c).await;
+    let back = download(&mut c).await;
+    let key = |i: &MISSION_ITEM_INT_DATA| (i.seq, i.x, i.y, i.command, i.param2.to_bits());
+    assert_eq!(
+        back.iter().map(key).collect::<Vec<_>>(),
+        items.iter().map(key).collect::<Vec<_>>()
+    );
 }

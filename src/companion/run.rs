@@ -235,6 +235,9 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
     let gcs_link = GcsLink::bind(&cfg.gcs, own)
         .await
         .with_context(|| format!("GCS link {}", cfg.gcs))?;
+    // On stdout, so that scripts and tests can use port 0 and read the port back.
+    println!("sailmpc: GCS link on {}", gcs_link.local_addr()?);
+    std::io::Write::flush(&mut std::io::stdout())?;
     let clock = Arc::new(AtomicU64::new(0));
     let tlog = match &cfg.tlog {
         Some(path) => {
@@ -267,6 +270,7 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
     let mut summary = RunSummary::default();
     let mut status = StatusLine::new(cfg.status_line);
     let mut completion_reported = false;
+    let mut pace: Option<(Instant, u64)> = None;
     let result: anyhow::Result<()> = loop {
         let tick = tokio::select! {
             t = link.next_tick(tick_ms) => match t { Ok(t) => t, Err(e) => break Err(e.into()) },
@@ -334,6 +338,10 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
                 f(&summary);
             }
         }
+        if cfg.lockstep {
+            let armed = lock(&core).ap.armed();
+            pace_while_disarmed(&mut pace, armed, now).await;
+        }
         let done = summary.completed && cfg.stop.on_complete;
         let timed_out = cfg
             .stop
@@ -359,6 +367,20 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
     drop(tx);
     let _ = tokio::time::timeout(Duration::from_millis(500), gcs_task).await;
     result.map(|()| summary)
+}
+
+/// In lockstep, keeps simulated time to the wall clock while the boat is disarmed and lets it
+/// run as fast as the CPU allows once armed: a script's or a person's set-up (connect, upload,
+/// arm) then costs the boat seconds of drifting, not the hundreds of seconds it would at full
+/// speed. `pace` holds the wall instant and vehicle time at which the disarmed spell began.
+async fn pace_while_disarmed(pace: &mut Option<(Instant, u64)>, armed: bool, now_ms: u64) {
+    if armed {
+        *pace = None;
+        return;
+    }
+    let (wall0, sim0) = *pace.get_or_insert((Instant::now(), now_ms));
+    let due = wall0 + Duration::from_millis(now_ms.saturating_sub(sim0));
+    tokio::time::sleep_until(due.into()).await;
 }
 
 /// Arms and starts the mission (home from the mission, or here).

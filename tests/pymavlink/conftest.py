@@ -1,13 +1,21 @@
-"""Shared fixtures for the pymavlink tests: each test starts its own `sailmpc sim` on free
-loopback ports, with a temporary output and state folder, and kills it at teardown.
+"""Shared fixtures and helpers for the pymavlink tests: each test starts its own `sailmpc sim`
+on a free loopback port (`--gcs udpin:127.0.0.1:PORT`), with a temporary output and state
+folder, and kills it at teardown.
 
 The binary is `$SAILMPC_BIN`, or `target/release/sailmpc` of this checkout (what
 `cargo test --release` builds). Every wait is bounded; nothing leaves 127.0.0.1.
+
+The sims run with `--speedup N`, not `--lockstep`: lockstep runs at thousands of times real
+time and streams telemetry on simulated time, about 30 000 messages per wall second, more than
+a Python client parses, so the kernel drops datagrams (about one in eight measured), replies
+included. At 10-50x the streams are a few hundred messages a second and nothing is lost,
+while a 400 s mission still takes seconds.
 """
 
 import os
 import socket
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -34,6 +42,18 @@ def free_udp_port():
         return s.getsockname()[1]
 
 
+def _die_with_parent():
+    """In the child before exec: on Linux, ask for SIGKILL when the test process dies, so a
+    killed pytest run leaves no sim behind (teardown kills it in the normal case)."""
+    try:
+        import ctypes
+        import signal
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 def gcs_heartbeat(conn):
     conn.mav.heartbeat_send(
         mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0
@@ -43,14 +63,14 @@ def gcs_heartbeat(conn):
 class Sim:
     """One `sailmpc sim` process with the GCS link listening on a free UDP port."""
 
-    def __init__(self, tmp: Path, *, state_dir=None, extra=(), lockstep=True):
+    def __init__(self, tmp: Path, *, state_dir=None, extra=(), speedup=10):
         if not BIN.exists():
             raise RuntimeError(f"{BIN} not built: run `cargo build --release` first")
         self.port = free_udp_port()
         self.out = tmp / f"out-{self.port}"
         self.state_dir = Path(state_dir) if state_dir else tmp / "state"
         args = [str(BIN), "sim", "--quiet", "--no-noise"]
-        args += ["--lockstep"] if lockstep else []
+        args += ["--speedup", str(speedup)]
         args += [
             "--gcs", f"udpin:127.0.0.1:{self.port}",
             "--out", str(self.out),
@@ -59,7 +79,8 @@ class Sim:
         ]
         self.log = open(tmp / f"sim-{self.port}.log", "w")
         self.proc = subprocess.Popen(
-            args, cwd=REPO, stdout=self.log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL
+            args, cwd=REPO, stdout=self.log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+            preexec_fn=_die_with_parent if sys.platform == "linux" else None,
         )
         self.conns = []
 
@@ -97,7 +118,7 @@ class Sim:
 
 @pytest.fixture
 def start_sim(tmp_path):
-    """Factory: `start_sim(state_dir=None, extra=(), lockstep=True)` -> a running Sim.
+    """Factory: `start_sim(state_dir=None, extra=(), speedup=10)` -> a running Sim.
     Every sim started is killed at teardown."""
     sims = []
 
@@ -113,7 +134,7 @@ def start_sim(tmp_path):
 
 @pytest.fixture
 def sim(start_sim):
-    """A lockstep sim with a fresh state folder and a connected pymavlink client: (sim, conn)."""
+    """A sim at 10x with a fresh state folder and a connected pymavlink client: (sim, conn)."""
     s = start_sim()
     return s, s.connect()
 

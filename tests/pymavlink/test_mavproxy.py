@@ -1,0 +1,126 @@
+"""MAVProxy, run headless against `sim` the way a user would script it:
+
+    mavproxy.py --master=udpout:127.0.0.1:PORT --target-system=1 --target-component=1 \\
+        --non-interactive --no-state \\
+        --cmd="set param_ftp 0; wp load sitl/four_point.waypoints; param fetch; \\
+               repeat add 3 script STAGE2"
+
+with the sim listening (`--gcs udpin:127.0.0.1:PORT`). STAGE2 runs `wp list`,
+`param show MPC_T` and `mode AUTO`, then schedules STAGE3 (`mode HOLD`); MAVProxy's `--cmd`
+runs at start-up, before any packet is read, so the later steps wait on `repeat add` (the
+first run of a repeat comes one period later, and each stage starts with `repeat clean`).
+
+Why these options: `--target-system=1` makes `wp load` address its loader to vehicle 1 from
+the start (MAVProxy keeps one waypoint loader per target, and with the default target 0 the
+loader is replaced by an empty one when the vehicle is detected, so the vehicle's requests
+get "Request for bad ..."); `set param_ftp 0` fetches parameters with the parameter protocol
+at once (the vehicle has no MAVLink FTP, and MAVProxy only falls back after FTP timeouts);
+`--master=udpout` lets the first commands reach the vehicle before MAVProxy has heard from it.
+
+The test clears the vehicle's mission first (pymavlink), so the AUTO that MAVProxy asks for
+is only accepted because its upload arrived, and checks MAVProxy's stdout for each step."""
+
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from pymavlink import mavutil
+
+from conftest import REPO, WAYPOINTS, expect, wp_items
+
+M = mavutil.mavlink
+
+
+def mavproxy_exe():
+    here = Path(sys.executable).parent / "mavproxy.py"
+    return str(here) if here.exists() else shutil.which("mavproxy.py")
+
+
+@pytest.mark.skipif(mavproxy_exe() is None, reason="MAVProxy is not installed")
+def test_mavproxy_loads_lists_fetches_and_switches_modes(start_sim, tmp_path):
+    sim = start_sim(speedup=10)
+    conn = sim.connect()
+    conn.mav.mission_clear_all_send(1, 1, M.MAV_MISSION_TYPE_MISSION)
+    assert expect(conn, "MISSION_ACK", 5).type == M.MAV_MISSION_ACCEPTED
+    conn.close()
+    sim.conns.remove(conn)
+
+    stage2, stage3 = tmp_path / "stage2.txt", tmp_path / "stage3.txt"
+    stage2.write_text(
+        f"repeat clean\nwp list\nparam show MPC_T\nmode AUTO\nrepeat add 2 script {stage3}\n"
+    )
+    stage3.write_text("repeat clean\nmode HOLD\n")
+    cmd = [
+        mavproxy_exe(),
+        f"--master=udpout:127.0.0.1:{sim.port}",
+        "--target-system=1",
+        "--target-component=1",
+        "--non-interactive",
+        "--no-state",
+        f"--cmd=set param_ftp 0; wp load {WAYPOINTS.relative_to(REPO)}; param fetch; "
+        f"repeat add 3 script {stage2}",
+    ]
+    proc = subprocess.Popen(
+        cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        stdin=subprocess.DEVNULL, start_new_session=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    lines = []
+    # Collect line by line so the test can stop as soon as the last step shows.
+    def read():
+        for line in proc.stdout:
+            lines.append(line.rstrip("\n"))
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    deadline = time.monotonic() + 45
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            text = "\n".join(lines)
+            if re.search(r"AP: Mode AUTO[\s\S]*AP: Mode HOLD[\s\S]*HOLD>", text):
+                break
+            time.sleep(0.1)
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=5)
+        reader.join(timeout=5)
+    out = "\n".join(lines)
+    print(out)
+
+    # wp load: read the file, sent it, the vehicle accepted it.
+    assert re.search(r"Loaded 5 waypoints from .*four_point\.waypoints", out), out
+    assert "Sent all 5 waypoints" in out, out
+    assert "Got MISSION_ACK: TYPE_MISSION: ACCEPTED" in out, out
+    assert "Request for bad" not in out, out
+    assert "Detected vehicle 1:1" in out, out
+    # param fetch, then param show.
+    assert "Requested parameter list" in out, out
+    from test_params import cli_names
+
+    assert f"Received {len(cli_names())} parameters" in out, out
+    assert re.search(r"^MPC_T\s+0\.5\s*$", out, re.M), out
+    # wp list: the vehicle's five items, as in the file.
+    assert "Requesting 5 waypoints" in out, out
+    listed = re.findall(
+        r"^(\d+) (\d+) (-?\d+\.\d+) (-?\d+\.\d+) \S+ p1=\S+ p2=(\S+) .*$", out, re.M
+    )
+    want = wp_items(WAYPOINTS)
+    assert len(listed) == len(want), out
+    for (command, frame, lat, lon, p2), w in zip(listed, want):
+        assert (int(command), int(frame), float(p2)) == (w["command"], w["frame"], w["param2"])
+        assert round(float(lat) * 1e7) == w["x"] and round(float(lon) * 1e7) == w["y"]
+    # mode AUTO then mode HOLD: each acknowledged, announced by the vehicle, shown in the prompt.
+    assert out.count("Got COMMAND_ACK: DO_SET_MODE: ACCEPTED") == 2, out
+    auto, hold = out.index("AP: Mode AUTO"), out.rindex("AP: Mode HOLD")
+    assert auto < hold
+    assert "AUTO>" in out[auto:hold] and "HOLD>" in out[hold:], out

@@ -1,0 +1,107 @@
+"""Sailing the boat from pymavlink at 50x real time: upload the four-point mission from
+`sitl/four_point.waypoints`, `arducopter_arm`, `set_mode('AUTO')`, and the mission completes
+(MISSION_ITEM_REACHED 1, 2, 3, 4 in order, MISSION_CURRENT reaching MISSION_STATE_COMPLETE,
+cross-track error bounded); RTL brings the boat back within the acceptance radius of home;
+HOLD eases the sail fully (SERVO4 = 2000 us = 90 deg) and centres the rudder."""
+
+from pymavlink import mavutil
+
+from conftest import HOME_LAT, HOME_LON, WAYPOINTS, distance_m, expect, recv, upload, wp_items
+
+M = mavutil.mavlink
+SPEEDUP = 50
+
+
+def arm_and_auto(conn):
+    result, _ = upload(conn, wp_items(WAYPOINTS))
+    assert result == M.MAV_MISSION_ACCEPTED
+    conn.arducopter_arm()
+    ack = expect(conn, "COMMAND_ACK", 5, lambda a: a.command == M.MAV_CMD_COMPONENT_ARM_DISARM)
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+    conn.set_mode("AUTO")
+    ack = expect(conn, "COMMAND_ACK", 5, lambda a: a.command == M.MAV_CMD_DO_SET_MODE)
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+    hb = expect(conn, "HEARTBEAT", 5, lambda h: h.get_srcSystem() == 1 and h.custom_mode == 10)
+    assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+
+
+def test_the_four_point_mission_completes_in_order(start_sim):
+    sim = start_sim(speedup=SPEEDUP)
+    conn = sim.connect()
+    arm_and_auto(conn)
+    reached, xtrack, states = [], [], []
+    texts = []
+    while True:
+        m = recv(
+            conn,
+            ["MISSION_ITEM_REACHED", "NAV_CONTROLLER_OUTPUT", "MISSION_CURRENT", "STATUSTEXT"],
+            60,
+        )
+        assert m is not None, f"mission did not complete in 60 s wall; reached {reached}"
+        t = m.get_type()
+        if t == "MISSION_ITEM_REACHED":
+            reached.append(m.seq)
+        elif t == "NAV_CONTROLLER_OUTPUT":
+            xtrack.append(abs(m.xtrack_error))
+        elif t == "STATUSTEXT":
+            texts.append(m.text)
+        elif t == "MISSION_CURRENT":
+            states.append(m.mission_state)
+            if m.mission_state == M.MISSION_STATE_COMPLETE:
+                break
+    assert reached == [1, 2, 3, 4]
+    assert M.MISSION_STATE_ACTIVE in states
+    assert "Mission complete" in texts and "Reached waypoint #4" in texts
+    # The in-process experiment's per-leg maximum cross-track error is about the 10 m
+    # acceptance radius: each leg starts at the waypoint just reached, and the boat is up to
+    # 10 m off it when it switches. 15 m leaves room for the drift before AUTO (the boat
+    # sailed freely while the test set up) without hiding a boat that wanders off its legs.
+    assert len(xtrack) > 50, "NAV_CONTROLLER_OUTPUT streams while sailing"
+    assert max(xtrack) < 15.0, f"cross-track error up to {max(xtrack):.1f} m"
+    print(f"reached {reached}; max |xtrack| {max(xtrack):.2f} m over {len(xtrack)} reports")
+
+
+def test_rtl_comes_home_and_hold_eases_the_sail(start_sim):
+    sim = start_sim(speedup=SPEEDUP)
+    conn = sim.connect()
+    arm_and_auto(conn)
+    sail_in_auto = []
+    # Sail two legs; the boat is then about 200 m north of home, and home is a beam reach
+    # away (wind from 270). (From waypoint 1, home lies 45 deg off the wind, a course the
+    # boat cannot hold without tacking, which the companion does not do yet.)
+    while True:
+        m = recv(conn, ["MISSION_ITEM_REACHED", "SERVO_OUTPUT_RAW"], 30)
+        assert m is not None, "waypoint 2 not reached"
+        if m.get_type() == "SERVO_OUTPUT_RAW":
+            sail_in_auto.append(m.servo4_raw)
+        elif m.seq == 2:
+            break
+    pos = expect(conn, "GLOBAL_POSITION_INT", 5)
+    away = distance_m(HOME_LAT, HOME_LON, pos.lat / 1e7, pos.lon / 1e7)
+    assert away > 150, f"only {away:.0f} m from home"
+    assert min(sail_in_auto) < 1900, "the sail was trimmed in while sailing"
+
+    conn.set_mode_rtl()  # MAV_CMD_NAV_RETURN_TO_LAUNCH, as pymavlink sends it
+    ack = expect(conn, "COMMAND_ACK", 5, lambda a: a.command == M.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+    expect(conn, "HEARTBEAT", 5, lambda h: h.get_srcSystem() == 1 and h.custom_mode == 11)
+    expect(conn, "STATUSTEXT", 30, lambda t: t.text == "Arrived", "'Arrived' after RTL")
+    pos = expect(conn, "GLOBAL_POSITION_INT", 5)
+    home_dist = distance_m(HOME_LAT, HOME_LON, pos.lat / 1e7, pos.lon / 1e7)
+    # Arrival is declared inside the 10 m acceptance radius (or on passing home); one
+    # position report later (0.5 s simulated at 2-3 m/s) the boat is still within ~12 m.
+    assert home_dist < 13.0, f"{home_dist:.1f} m from home after 'Arrived'"
+    print(f"RTL from {away:.0f} m; {home_dist:.1f} m from home after arrival")
+
+    # HOLD while armed: sail eased fully out (servo4 2000 us = 90 deg), rudder centred.
+    conn.set_mode("HOLD")
+    ack = expect(conn, "COMMAND_ACK", 5, lambda a: a.command == M.MAV_CMD_DO_SET_MODE)
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+    hb = expect(conn, "HEARTBEAT", 5, lambda h: h.get_srcSystem() == 1 and h.custom_mode == 4)
+    assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+    # Skip one report (it may predate the switch), then every report says eased and centred.
+    expect(conn, "SERVO_OUTPUT_RAW", 5)
+    for _ in range(3):
+        servo = expect(conn, "SERVO_OUTPUT_RAW", 5)
+        assert servo.servo4_raw == 2000, f"sail {servo.servo4_raw} us in HOLD"
+        assert servo.servo1_raw == 1500, f"rudder {servo.servo1_raw} us in HOLD"
