@@ -516,6 +516,12 @@ impl Autopilot {
         Decision { input, nav, events }
     }
 
+    /// What to command when steering is impossible (stale data): HOLD's input, or nothing when
+    /// disarmed or in MANUAL.
+    pub fn safe_input(&self) -> Option<Input> {
+        (self.armed && self.mode != Mode::Manual).then(|| self.hold_input())
+    }
+
     /// HOLD: sail eased fully out, rudder centred.
     fn hold_input(&self) -> Input {
         Input {

@@ -14,6 +14,7 @@
 
 pub mod autopilot;
 pub mod estimator;
+pub mod failsafe;
 pub mod gcs;
 pub mod gcs_link;
 pub mod persist;

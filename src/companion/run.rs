@@ -15,7 +15,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use mavlink::dialects::ardupilotmega::MavSeverity;
+use mavlink::dialects::ardupilotmega::{MavMessage, MavSeverity};
 use tokio::sync::mpsc;
 
 use crate::control::MPC_T;
@@ -26,12 +26,13 @@ use crate::protocol::mission::Mission;
 use crate::protocol::{status_text, Outgoing};
 
 use super::autopilot::{Autopilot, Event, Mode};
+use super::failsafe::{Change, Failsafe, GcsAction, FS_SENS_TIMEOUT};
 use super::gcs::GcsSession;
 use super::gcs_link::GcsLink;
 use super::persist::StateDir;
 use super::telemetry::{self, Snapshot};
 use super::tlog::Tlog;
-use super::vehicle_link::{LinkConfig, VehicleLink};
+use super::vehicle_link::{LinkConfig, VehicleLink, VehicleLinkError};
 
 /// SYSID_THISMAV: this vehicle's MAVLink system id.
 pub const SYSID_THISMAV: ParamDef = ParamDef::int(
@@ -177,6 +178,15 @@ struct Core {
     gcs: GcsSession,
     snap: Snapshot,
     store: Option<StateDir>,
+    failsafe: Failsafe,
+    /// The wall clock both tasks measure GCS silence on.
+    wall0: Instant,
+}
+
+impl Core {
+    fn wall_ms(&self) -> u64 {
+        self.wall0.elapsed().as_millis() as u64
+    }
 }
 
 fn lock(core: &Mutex<Core>) -> MutexGuard<'_, Core> {
@@ -230,6 +240,8 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
         gcs: GcsSession::new(own, params.clone(), mission),
         snap: Snapshot::default(),
         store,
+        failsafe: Failsafe::new(&params),
+        wall0: Instant::now(),
     }));
 
     let gcs_link = GcsLink::bind(&cfg.gcs, own)
@@ -256,11 +268,15 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
     let _ = tx.send(boot_texts);
     let gcs_task = tokio::spawn(gcs_loop(gcs_link, core.clone(), rx, tlog, clock.clone()));
 
-    let link_cfg = LinkConfig::from_params(
+    let mut link_cfg = LinkConfig::from_params(
         &params,
         (sysid, super::vehicle_link::COMPANION_COMPONENT),
         cfg.lockstep,
     )?;
+    if !cfg.lockstep {
+        // A vehicle that falls silent must trip the data failsafe, not end the program.
+        link_cfg.tick_timeout = Duration::from_secs_f64(params.read(&FS_SENS_TIMEOUT));
+    }
     let mut link = VehicleLink::connect_with(&cfg.vehicle, link_cfg).await?;
     let control_ms = (params.read(&MPC_T) * 1000.0).round() as u64;
     // Telemetry goes out at tick granularity, so ticks come every 100 ms (or each control
@@ -273,7 +289,25 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
     let mut pace: Option<(Instant, u64)> = None;
     let result: anyhow::Result<()> = loop {
         let tick = tokio::select! {
-            t = link.next_tick(tick_ms) => match t { Ok(t) => t, Err(e) => break Err(e.into()) },
+            t = link.next_tick(tick_ms) => match t {
+                Ok(t) => t,
+                Err(VehicleLinkError::NoTick { .. }) if !cfg.lockstep => {
+                    // No vehicle data at all: the safe state, said once, and keep listening.
+                    let (change, safe) = {
+                        let mut c = lock(&core);
+                        (c.failsafe.check_sensors(None), c.ap.safe_input())
+                    };
+                    if let Some(ch) = change {
+                        eprintln!("sailmpc: {}", ch.text());
+                        let _ = tx.send(vec![status_text(MavSeverity::MAV_SEVERITY_CRITICAL, ch.text())]);
+                    }
+                    if let Err(e) = link.command(safe).await {
+                        break Err(e.into());
+                    }
+                    continue;
+                }
+                Err(e) => break Err(e.into()),
+            },
             _ = tokio::signal::ctrl_c() => break Ok(()),
         };
         let now = tick.time_ms;
@@ -291,6 +325,29 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
             c.snap.wind = tick.view.wind();
             c.snap.rejected = tick.view.rejected();
             let mut events = Vec::new();
+            let mut changes = Vec::new();
+            let wall_ms = c.wall_ms();
+            if let Some(ch) = c.failsafe.check_gcs(wall_ms) {
+                if c.ap.armed() {
+                    let mode = match ch {
+                        Change::GcsLost(GcsAction::Rtl) => Some(Mode::Rtl),
+                        Change::GcsLost(GcsAction::Hold) => Some(Mode::Hold),
+                        _ => None,
+                    };
+                    if let Some(m) = mode {
+                        let _ = c.ap.set_mode(m);
+                    }
+                }
+                changes.push(ch);
+            }
+            let age = tick.view.state_time_ms().map(|t| now.saturating_sub(t));
+            changes.extend(c.failsafe.check_sensors(age));
+            if now >= next_control && c.failsafe.sensors_stale() {
+                next_control = now + control_ms;
+                input = c.ap.safe_input();
+                c.snap.input = input;
+                c.snap.nav = None;
+            }
             if now >= next_control {
                 next_control = now + control_ms;
                 if let (Some(state), Some((lat, lon)), Some(wind)) =
@@ -303,13 +360,28 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
                     let d = c.ap.step(now as f64 / 1000.0, &state, lat, lon, &wind);
                     c.snap.solve_us = Some(t0.elapsed().as_secs_f64() * 1e6);
                     input = d.input;
-                    c.snap.input = d.input;
+                    if let Some(u) = input {
+                        let sail_max = params.read_deg(&crate::control::SAIL_ANGLE_MAX);
+                        let (limited, ch) = c.failsafe.limit_heel(state.heel, u, sail_max);
+                        input = Some(limited);
+                        changes.extend(ch);
+                    }
+                    c.snap.input = input;
                     c.snap.nav = d.nav;
                     events = d.events;
                     record(&mut summary, &c.ap, &c.snap, &events, now);
                 }
             }
             let mut out = c.gcs.telemetry(&c.snap, &c.ap, &events);
+            for ch in &changes {
+                let severity = match ch {
+                    Change::SensorsBack | Change::GcsBack | Change::HeelCleared => {
+                        MavSeverity::MAV_SEVERITY_INFO
+                    }
+                    _ => MavSeverity::MAV_SEVERITY_CRITICAL,
+                };
+                out.push(status_text(severity, ch.text()));
+            }
             out.extend(
                 tick.forward
                     .iter()
@@ -465,7 +537,6 @@ async fn gcs_loop(
     mut tlog: Option<Tlog>,
     clock: Arc<AtomicU64>,
 ) {
-    let wall = Instant::now();
     let mut heartbeat = tokio::time::interval(Duration::from_secs(1));
     let mut poll = tokio::time::interval(Duration::from_millis(50));
     loop {
@@ -480,7 +551,17 @@ async fn gcs_loop(
                     let from = (u8::try_from(header.system_id).unwrap_or(0), header.component_id);
                     let mut guard = lock(&core);
                     let c = &mut *guard;
-                    let fx = c.gcs.handle(wall.elapsed().as_millis() as u64, from, &msg, &mut c.ap, &c.snap);
+                    let wall_ms = c.wall_ms();
+                    let mut fx = c.gcs.handle(wall_ms, from, &msg, &mut c.ap, &c.snap);
+                    if matches!(msg, MavMessage::HEARTBEAT(_)) {
+                        if let Some(ch) = c.failsafe.gcs_heartbeat(wall_ms) {
+                            fx.out.push(status_text(MavSeverity::MAV_SEVERITY_INFO, ch.text()));
+                        }
+                    }
+                    if fx.params_changed {
+                        let store = c.gcs.params.store().clone();
+                        c.failsafe.set_params(&store);
+                    }
                     if let Some(store) = &c.store {
                         if fx.mission_changed {
                             if let Err(e) = store.save_mission(c.gcs.missions.mission()) {
@@ -502,7 +583,11 @@ async fn gcs_loop(
                 None => break,
             },
             _ = heartbeat.tick() => vec![Outgoing::broadcast(telemetry::heartbeat(&lock(&core).ap))],
-            _ = poll.tick() => lock(&core).gcs.poll(wall.elapsed().as_millis() as u64),
+            _ = poll.tick() => {
+                let mut c = lock(&core);
+                let now = c.wall_ms();
+                c.gcs.poll(now)
+            }
         };
         if out.is_empty() {
             continue;

@@ -86,6 +86,15 @@ pub const MPC_MAX_ITER: ParamDef = ParamDef::int(
     500.0,
     "QP solver iteration limit; beyond it the step falls back to the baseline",
 );
+/// MPC_TIME_MAX: the solver's time budget per step.
+pub const MPC_TIME_MAX: ParamDef = ParamDef::real(
+    "MPC_TIME_MAX",
+    100.0,
+    1.0,
+    5000.0,
+    "ms",
+    "QP solver time budget per step; a step that runs out falls back to the baseline (counted)",
+);
 /// MPC_DIST_GAIN: disturbance estimate gain (offset-free).
 pub const MPC_DIST_GAIN: ParamDef = ParamDef::real(
     "MPC_DIST_GAIN",
@@ -123,6 +132,7 @@ pub const MPC_PARAMS: &[ParamDef] = &[
     MPC_QU_SAIL,
     MPC_QU_RUD,
     MPC_MAX_ITER,
+    MPC_TIME_MAX,
     MPC_DIST_GAIN,
     MPC_YAW_I,
     MPC_YAW_IMAX,
@@ -189,7 +199,7 @@ impl MpcConfig {
             rudder_max: params.read_deg(&super::RUD_MAX),
             limits: QpLimits {
                 max_iter: params.read(&MPC_MAX_ITER) as u32,
-                ..QpLimits::default()
+                time_limit_s: params.read(&MPC_TIME_MAX) / 1000.0,
             },
             disturbance_gain: params.read(&MPC_DIST_GAIN),
             yaw_integral_gain: params.read(&MPC_YAW_I),
@@ -211,7 +221,11 @@ impl MpcConfig {
             sail_min: 0.0,
             sail_max: 90f64.to_radians(),
             rudder_max: 35f64.to_radians(),
-            limits: QpLimits::default(),
+            // The time budget of MPC_TIME_MAX: about 700 times the median solve here.
+            limits: QpLimits {
+                time_limit_s: 0.1,
+                ..QpLimits::default()
+            },
             disturbance_gain: 0.3,
             yaw_integral_gain: 0.1,
             yaw_integral_max: 10f64.to_radians(),

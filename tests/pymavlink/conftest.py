@@ -5,13 +5,14 @@ folder, and kills it at teardown.
 The binary is `$SAILMPC_BIN`, or `target/release/sailmpc` of this checkout (what
 `cargo test --release` builds). Every wait is bounded; nothing leaves 127.0.0.1.
 
-The sims run with `--speedup N`, not `--lockstep`: lockstep runs at thousands of times real
-time and streams telemetry on simulated time, about 30 000 messages per wall second, more than
-a Python client parses, so the kernel drops datagrams (about one in eight measured), replies
-included. At 10-50x the streams are a few hundred messages a second and nothing is lost,
-while a 400 s mission still takes seconds.
+The sims run with `--speedup N`, not `--lockstep`: armed, lockstep runs at hundreds to
+thousands of times real time and streams telemetry on simulated time, up to about 30 000
+messages per wall second, more than a Python client parses, so the kernel drops datagrams
+(about one in eight measured at full speed), replies included. At 10-50x the streams are a
+few hundred messages a second and nothing is lost, while a 400 s mission still takes seconds.
 """
 
+import math
 import os
 import socket
 import subprocess
@@ -236,10 +237,17 @@ def download(conn, timeout=10.0):
     return items
 
 
+def cli_param_names():
+    """The parameter names `sailmpc params list` prints, in its order."""
+    out = subprocess.run(
+        [str(BIN), "params", "list"], cwd=REPO, capture_output=True, text=True, timeout=30, check=True
+    ).stdout.splitlines()
+    assert out[0].split()[0] == "name", out[0]
+    return [line.split()[0] for line in out[1:] if line.strip()]
+
+
 def distance_m(lat1, lon1, lat2, lon2):
     """Flat-earth distance in m between two nearby points given in degrees."""
-    import math
-
     r = 6371000.0
     dn = math.radians(lat2 - lat1) * r
     de = math.radians(lon2 - lon1) * r * math.cos(math.radians((lat1 + lat2) / 2))

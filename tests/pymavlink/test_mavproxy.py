@@ -30,20 +30,22 @@ import threading
 import time
 from pathlib import Path
 
-import pytest
 from pymavlink import mavutil
 
-from conftest import REPO, WAYPOINTS, expect, wp_items
+from conftest import REPO, WAYPOINTS, cli_param_names, expect, wp_items
 
 M = mavutil.mavlink
 
 
 def mavproxy_exe():
+    """mavproxy.py beside this Python (the .venv of ./test.sh), else on PATH; no skipping:
+    tests/pymavlink/requirements.txt installs it."""
     here = Path(sys.executable).parent / "mavproxy.py"
-    return str(here) if here.exists() else shutil.which("mavproxy.py")
+    exe = str(here) if here.exists() else shutil.which("mavproxy.py")
+    assert exe, "mavproxy.py not found: pip install -r tests/pymavlink/requirements.txt"
+    return exe
 
 
-@pytest.mark.skipif(mavproxy_exe() is None, reason="MAVProxy is not installed")
 def test_mavproxy_loads_lists_fetches_and_switches_modes(start_sim, tmp_path):
     sim = start_sim(speedup=10)
     conn = sim.connect()
@@ -105,9 +107,7 @@ def test_mavproxy_loads_lists_fetches_and_switches_modes(start_sim, tmp_path):
     assert "Detected vehicle 1:1" in out, out
     # param fetch, then param show.
     assert "Requested parameter list" in out, out
-    from test_params import cli_names
-
-    assert f"Received {len(cli_names())} parameters" in out, out
+    assert f"Received {len(cli_param_names())} parameters" in out, out
     assert re.search(r"^MPC_T\s+0\.5\s*$", out, re.M), out
     # wp list: the vehicle's five items, as in the file.
     assert "Requesting 5 waypoints" in out, out

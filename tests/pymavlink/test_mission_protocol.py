@@ -5,11 +5,12 @@ previous mission stays, and an upload that survives lost items (the vehicle re-r
 1500 ms for item 0, 250 ms for later ones, 5 times) and an out-of-order item (ignored, the
 expected one asked for again at once)."""
 
+import math
 import time
 
 from pymavlink import mavutil
 
-from conftest import WAYPOINTS, download, expect, upload, wp_items
+from conftest import HOME_LAT, HOME_LON, WAYPOINTS, download, expect, upload, wp_items
 
 M = mavutil.mavlink
 
@@ -31,10 +32,8 @@ def test_the_waypoints_file_matches_the_scenario():
     assert items[0]["frame"] == M.MAV_FRAME_GLOBAL
     assert all(i["command"] == M.MAV_CMD_NAV_WAYPOINT for i in items)
     assert all(i["param2"] == 10 for i in items[1:]), "acceptance radius 10 m"
-    # north/east offsets from home (flat earth): (0,0) (100,100) (200,0) (100,-100) (0,0)
-    from conftest import HOME_LAT, HOME_LON
-    import math
-
+    # North/east offsets from home as the companion computes them (WGS-84 equatorial radius,
+    # flat earth): (0,0) (100,100) (200,0) (100,-100) (0,0).
     r = 6378137.0
     for it, (n, e) in zip(items, [(0, 0), (100, 100), (200, 0), (100, -100), (0, 0)]):
         north = math.radians(it["x"] / 1e7 - HOME_LAT) * r

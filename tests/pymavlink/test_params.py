@@ -3,22 +3,13 @@
 echoed by PARAM_VALUE and persists in the state folder across a restart of `sim`; a value
 out of range is refused (not clamped) and answered with the old value and a warning."""
 
-import subprocess
 import time
 
 from pymavlink import mavutil
 
-from conftest import BIN, REPO, expect, recv
+from conftest import cli_param_names as cli_names, expect, recv
 
 M = mavutil.mavlink
-
-
-def cli_names():
-    out = subprocess.run(
-        [str(BIN), "params", "list"], cwd=REPO, capture_output=True, text=True, timeout=30, check=True
-    ).stdout.splitlines()
-    assert out[0].split()[0] == "name", out[0]
-    return [line.split()[0] for line in out[1:] if line.strip()]
 
 
 def read_param(conn, name, timeout=5):

@@ -86,12 +86,15 @@ def test_rtl_comes_home_and_hold_eases_the_sail(start_sim):
     assert ack.result == M.MAV_RESULT_ACCEPTED
     expect(conn, "HEARTBEAT", 5, lambda h: h.get_srcSystem() == 1 and h.custom_mode == 11)
     expect(conn, "STATUSTEXT", 30, lambda t: t.text == "Arrived", "'Arrived' after RTL")
-    pos = expect(conn, "GLOBAL_POSITION_INT", 5)
-    home_dist = distance_m(HOME_LAT, HOME_LON, pos.lat / 1e7, pos.lon / 1e7)
-    # Arrival is declared inside the 10 m acceptance radius (or on passing home); one
-    # position report later (0.5 s simulated at 2-3 m/s) the boat is still within ~12 m.
-    assert home_dist < 13.0, f"{home_dist:.1f} m from home after 'Arrived'"
-    print(f"RTL from {away:.0f} m; {home_dist:.1f} m from home after arrival")
+    # The next 3 s of simulated time (six position reports): arrival is declared inside the
+    # 10 m acceptance radius (WP_RADIUS) or on passing home, so the boat must come within it,
+    # give or take the 0.5 s between reports at 2-3 m/s (2 m of margin).
+    after = []
+    for _ in range(6):
+        pos = expect(conn, "GLOBAL_POSITION_INT", 5)
+        after.append(distance_m(HOME_LAT, HOME_LON, pos.lat / 1e7, pos.lon / 1e7))
+    assert min(after) < 12.0, f"{min(after):.1f} m from home at best after 'Arrived'"
+    print(f"RTL from {away:.0f} m; after arrival " + ", ".join(f"{d:.1f}" for d in after) + " m")
 
     # HOLD while armed: sail eased fully out (servo4 2000 us = 90 deg), rudder centred.
     conn.set_mode("HOLD")
