@@ -35,7 +35,7 @@ while True:
     conn.mav.mission_item_int_send(
         conn.target_system, conn.target_component, item.seq, item.frame, item.command,
         item.current, item.autocontinue, item.param1, item.param2, item.param3, item.param4,
-        int(item.x * 1e7), int(item.y * 1e7), item.z)
+        round(item.x * 1e7), round(item.y * 1e7), item.z)
 
 conn.arducopter_arm()
 conn.set_mode("AUTO")

@@ -6,7 +6,9 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::{Args, Subcommand};
 
-use sailmpc::params::{parm_file, ParamKind, ParamStore};
+use std::io::Write;
+
+use sailmpc::params::{parm_file, ParamStore};
 
 /// Where a command's parameters come from: defaults, then files, then single assignments.
 #[derive(Debug, Args, Default)]
@@ -56,21 +58,22 @@ impl ParamsCommand {
         match self {
             ParamsCommand::List(args) => {
                 let store = args.store()?;
-                println!(
-                    "{:<16} {:>10} {:<5} {:>18}  description",
+                let mut text = format!(
+                    "{:<16} {:>10} {:<5} {:>18}  description\n",
                     "name", "value", "unit", "range"
                 );
                 for (def, value) in store.iter() {
-                    let range = match def.kind {
-                        ParamKind::Int => format!("{}..{}", def.min, def.max),
-                        ParamKind::Real32 => format!("{}..{}", def.min, def.max),
-                    };
-                    println!(
-                        "{:<16} {:>10} {:<5} {:>18}  {}",
+                    let range = format!("{}..{}", def.min, def.max);
+                    text.push_str(&format!(
+                        "{:<16} {:>10} {:<5} {:>18}  {}\n",
                         def.name, value, def.unit, range, def.description
-                    );
+                    ));
                 }
-                Ok(())
+                // `params list | head` closes the pipe early: that is the reader's choice, not an error.
+                match std::io::stdout().lock().write_all(text.as_bytes()) {
+                    Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+                    r => r.context("writing to stdout"),
+                }
             }
             ParamsCommand::Save { file, params } => {
                 let store = params.store()?;
