@@ -11,14 +11,9 @@ use std::time::{Duration, Instant};
 use common::gcs::*;
 
 use mavlink::dialects::ardupilotmega::{
-    MavAutopilot, MavCmd, MavFrame, MavMessage, MavMissionResult, MavMissionType, MavModeFlag,
-    MavResult, MavState, MavType, MissionState, COMMAND_LONG_DATA, HEARTBEAT_DATA,
-    MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA,
+    MavAutopilot, MavCmd, MavMessage, MavMissionResult, MavMissionType, MavResult, MavType,
+    MissionState, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA,
 };
-use tokio::net::UdpSocket;
-
-use sailmpc::guidance::geo::{to_deg_e7, GeoOrigin};
-use sailmpc::link::{Decoder, Framer};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_ground_station_uploads_arms_and_the_mission_completes() {
