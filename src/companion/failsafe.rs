@@ -9,7 +9,7 @@
 //!   action FS_GCS_ENABLE selects, once: continue (long passages must not stop because a radio
 //!   dropped), RTL or HOLD.
 //! - Heel beyond FS_HEEL_MAX: the sail is eased fully at once, whatever the controller says,
-//!   until the heel is back 5 degrees inside the limit.
+//!   until the heel is back 5 degrees (or 30 % of a small limit) inside it.
 
 use crate::model::Input;
 use crate::params::{ParamDef, ParamStore};
@@ -54,8 +54,11 @@ pub const FS_HEEL_MAX: ParamDef = ParamDef::real(
 pub const FAILSAFE_PARAMS: &[ParamDef] =
     &[FS_SENS_TIMEOUT, FS_GCS_TIMEOUT, FS_GCS_ENABLE, FS_HEEL_MAX];
 
-/// Heel margin inside the limit before the heel failsafe releases, rad (hysteresis).
-const HEEL_RELEASE: f64 = 5.0 * std::f64::consts::PI / 180.0;
+/// Heel margin inside the limit before the heel failsafe releases, rad (hysteresis): 5 deg,
+/// or 30 % of a small limit, so that the sail can ever be trimmed again.
+fn heel_release(heel_max: f64) -> f64 {
+    (5f64.to_radians()).min(0.3 * heel_max)
+}
 
 /// What the GCS failsafe does.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -197,7 +200,7 @@ impl Failsafe {
         if !self.heel_limited && heel.abs() > self.heel_max {
             self.heel_limited = true;
             change = Some(Change::HeelLimit);
-        } else if self.heel_limited && heel.abs() < self.heel_max - HEEL_RELEASE {
+        } else if self.heel_limited && heel.abs() < self.heel_max - heel_release(self.heel_max) {
             self.heel_limited = false;
             change = Some(Change::HeelCleared);
         }
