@@ -27,6 +27,25 @@ pub struct Effects {
     pub params_changed: bool,
 }
 
+/// What to do about a frame the dialect could not decode.
+#[derive(Debug, PartialEq)]
+pub enum Undecodable {
+    /// A command with a number the dialect has no name for: ACK it with this result.
+    Command {
+        /// The command number.
+        command: u16,
+        /// The ACK's result (UNSUPPORTED).
+        result: MavResult,
+    },
+    /// Mission protocol messages to send (an upload refused).
+    Messages(Vec<Outgoing>),
+    /// Nothing to do.
+    Ignore,
+}
+
+/// The global frames a mission item may use (MAV_FRAME values).
+const GLOBAL_FRAMES: [u8; 6] = [0, 3, 5, 6, 10, 11];
+
 /// The GCS-facing vehicle.
 pub struct GcsSession {
     own: Address,
@@ -96,6 +115,31 @@ impl GcsSession {
             fx.out.append(&mut extra);
         }
         fx
+    }
+
+    /// A valid frame from `from` whose content the dialect does not know: a COMMAND_LONG or
+    /// COMMAND_INT with an unnamed command still gets its UNSUPPORTED, and a mission item with
+    /// an unnamed command or frame ends the upload with the specific result.
+    pub fn undecodable(&mut self, from: Address, frame: &crate::link::RawFrame) -> Undecodable {
+        use mavlink::dialects::ardupilotmega::MavMissionResult;
+        let for_us = |sys: u8, comp: u8| crate::protocol::addressed_to(self.own, sys, comp);
+        match frame.message_id {
+            // COMMAND_INT (75) and COMMAND_LONG (76): command u16 at 28, targets at 30 and 31.
+            75 | 76 if for_us(frame.byte(30), frame.byte(31)) => Undecodable::Command {
+                command: frame.u16_at(28),
+                result: MavResult::MAV_RESULT_UNSUPPORTED,
+            },
+            // MISSION_ITEM (39) and MISSION_ITEM_INT (73): seq at 28, targets 32 and 33, frame 34.
+            39 | 73 if for_us(frame.byte(32), frame.byte(33)) => {
+                let result = if GLOBAL_FRAMES.contains(&frame.byte(34)) {
+                    MavMissionResult::MAV_MISSION_UNSUPPORTED
+                } else {
+                    MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME
+                };
+                Undecodable::Messages(self.missions.refuse_item(from, frame.u16_at(28), result))
+            }
+            _ => Undecodable::Ignore,
+        }
     }
 
     /// Carries out a request; the ACK result and any messages it asks for.

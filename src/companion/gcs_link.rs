@@ -15,7 +15,7 @@ use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::MavHeader;
 use tokio::net::UdpSocket;
 
-use crate::link::{Decoder, Endpoint, Framer};
+use crate::link::{Decoder, Endpoint, Frame, Framer, RawFrame};
 use crate::protocol::{Address, Outgoing, BROADCAST};
 
 /// How long a peer may be silent before it stops receiving telemetry.
@@ -37,6 +37,8 @@ pub struct GcsLink {
     buf: Vec<u8>,
     /// Datagrams that held no valid MAVLink frame.
     pub junk: u64,
+    /// Valid frames the dialect could not decode, waiting for `take_undecoded`.
+    undecoded: Vec<RawFrame>,
 }
 
 impl GcsLink {
@@ -72,6 +74,7 @@ impl GcsLink {
             framer: Framer::new(own.0, own.1),
             buf: vec![0; 65536],
             junk: 0,
+            undecoded: Vec::new(),
         })
     }
 
@@ -98,7 +101,12 @@ impl GcsLink {
         });
         peer.decoder.push(&self.buf[..n]);
         let mut msgs = Vec::new();
-        while let Some((header, msg)) = peer.decoder.next_message() {
+        let mut undecoded = 0;
+        while let Some(frame) = peer.decoder.next_frame() {
+            let header = match &frame {
+                Frame::Message(h, _) => *h,
+                Frame::Undecoded(r) => r.header,
+            };
             let id = (
                 u8::try_from(header.system_id).unwrap_or(0),
                 header.component_id,
@@ -106,19 +114,50 @@ impl GcsLink {
             if !peer.ids.contains(&id) {
                 peer.ids.push(id);
             }
-            msgs.push((header, msg));
+            match frame {
+                Frame::Message(h, m) => msgs.push((h, m)),
+                Frame::Undecoded(r) => {
+                    undecoded += 1;
+                    self.undecoded.push(r);
+                }
+            }
         }
-        if msgs.is_empty() && !known {
+        if msgs.is_empty() && undecoded == 0 && !known {
             // A stranger that sent nothing valid gets nothing, and no buffer kept for it.
             self.junk += 1;
         } else {
-            if msgs.is_empty() {
+            if msgs.is_empty() && undecoded == 0 {
                 self.junk += 1;
             }
             peer.last_heard = now;
             self.peers.insert(from, peer);
         }
         Ok(msgs)
+    }
+
+    /// Valid frames from the last `recv`s that the dialect could not decode.
+    pub fn take_undecoded(&mut self) -> Vec<RawFrame> {
+        std::mem::take(&mut self.undecoded)
+    }
+
+    /// Sends a COMMAND_ACK for a command number the dialect does not name to the peer `to`.
+    pub async fn send_raw_ack(
+        &mut self,
+        command: u16,
+        result: mavlink::dialects::ardupilotmega::MavResult,
+        to: Address,
+    ) -> io::Result<Vec<u8>> {
+        let bytes = self.framer.command_ack_raw(command, result, to);
+        let targets: Vec<SocketAddr> = self
+            .peers
+            .iter()
+            .filter(|(_, p)| p.ids.iter().any(|id| id.0 == to.0))
+            .map(|(a, _)| *a)
+            .collect();
+        for t in targets {
+            let _ = self.socket.send_to(&bytes, t).await;
+        }
+        Ok(bytes)
     }
 
     /// Sends each message: to the peers that have the target address, or to every live peer

@@ -27,7 +27,7 @@ use crate::protocol::{status_text, Outgoing};
 
 use super::autopilot::{Autopilot, Event, Mode};
 use super::failsafe::{Change, Failsafe, GcsAction, FS_SENS_TIMEOUT};
-use super::gcs::GcsSession;
+use super::gcs::{GcsSession, Undecodable};
 use super::gcs_link::GcsLink;
 use super::persist::StateDir;
 use super::telemetry::{self, Snapshot};
@@ -575,6 +575,21 @@ async fn gcs_loop(
                         }
                     }
                     out.extend(fx.out);
+                }
+                for frame in link.take_undecoded() {
+                    let from = (u8::try_from(frame.header.system_id).unwrap_or(0), frame.header.component_id);
+                    let what = lock(&core).gcs.undecodable(from, &frame);
+                    match what {
+                        Undecodable::Command { command, result } => {
+                            if let Ok(bytes) = link.send_raw_ack(command, result, from).await {
+                                if let Some(t) = tlog.as_mut() {
+                                    let _ = t.frame(clock.load(Ordering::Relaxed), &bytes);
+                                }
+                            }
+                        }
+                        Undecodable::Messages(m) => out.extend(m),
+                        Undecodable::Ignore => {}
+                    }
                 }
                 out
             }

@@ -7,6 +7,7 @@ use std::io::{self, Read};
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::error::MessageReadError;
+use mavlink::Message as _;
 use mavlink::{MavHeader, MavlinkReader};
 
 /// Bytes received but not yet parsed; reads past the end say "would block", not "end of file",
@@ -54,14 +55,75 @@ impl Decoder {
     /// The next complete message, or `None` until more bytes arrive.
     pub fn next_message(&mut self) -> Option<(MavHeader, MavMessage)> {
         loop {
-            match self.reader.read_any_message::<MavMessage>() {
-                Ok(m) => return Some(m),
-                // The frame was consumed; a peer speaking a newer dialect must not stall us.
+            match self.next_frame()? {
+                Frame::Message(h, m) => return Some((h, m)),
+                Frame::Undecoded(_) => {}
+            }
+        }
+    }
+
+    /// The next complete frame with a valid CRC: decoded, or kept raw when its content is not
+    /// in the dialect (an unknown command number, say), so that it can still be answered.
+    pub fn next_frame(&mut self) -> Option<Frame> {
+        loop {
+            match self.reader.read_any_raw_message::<MavMessage>() {
+                Ok(raw) => {
+                    let header = MavHeader {
+                        system_id: raw.system_id(),
+                        component_id: raw.component_id(),
+                        sequence: raw.sequence(),
+                    };
+                    match MavMessage::parse(raw.version(), raw.message_id(), raw.payload()) {
+                        Ok(msg) => return Some(Frame::Message(header, msg)),
+                        Err(_) => {
+                            // A peer speaking a newer dialect must not stall us.
+                            self.rejected += 1;
+                            return Some(Frame::Undecoded(RawFrame {
+                                header,
+                                message_id: raw.message_id(),
+                                payload: raw.payload().to_vec(),
+                            }));
+                        }
+                    }
+                }
+                // Not a frame at all (bad CRC, unknown message id): consumed, counted.
                 Err(MessageReadError::Parse(_)) => self.rejected += 1,
                 Err(MessageReadError::Io(_)) => return None,
             }
         }
     }
+}
+
+/// A frame whose CRC checked but whose content the dialect does not know.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RawFrame {
+    /// The sender's header.
+    pub header: MavHeader,
+    /// The message id.
+    pub message_id: u32,
+    /// The payload as received (MAVLink 2 trims trailing zeros; missing bytes read as 0).
+    pub payload: Vec<u8>,
+}
+
+impl RawFrame {
+    /// Payload byte `i`, 0 past the (trimmed) end.
+    pub fn byte(&self, i: usize) -> u8 {
+        self.payload.get(i).copied().unwrap_or(0)
+    }
+
+    /// Little-endian u16 at payload offset `i`.
+    pub fn u16_at(&self, i: usize) -> u16 {
+        u16::from_le_bytes([self.byte(i), self.byte(i + 1)])
+    }
+}
+
+/// One thing the decoder found.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Frame {
+    /// A message of the dialect.
+    Message(MavHeader, MavMessage),
+    /// A valid frame the dialect cannot decode.
+    Undecoded(RawFrame),
 }
 
 /// Encodes messages as MAVLink 2 frames from one `(system, component)`.
@@ -80,6 +142,33 @@ impl Framer {
             component_id,
             sequence: 0,
         }
+    }
+
+    /// A COMMAND_ACK for a command number the dialect has no name for (so the crate cannot
+    /// encode it): encoded with a placeholder command, then the number and the CRC patched.
+    pub fn command_ack_raw(
+        &mut self,
+        command: u16,
+        result: mavlink::dialects::ardupilotmega::MavResult,
+        to: (u8, u8),
+    ) -> Vec<u8> {
+        use mavlink::dialects::ardupilotmega::{MavCmd, COMMAND_ACK_DATA};
+        // COMMAND_ACK's CRC_EXTRA, from the message definition.
+        const CRC_EXTRA: u8 = 143;
+        let mut bytes = self.frame(&MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+            result,
+            progress: 0,
+            result_param2: 0,
+            target_system: to.0,
+            target_component: to.1,
+        }));
+        // MAVLink 2: 10 header bytes, then the payload (command is its first field), then the CRC.
+        let len = usize::from(bytes[1]);
+        bytes[10..12].copy_from_slice(&command.to_le_bytes());
+        let crc = mavlink::calculate_crc(&bytes[1..10 + len], CRC_EXTRA);
+        bytes[10 + len..12 + len].copy_from_slice(&crc.to_le_bytes());
+        bytes
     }
 
     /// The frame's bytes; the sequence number goes up by one per frame.

@@ -8,4 +8,4 @@ pub mod endpoint;
 pub mod framing;
 
 pub use endpoint::Endpoint;
-pub use framing::{Decoder, Framer};
+pub use framing::{Decoder, Frame, Framer, RawFrame};

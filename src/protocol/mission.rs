@@ -794,6 +794,24 @@ impl MissionServer {
         }
     }
 
+    /// An item from `from` that the MAVLink layer could not even decode (a command or frame
+    /// number unknown to the dialect): when it is the one the upload expects, the upload ends
+    /// with `result` and the old mission stays, as for an item that decodes but is refused.
+    pub fn refuse_item(
+        &mut self,
+        from: Address,
+        seq: u16,
+        result: MavMissionResult,
+    ) -> Vec<Outgoing> {
+        match &self.upload {
+            Some(u) if u.partner == from && u.next_seq() == seq => {
+                self.upload = None;
+                vec![ack_mission(from, result)]
+            }
+            _ => Vec::new(),
+        }
+    }
+
     /// Asks again for overdue items, cancels exhausted uploads, forgets stale downloads.
     pub fn poll(&mut self, now_ms: u64) -> Vec<Outgoing> {
         self.expire_downloads(now_ms);
