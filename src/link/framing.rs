@@ -118,6 +118,9 @@ impl RawFrame {
 }
 
 /// One thing the decoder found.
+// Frames are taken apart as soon as they are read, never stored in bulk, so the size of the
+// Message variant costs nothing worth a Box.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum Frame {
     /// A message of the dialect.
