@@ -10,6 +10,7 @@ use sailmpc::link::Endpoint;
 use sailmpc::model::Boat;
 
 use super::params::ParamArgs;
+use super::signing::SigningArgs;
 
 /// Arguments of `companion`.
 #[derive(Debug, Args)]
@@ -43,6 +44,8 @@ pub struct CompanionArgs {
     auto: bool,
     #[command(flatten)]
     params: ParamArgs,
+    #[command(flatten)]
+    signing: SigningArgs,
 }
 
 impl CompanionArgs {
@@ -65,6 +68,7 @@ impl CompanionArgs {
             },
             auto_start: self.auto,
             on_complete: None,
+            signing: self.signing.options()?,
         };
         let runtime = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(2)

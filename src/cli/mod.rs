@@ -6,6 +6,7 @@ mod experiment;
 mod params;
 mod progress;
 mod scenario;
+mod signing;
 mod sim;
 mod sitl;
 

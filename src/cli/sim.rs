@@ -20,6 +20,7 @@ use sailmpc::sitl::vehicle::{DEFAULT_EPOCH_UNIX_US, DEFAULT_HOME};
 use sailmpc::sitl::{params as sitl_params, Server, TimeMode, Vehicle, VehicleConfig};
 
 use super::params::ParamArgs;
+use super::signing::SigningArgs;
 
 /// Arguments of `sim`.
 #[derive(Debug, Args)]
@@ -62,6 +63,8 @@ pub struct SimArgs {
     quiet: bool,
     #[command(flatten)]
     params: ParamArgs,
+    #[command(flatten)]
+    signing: SigningArgs,
 }
 
 /// The scenario's waypoints as a mission: item 0 is home, then one NAV_WAYPOINT each with the
@@ -115,6 +118,7 @@ impl SimArgs {
         }
         let scenario = Scenario::from_file(&self.scenario)?;
         let params = self.params.store()?;
+        let signing = self.signing.options()?;
         let (lat, lon) = scenario
             .home
             .map(|h| (h.lat_deg, h.lon_deg))
@@ -189,6 +193,7 @@ impl SimArgs {
                         eprintln!("sailmpc: error: writing the summary: {e:#}");
                     }
                 })),
+                signing,
             };
             run(cfg).await
         })?;

@@ -5,6 +5,10 @@
 //! frame, telemetry goes to every live peer, replies go to the peer that asked, and peers that
 //! fall silent expire. `udpout:HOST:PORT` (the default, 127.0.0.1:14550 where QGC and pymavlink
 //! listen) adds one fixed peer that always receives telemetry.
+//!
+//! With MAVLink 2 signing on, every frame passes [`GcsSigning`] first (see there for the rules):
+//! refused messages are dropped and counted, SETUP_SIGNING is consumed here, and every frame
+//! sent is signed. A sender becomes a peer only through a message the policy let through.
 
 use std::collections::HashMap;
 use std::io;
@@ -15,6 +19,7 @@ use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::MavHeader;
 use tokio::net::UdpSocket;
 
+use super::gcs_signing::{GcsSigning, SigningCounters, SigningOptions};
 use crate::link::{Decoder, Endpoint, Framer};
 use crate::protocol::{Address, Outgoing, BROADCAST};
 
@@ -34,14 +39,35 @@ pub struct GcsLink {
     fixed: Option<SocketAddr>,
     peers: HashMap<SocketAddr, Peer>,
     framer: Framer,
+    signing: GcsSigning,
     buf: Vec<u8>,
     /// Datagrams that held no valid MAVLink frame.
     pub junk: u64,
 }
 
+impl Drop for GcsLink {
+    fn drop(&mut self) {
+        // At exit the outgoing timestamp is stored once more (it is also stored ahead).
+        self.signing.close();
+    }
+}
+
 impl GcsLink {
-    /// Opens the link as `own` on `endpoint` (udpin or udpout).
+    /// Opens the link as `own` on `endpoint` (udpin or udpout), unsigned.
     pub async fn bind(endpoint: &Endpoint, own: Address) -> io::Result<GcsLink> {
+        Self::bind_signed(endpoint, own, SigningOptions::default(), None).await
+    }
+
+    /// Opens the link with signing set up by `signing`, its key and timestamps kept in
+    /// `state_dir` (None: nothing persists).
+    pub async fn bind_signed(
+        endpoint: &Endpoint,
+        own: Address,
+        signing: SigningOptions,
+        state_dir: Option<&std::path::Path>,
+    ) -> io::Result<GcsLink> {
+        let signing = GcsSigning::new(own, signing, state_dir)
+            .map_err(|e| io::Error::new(io::ErrorKind::InvalidData, e.to_string()))?;
         let (socket, fixed) = match endpoint {
             Endpoint::UdpIn(addr) => (UdpSocket::bind(addr).await?, None),
             Endpoint::UdpOut(addr) => {
@@ -70,6 +96,7 @@ impl GcsLink {
             fixed,
             peers: HashMap::new(),
             framer: Framer::new(own.0, own.1),
+            signing,
             buf: vec![0; 65536],
             junk: 0,
         })
@@ -78,6 +105,16 @@ impl GcsLink {
     /// The local address the socket is bound to.
     pub fn local_addr(&self) -> io::Result<SocketAddr> {
         self.socket.local_addr()
+    }
+
+    /// Whether signing is on.
+    pub fn signing_enabled(&self) -> bool {
+        self.signing.enabled()
+    }
+
+    /// What the signing policy refused and set up so far.
+    pub fn signing_counters(&self) -> SigningCounters {
+        self.signing.counters()
     }
 
     /// Number of live peers (not counting a fixed udpout target that has not spoken).
@@ -98,7 +135,13 @@ impl GcsLink {
         });
         peer.decoder.push(&self.buf[..n]);
         let mut msgs = Vec::new();
-        while let Some((header, msg)) = peer.decoder.next_message() {
+        let mut frames = 0;
+        let sender = from.to_string();
+        while let Some((header, msg, bytes)) = peer.decoder.next_frame() {
+            frames += 1;
+            if !self.signing.admit(&header, &msg, &bytes, &sender) {
+                continue;
+            }
             let id = (
                 u8::try_from(header.system_id).unwrap_or(0),
                 header.component_id,
@@ -108,14 +151,17 @@ impl GcsLink {
             }
             msgs.push((header, msg));
         }
-        if msgs.is_empty() && !known {
-            // A stranger that sent nothing valid gets nothing, and no buffer kept for it.
+        self.signing.after_datagram();
+        if frames == 0 {
             self.junk += 1;
+        }
+        if msgs.is_empty() && !known {
+            // A stranger that sent nothing valid (or nothing the signing policy accepts) gets
+            // nothing, and no buffer kept for it.
         } else {
-            if msgs.is_empty() {
-                self.junk += 1;
+            if !msgs.is_empty() {
+                peer.last_heard = now;
             }
-            peer.last_heard = now;
             self.peers.insert(from, peer);
         }
         Ok(msgs)
@@ -128,8 +174,10 @@ impl GcsLink {
         self.peers
             .retain(|_, p| now.duration_since(p.last_heard) < PEER_TIMEOUT);
         let mut frames = Vec::with_capacity(out.len());
+        self.signing.before_send(out.len());
         for o in out {
-            let bytes = self.framer.frame(&o.msg);
+            let mut bytes = self.framer.frame(&o.msg);
+            self.signing.sign(&mut bytes);
             let mut targets: Vec<SocketAddr> = self
                 .peers
                 .iter()

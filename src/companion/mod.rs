@@ -8,7 +8,8 @@
 //! - GCS side (component 1, MAV_TYPE_SURFACE_BOAT, ArduPilot Rover's conventions):
 //!   [`autopilot`] (arming, modes, mission execution), [`gcs`] (the mission, parameter and
 //!   command microservices and the telemetry schedule, socket-free), [`gcs_link`] (the UDP
-//!   socket with its peer table), [`telemetry`], [`streams`].
+//!   socket with its peer table), [`gcs_signing`] (MAVLink 2 signing on that link: what passes,
+//!   SETUP_SIGNING, the stored key and timestamps), [`telemetry`], [`streams`].
 //! - [`run`] joins them: the control loop and the GCS task; [`persist`] keeps the mission and
 //!   parameters across restarts; [`tlog`] writes the telemetry log.
 
@@ -16,6 +17,7 @@ pub mod autopilot;
 pub mod estimator;
 pub mod gcs;
 pub mod gcs_link;
+pub mod gcs_signing;
 pub mod persist;
 pub mod run;
 pub mod streams;

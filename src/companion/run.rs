@@ -28,6 +28,7 @@ use crate::protocol::{status_text, Outgoing};
 use super::autopilot::{Autopilot, Event, Mode};
 use super::gcs::GcsSession;
 use super::gcs_link::GcsLink;
+use super::gcs_signing::SigningOptions;
 use super::persist::StateDir;
 use super::telemetry::{self, Snapshot};
 use super::tlog::Tlog;
@@ -91,6 +92,8 @@ pub struct CompanionConfig {
     pub auto_start: bool,
     /// Called once when the mission completes (the sim writes its summary there).
     pub on_complete: Option<OnComplete>,
+    /// MAVLink 2 signing on the GCS link (default: off unless the state directory holds a key).
+    pub signing: SigningOptions,
 }
 
 /// One control period of the track.
@@ -232,9 +235,10 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
         store,
     }));
 
-    let gcs_link = GcsLink::bind(&cfg.gcs, own)
-        .await
-        .with_context(|| format!("GCS link {}", cfg.gcs))?;
+    let gcs_link =
+        GcsLink::bind_signed(&cfg.gcs, own, cfg.signing.clone(), cfg.state_dir.as_deref())
+            .await
+            .with_context(|| format!("GCS link {}", cfg.gcs))?;
     // On stdout, so that scripts and tests can use port 0 and read the port back.
     println!("sailmpc: GCS link on {}", gcs_link.local_addr()?);
     std::io::Write::flush(&mut std::io::stdout())?;

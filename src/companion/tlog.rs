@@ -37,8 +37,13 @@ impl Tlog {
         self.out.write_all(bytes)
     }
 
-    /// Appends a decoded message with its sender's header, re-encoded as MAVLink 2.
+    /// Appends a decoded message with its sender's header, re-encoded as MAVLink 2. A
+    /// SETUP_SIGNING is never written: it carries the signing key (the GCS link consumes it
+    /// before it could get here; this is the second lock on that door).
     pub fn message(&mut self, time_ms: u64, header: MavHeader, msg: &MavMessage) -> io::Result<()> {
+        if matches!(msg, MavMessage::SETUP_SIGNING(_)) {
+            return Ok(());
+        }
         let mut bytes = Vec::with_capacity(64);
         mavlink::write_v2_msg(&mut bytes, header, msg).map_err(io::Error::other)?;
         self.frame(time_ms, &bytes)
@@ -75,6 +80,22 @@ mod tests {
         let (h, m) = d.next_message().expect("a frame follows");
         assert_eq!((h.system_id, h.sequence), (1, 7));
         assert_eq!(m, hb);
+        let _ = std::fs::remove_file(&path);
+    }
+
+    #[test]
+    fn setup_signing_is_never_logged() {
+        let path =
+            std::env::temp_dir().join(format!("sailmpc-tlog-ss-{}.tlog", std::process::id()));
+        let mut log = Tlog::create(&path, 0).expect("create");
+        let setup =
+            MavMessage::SETUP_SIGNING(mavlink::dialects::ardupilotmega::SETUP_SIGNING_DATA {
+                secret_key: [7; 32],
+                ..Default::default()
+            });
+        log.message(0, MavHeader::default(), &setup).expect("write");
+        log.flush().expect("flush");
+        assert_eq!(std::fs::metadata(&path).expect("meta").len(), 0);
         let _ = std::fs::remove_file(&path);
     }
 }

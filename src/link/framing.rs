@@ -7,7 +7,7 @@ use std::io::{self, Read};
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::error::MessageReadError;
-use mavlink::{MavHeader, MavlinkReader};
+use mavlink::{MAVLinkMessageRaw, MavHeader, MavlinkReader, Message};
 
 /// Bytes received but not yet parsed; reads past the end say "would block", not "end of file",
 /// so the crate's reader keeps a partial frame and waits for more.
@@ -57,6 +57,34 @@ impl Decoder {
             match self.reader.read_any_message::<MavMessage>() {
                 Ok(m) => return Some(m),
                 // The frame was consumed; a peer speaking a newer dialect must not stall us.
+                Err(MessageReadError::Parse(_)) => self.rejected += 1,
+                Err(MessageReadError::Io(_)) => return None,
+            }
+        }
+    }
+
+    /// The next complete message with the frame's bytes as received (signature included), or
+    /// `None` until more bytes arrive: what checking a signature needs.
+    pub fn next_frame(&mut self) -> Option<(MavHeader, MavMessage, Vec<u8>)> {
+        loop {
+            match self.reader.read_any_raw_message::<MavMessage>() {
+                Ok(raw) => {
+                    let header = MavHeader {
+                        system_id: raw.system_id(),
+                        component_id: raw.component_id(),
+                        sequence: raw.sequence(),
+                    };
+                    match MavMessage::parse(raw.version(), raw.message_id(), raw.payload()) {
+                        Ok(msg) => {
+                            let bytes = match &raw {
+                                MAVLinkMessageRaw::V1(r) => r.raw_bytes().to_vec(),
+                                MAVLinkMessageRaw::V2(r) => r.raw_bytes().to_vec(),
+                            };
+                            return Some((header, msg, bytes));
+                        }
+                        Err(_) => self.rejected += 1,
+                    }
+                }
                 Err(MessageReadError::Parse(_)) => self.rejected += 1,
                 Err(MessageReadError::Io(_)) => return None,
             }

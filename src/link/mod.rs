@@ -1,4 +1,5 @@
-//! MAVLink transport pieces shared by every socket edge: endpoint strings and framing.
+//! MAVLink transport pieces shared by every socket edge: endpoint strings, framing and
+//! MAVLink 2 message signing.
 //!
 //! The `mavlink` crate is used for framing only (its `udpin` mixes peers and answers whoever
 //! sent last, see DESIGN.md), so each server owns its sockets and feeds bytes through
@@ -6,6 +7,7 @@
 
 pub mod endpoint;
 pub mod framing;
+pub mod signing;
 
 pub use endpoint::Endpoint;
 pub use framing::{Decoder, Framer};
