@@ -436,3 +436,29 @@ async fn setup_signing_needs_the_flag_and_never_reaches_the_tlog() {
         "the key is in the tlog"
     );
 }
+
+#[test]
+fn a_bad_key_file_is_refused_by_name() {
+    let dir = temp_dir("badkey");
+    std::fs::create_dir_all(&dir).expect("dir");
+    let short = dir.join("short.key");
+    std::fs::write(&short, "0123456789abcdef").expect("write");
+    for (file, says) in [
+        (short, "16 bytes; want 32 raw bytes or 64 hex digits"),
+        (dir.join("missing.key"), "missing.key"),
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_sailmpc"))
+            .args(["sim", "--lockstep", "--quiet", "--duration", "1", "--out"])
+            .arg(dir.join("out"))
+            .arg("--signing-key-file")
+            .arg(&file)
+            .output()
+            .expect("run sim");
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains(&file.display().to_string()) && err.contains(says),
+            "{err}"
+        );
+    }
+}

@@ -61,12 +61,12 @@ impl fmt::Debug for SecretKey {
 #[derive(Debug, thiserror::Error)]
 pub enum KeyError {
     /// The file could not be read.
-    #[error("signing key file {path}: {source}")]
+    #[error("signing key file {path}: {cause}")]
     Read {
         /// The file.
         path: PathBuf,
-        /// What failed.
-        source: io::Error,
+        /// What failed (in the message, so it is not also chained as a source).
+        cause: io::Error,
     },
     /// The file held something other than 32 raw bytes or 64 hex digits.
     #[error("signing key file {path}: {len} bytes; want 32 raw bytes or 64 hex digits")]
@@ -115,9 +115,9 @@ impl SecretKey {
 
     /// Reads a key file (see [`SecretKey::parse`]); the error names the file.
     pub fn from_file(path: &Path) -> Result<Self, KeyError> {
-        let bytes = std::fs::read(path).map_err(|source| KeyError::Read {
+        let bytes = std::fs::read(path).map_err(|cause| KeyError::Read {
             path: path.to_path_buf(),
-            source,
+            cause,
         })?;
         SecretKey::parse(&bytes).ok_or_else(|| KeyError::Format {
             path: path.to_path_buf(),
