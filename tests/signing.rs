@@ -22,22 +22,6 @@ const SILENCE: Duration = Duration::from_millis(1500);
 
 struct Sim(Child);
 
-impl Sim {
-    /// Asks the sim to stop as Ctrl-C does (it then flushes its tlog), then waits.
-    fn interrupt(mut self) {
-        let _ = Command::new("kill")
-            .args(["-INT", &self.0.id().to_string()])
-            .status();
-        let until = Instant::now() + Duration::from_secs(20);
-        while Instant::now() < until {
-            if let Ok(Some(_)) = self.0.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
-}
-
 impl Drop for Sim {
     fn drop(&mut self) {
         let _ = self.0.kill();
@@ -193,10 +177,16 @@ impl Client {
         }
     }
 
-    /// Sends a command (signed as the client signs) and returns its ACK within 5 s, if any.
+    /// Sends a command (signed as the client signs, a fresh timestamp each try) and returns
+    /// its ACK, trying three times 3 s apart: UDP may lose a datagram on a loaded machine.
     async fn command(&mut self, cmd: MavCmd, p1: f32, p2: f32) -> Option<MavResult> {
-        self.send(&command(cmd, p1, p2)).await;
-        self.ack(cmd, Duration::from_secs(5)).await
+        for _ in 0..3 {
+            self.send(&command(cmd, p1, p2)).await;
+            if let Some(r) = self.ack(cmd, Duration::from_secs(3)).await {
+                return Some(r);
+            }
+        }
+        None
     }
 
     /// Sends a command that must be ignored; true if no ACK came within [`SILENCE`].
@@ -222,7 +212,7 @@ impl Client {
     /// Turns off the fast streams (signed as the client signs), so the few messages the test
     /// waits for are not lost in a lockstep flood.
     async fn quiet_streams(&mut self) {
-        for id in [1.0, 30.0, 33.0, 36.0, 74.0, 168.0, 251.0] {
+        for id in [1.0, 30.0, 33.0, 36.0, 42.0, 62.0, 74.0, 168.0, 251.0] {
             let r = self
                 .command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, id, -1.0)
                 .await;
@@ -411,11 +401,18 @@ async fn setup_signing_needs_the_flag_and_never_reaches_the_tlog() {
     c.send(&setup_signing(&key("secret"))).await;
     assert!(c.ignored(ARM, 1.0, 0.0).await, "unsigned ARM after setup");
     c.key = Some(key("secret"));
-    c.quiet_streams().await;
     assert_eq!(
         c.command(ARM, 1.0, 0.0).await,
         Some(MavResult::MAV_RESULT_ACCEPTED)
     );
+    // Armed in lockstep, the telemetry floods the tlog; once it holds 64 kB, everything
+    // logged around the SETUP_SIGNING has left the writer's buffer.
+    let tlog_path = out.join("sim.tlog");
+    let until = Instant::now() + Duration::from_secs(30);
+    while std::fs::metadata(&tlog_path).map(|m| m.len()).unwrap_or(0) < 65536 {
+        assert!(Instant::now() < until, "the tlog did not grow");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
     let stored = std::fs::read_to_string(state.join(signing::KEY_FILE)).expect("key stored");
     assert_eq!(stored.trim(), key("secret").to_hex());
     #[cfg(unix)]
@@ -427,9 +424,8 @@ async fn setup_signing_needs_the_flag_and_never_reaches_the_tlog() {
             .mode();
         assert_eq!(mode & 0o777, 0o600);
     }
-    sim.interrupt();
-    let tlog = std::fs::read(out.join("sim.tlog")).expect("tlog written");
-    assert!(tlog.len() > 1000, "the tlog holds the session");
+    drop(sim);
+    let tlog = std::fs::read(&tlog_path).expect("tlog written");
     let k = key("secret");
     assert!(
         !tlog.windows(32).any(|w| w == k.bytes()),
