@@ -5,6 +5,10 @@
 //! frame, telemetry goes to every live peer, replies go to the peer that asked, and peers that
 //! fall silent expire. `udpout:HOST:PORT` (the default, 127.0.0.1:14550 where QGC and pymavlink
 //! listen) adds one fixed peer that always receives telemetry.
+//!
+//! With MAVLink 2 signing on, every frame passes [`GcsSigning`] first (see there for the rules):
+//! refused messages are dropped and counted, SETUP_SIGNING is consumed here, and every frame
+//! sent is signed. A sender becomes a peer only through a message the policy let through.
 
 use std::collections::HashMap;
 use std::io;
@@ -15,6 +19,7 @@ use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::MavHeader;
 use tokio::net::UdpSocket;
 
+use super::gcs_signing::{GcsSigning, SigningCounters, SigningOptions};
 use crate::link::{Decoder, Endpoint, Frame, Framer, RawFrame};
 use crate::protocol::{Address, Outgoing, BROADCAST};
 
@@ -34,6 +39,7 @@ pub struct GcsLink {
     fixed: Option<SocketAddr>,
     peers: HashMap<SocketAddr, Peer>,
     framer: Framer,
+    signing: GcsSigning,
     buf: Vec<u8>,
     /// Datagrams that held no valid MAVLink frame.
     pub junk: u64,
@@ -41,9 +47,29 @@ pub struct GcsLink {
     undecoded: Vec<RawFrame>,
 }
 
+impl Drop for GcsLink {
+    fn drop(&mut self) {
+        // At exit the outgoing timestamp is stored once more (it is also stored ahead).
+        self.signing.close();
+    }
+}
+
 impl GcsLink {
-    /// Opens the link as `own` on `endpoint` (udpin or udpout).
+    /// Opens the link as `own` on `endpoint` (udpin or udpout), unsigned.
     pub async fn bind(endpoint: &Endpoint, own: Address) -> io::Result<GcsLink> {
+        Self::bind_signed(endpoint, own, SigningOptions::default(), None).await
+    }
+
+    /// Opens the link with signing set up by `signing`, its key and timestamps kept in
+    /// `state_dir` (None: nothing persists).
+    pub async fn bind_signed(
+        endpoint: &Endpoint,
+        own: Address,
+        signing: SigningOptions,
+        state_dir: Option<&std::path::Path>,
+    ) -> io::Result<GcsLink> {
+        let signing = GcsSigning::new(own, signing, state_dir)
+            .map_err(|e| io::Error::new(io::ErrorKind::InvalidData, e.to_string()))?;
         let (socket, fixed) = match endpoint {
             Endpoint::UdpIn(addr) => (UdpSocket::bind(addr).await?, None),
             Endpoint::UdpOut(addr) => {
@@ -72,6 +98,7 @@ impl GcsLink {
             fixed,
             peers: HashMap::new(),
             framer: Framer::new(own.0, own.1),
+            signing,
             buf: vec![0; 65536],
             junk: 0,
             undecoded: Vec::new(),
@@ -81,6 +108,16 @@ impl GcsLink {
     /// The local address the socket is bound to.
     pub fn local_addr(&self) -> io::Result<SocketAddr> {
         self.socket.local_addr()
+    }
+
+    /// Whether signing is on.
+    pub fn signing_enabled(&self) -> bool {
+        self.signing.enabled()
+    }
+
+    /// What the signing policy refused and set up so far.
+    pub fn signing_counters(&self) -> SigningCounters {
+        self.signing.counters()
     }
 
     /// Number of live peers (not counting a fixed udpout target that has not spoken).
@@ -101,12 +138,19 @@ impl GcsLink {
         });
         peer.decoder.push(&self.buf[..n]);
         let mut msgs = Vec::new();
-        let mut undecoded = 0;
+        let (mut frames, mut undecoded) = (0, 0);
+        let sender = from.to_string();
         while let Some(frame) = peer.decoder.next_frame() {
-            let header = match &frame {
-                Frame::Message(h, _) => *h,
-                Frame::Undecoded(r) => r.header,
+            frames += 1;
+            let (header, admitted) = match &frame {
+                Frame::Message(h, m, bytes) => (*h, self.signing.admit(h, m, bytes, &sender)),
+                // A frame the dialect cannot decode gives the signing policy nothing to judge:
+                // with signing on it is dropped, like any other unvetted message.
+                Frame::Undecoded(r) => (r.header, !self.signing.enabled()),
             };
+            if !admitted {
+                continue;
+            }
             let id = (
                 u8::try_from(header.system_id).unwrap_or(0),
                 header.component_id,
@@ -115,21 +159,24 @@ impl GcsLink {
                 peer.ids.push(id);
             }
             match frame {
-                Frame::Message(h, m) => msgs.push((h, m)),
+                Frame::Message(h, m, _) => msgs.push((h, m)),
                 Frame::Undecoded(r) => {
                     undecoded += 1;
                     self.undecoded.push(r);
                 }
             }
         }
-        if msgs.is_empty() && undecoded == 0 && !known {
-            // A stranger that sent nothing valid gets nothing, and no buffer kept for it.
+        self.signing.after_datagram();
+        if frames == 0 {
             self.junk += 1;
+        }
+        if msgs.is_empty() && undecoded == 0 && !known {
+            // A stranger that sent nothing valid (or nothing the signing policy accepts) gets
+            // nothing, and no buffer kept for it.
         } else {
-            if msgs.is_empty() && undecoded == 0 {
-                self.junk += 1;
+            if !msgs.is_empty() || undecoded > 0 {
+                peer.last_heard = now;
             }
-            peer.last_heard = now;
             self.peers.insert(from, peer);
         }
         Ok(msgs)
@@ -167,8 +214,10 @@ impl GcsLink {
         self.peers
             .retain(|_, p| now.duration_since(p.last_heard) < PEER_TIMEOUT);
         let mut frames = Vec::with_capacity(out.len());
+        self.signing.before_send(out.len());
         for o in out {
-            let bytes = self.framer.frame(&o.msg);
+            let mut bytes = self.framer.frame(&o.msg);
+            self.signing.sign(&mut bytes);
             let mut targets: Vec<SocketAddr> = self
                 .peers
                 .iter()

@@ -7,8 +7,7 @@ use std::io::{self, Read};
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::error::MessageReadError;
-use mavlink::Message as _;
-use mavlink::{MavHeader, MavlinkReader};
+use mavlink::{MAVLinkMessageRaw, MavHeader, MavlinkReader, Message};
 
 /// Bytes received but not yet parsed; reads past the end say "would block", not "end of file",
 /// so the crate's reader keeps a partial frame and waits for more.
@@ -56,14 +55,15 @@ impl Decoder {
     pub fn next_message(&mut self) -> Option<(MavHeader, MavMessage)> {
         loop {
             match self.next_frame()? {
-                Frame::Message(h, m) => return Some((h, m)),
+                Frame::Message(h, m, _) => return Some((h, m)),
                 Frame::Undecoded(_) => {}
             }
         }
     }
 
     /// The next complete frame with a valid CRC: decoded, or kept raw when its content is not
-    /// in the dialect (an unknown command number, say), so that it can still be answered.
+    /// in the dialect (an unknown command number, say), so that it can still be answered; with
+    /// the frame's bytes as received (signature included), which checking a signature needs.
     pub fn next_frame(&mut self) -> Option<Frame> {
         loop {
             match self.reader.read_any_raw_message::<MavMessage>() {
@@ -73,8 +73,12 @@ impl Decoder {
                         component_id: raw.component_id(),
                         sequence: raw.sequence(),
                     };
+                    let bytes = match &raw {
+                        MAVLinkMessageRaw::V1(r) => r.raw_bytes().to_vec(),
+                        MAVLinkMessageRaw::V2(r) => r.raw_bytes().to_vec(),
+                    };
                     match MavMessage::parse(raw.version(), raw.message_id(), raw.payload()) {
-                        Ok(msg) => return Some(Frame::Message(header, msg)),
+                        Ok(msg) => return Some(Frame::Message(header, msg, bytes)),
                         Err(_) => {
                             // A peer speaking a newer dialect must not stall us.
                             self.rejected += 1;
@@ -82,6 +86,7 @@ impl Decoder {
                                 header,
                                 message_id: raw.message_id(),
                                 payload: raw.payload().to_vec(),
+                                bytes,
                             }));
                         }
                     }
@@ -103,6 +108,8 @@ pub struct RawFrame {
     pub message_id: u32,
     /// The payload as received (MAVLink 2 trims trailing zeros; missing bytes read as 0).
     pub payload: Vec<u8>,
+    /// The whole frame as received.
+    pub bytes: Vec<u8>,
 }
 
 impl RawFrame {
@@ -123,8 +130,8 @@ impl RawFrame {
 #[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum Frame {
-    /// A message of the dialect.
-    Message(MavHeader, MavMessage),
+    /// A message of the dialect, with the frame's bytes as received.
+    Message(MavHeader, MavMessage, Vec<u8>),
     /// A valid frame the dialect cannot decode.
     Undecoded(RawFrame),
 }
