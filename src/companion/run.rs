@@ -291,6 +291,17 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
     let mut status = StatusLine::new(cfg.status_line);
     let mut completion_reported = false;
     let mut pace: Option<(Instant, u64)> = None;
+    // One listener for the whole run: a Ctrl-C that arrives while the loop is busy outside the
+    // select (most of the time, in lockstep) is kept until the loop next waits.
+    let interrupted = Arc::new(tokio::sync::Notify::new());
+    {
+        let interrupted = interrupted.clone();
+        tokio::spawn(async move {
+            if tokio::signal::ctrl_c().await.is_ok() {
+                interrupted.notify_one();
+            }
+        });
+    }
     let result: anyhow::Result<()> = loop {
         let tick = tokio::select! {
             t = link.next_tick(tick_ms) => match t {
@@ -312,7 +323,7 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
                 }
                 Err(e) => break Err(e.into()),
             },
-            _ = tokio::signal::ctrl_c() => break Ok(()),
+            _ = interrupted.notified() => break Ok(()),
         };
         let now = tick.time_ms;
         clock.store(now, Ordering::Relaxed);
