@@ -27,7 +27,6 @@
 use mavlink::dialects::ardupilotmega::{MavAutopilot, MavMessage, MavModeFlag, MavType};
 
 use crate::model::{wrap_2pi, ApparentWind, State, TrueWind};
-use crate::sitl::sensors::EARTH_RADIUS_M;
 use crate::sitl::telemetry::float_name;
 
 /// The autopilot's component id (MAV_COMP_ID_AUTOPILOT1): telemetry comes from it.
@@ -476,10 +475,8 @@ impl VehicleView {
     /// A latitude/longitude (deg) as north/east metres from home, flat-earth.
     pub fn to_local(&self, lat_deg: f64, lon_deg: f64) -> Option<(f64, f64)> {
         let home = self.home?;
-        let lat0 = home.lat_deg.to_radians();
-        let north = (lat_deg - home.lat_deg).to_radians() * EARTH_RADIUS_M;
-        let east = (lon_deg - home.lon_deg).to_radians() * EARTH_RADIUS_M * lat0.cos().max(1e-6);
-        Some((north, east))
+        let origin = crate::guidance::geo::GeoOrigin::from_degrees(home.lat_deg, home.lon_deg);
+        Some(origin.to_local(lat_deg.to_radians(), lon_deg.to_radians()))
     }
 
     /// The true wind, from WIND.

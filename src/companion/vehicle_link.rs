@@ -34,7 +34,7 @@
 #![allow(deprecated)]
 
 use std::collections::VecDeque;
-use std::io::{self, Read};
+use std::io;
 use std::net::SocketAddr;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -45,15 +45,14 @@ use mavlink::dialects::ardupilotmega::{
     MavType, COMMAND_ACK_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA, RC_CHANNELS_OVERRIDE_DATA,
     REQUEST_DATA_STREAM_DATA,
 };
-use mavlink::error::MessageReadError;
-use mavlink::{MAVLinkMessageRaw, MavHeader, MavlinkReader, Message};
+use mavlink::MavHeader;
 use tokio::io::AsyncWriteExt;
 use tokio::net::tcp::{OwnedReadHalf, OwnedWriteHalf};
 use tokio::net::{TcpListener, TcpStream, UdpSocket};
 use tokio::sync::{mpsc, watch};
 use tokio::time::Instant;
 
-use crate::link::{Endpoint, Framer};
+use crate::link::{Decoder, Endpoint, Framer};
 use crate::model::Input;
 use crate::params::{ParamDef, ParamKind, ParamStore};
 use crate::sitl::lockstep::Marker;
@@ -546,64 +545,6 @@ pub struct Tick {
     pub notices: Vec<Notice>,
 }
 
-/// Decodes MAVLink frames and keeps each frame's raw bytes.
-struct RawDecoder {
-    reader: MavlinkReader<Pending>,
-    rejected: u64,
-}
-
-/// Received bytes not yet parsed; reading past the end says "would block" (see link::framing).
-#[derive(Default)]
-struct Pending(VecDeque<u8>);
-
-impl Read for Pending {
-    fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
-        if self.0.is_empty() {
-            return Err(io::ErrorKind::WouldBlock.into());
-        }
-        self.0.read(buf)
-    }
-}
-
-impl RawDecoder {
-    fn new() -> Self {
-        RawDecoder {
-            reader: MavlinkReader::new(Pending::default()),
-            rejected: 0,
-        }
-    }
-
-    fn push(&mut self, bytes: &[u8]) {
-        self.reader.get_mut().0.extend(bytes);
-    }
-
-    fn next(&mut self) -> Option<(MavHeader, MavMessage, Vec<u8>)> {
-        loop {
-            match self.reader.read_any_raw_message::<MavMessage>() {
-                Ok(raw) => {
-                    let header = MavHeader {
-                        system_id: raw.system_id(),
-                        component_id: raw.component_id(),
-                        sequence: raw.sequence(),
-                    };
-                    match MavMessage::parse(raw.version(), raw.message_id(), raw.payload()) {
-                        Ok(msg) => {
-                            let bytes = match &raw {
-                                MAVLinkMessageRaw::V1(r) => r.raw_bytes().to_vec(),
-                                MAVLinkMessageRaw::V2(r) => r.raw_bytes().to_vec(),
-                            };
-                            return Some((header, msg, bytes));
-                        }
-                        Err(_) => self.rejected += 1,
-                    }
-                }
-                Err(MessageReadError::Parse(_)) => self.rejected += 1,
-                Err(MessageReadError::Io(_)) => return None,
-            }
-        }
-    }
-}
-
 enum Source {
     Tcp(OwnedReadHalf),
     Udp {
@@ -658,7 +599,7 @@ pub struct VehicleLink {
     endpoint: String,
     cfg: LinkConfig,
     source: Source,
-    decoder: RawDecoder,
+    decoder: Decoder,
     out: mpsc::UnboundedSender<Out>,
     writer: tokio::task::JoinHandle<()>,
     tap: Option<mpsc::Sender<LinkFrame>>,
@@ -714,7 +655,7 @@ impl VehicleLink {
             endpoint: name,
             cfg,
             source,
-            decoder: RawDecoder::new(),
+            decoder: Decoder::new(),
             out,
             writer,
             tap: None,
@@ -1015,7 +956,7 @@ impl VehicleLink {
     }
 
     fn pop_decoded(&mut self) -> Option<(MavHeader, MavMessage)> {
-        let (header, msg, bytes) = self.decoder.next()?;
+        let (header, msg, bytes) = self.decoder.next_message_with_bytes()?;
         if let Source::Udp {
             peer,
             candidate,
@@ -1488,10 +1429,10 @@ mod tests {
         let rec = tlog_record(0x0102_0304_0506_0708, &frame);
         assert_eq!(&rec[..8], &[1, 2, 3, 4, 5, 6, 7, 8]);
         assert_eq!(&rec[8..], &frame[..]);
-        let mut d = RawDecoder::new();
+        let mut d = Decoder::new();
         d.push(&[0x55, 0x00]);
         d.push(&frame);
-        let (h, m, bytes) = d.next().expect("frame");
+        let (h, m, bytes) = d.next_message_with_bytes().expect("frame");
         assert_eq!((h.system_id, h.component_id), (1, 191));
         assert_eq!(m, heartbeat());
         assert_eq!(bytes, frame, "raw bytes exactly as sent");

@@ -61,6 +61,17 @@ impl Decoder {
         }
     }
 
+    /// The next decoded message with its frame's bytes as received (undecodable frames are
+    /// skipped and counted): what a `.tlog` tap needs.
+    pub fn next_message_with_bytes(&mut self) -> Option<(MavHeader, MavMessage, Vec<u8>)> {
+        loop {
+            match self.next_frame()? {
+                Frame::Message(h, m, b) => return Some((h, m, b)),
+                Frame::Undecoded(_) => {}
+            }
+        }
+    }
+
     /// The next complete frame with a valid CRC: decoded, or kept raw when its content is not
     /// in the dialect (an unknown command number, say), so that it can still be answered; with
     /// the frame's bytes as received (signature included), which checking a signature needs.
