@@ -37,10 +37,20 @@ pub fn start_sim_with(
     state: &std::path::Path,
     extra: &[&str],
 ) -> (Sim, u16) {
+    start_sim_timed(out, state, "--lockstep", extra)
+}
+
+/// `start_sim_with` in another time mode: `"--lockstep"` or e.g. `"--speedup=20"`.
+pub fn start_sim_timed(
+    out: &std::path::Path,
+    state: &std::path::Path,
+    time_mode: &str,
+    extra: &[&str],
+) -> (Sim, u16) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_sailmpc"))
         .args([
             "sim",
-            "--lockstep",
+            time_mode,
             "--quiet",
             "--no-noise",
             "--duration",
