@@ -37,7 +37,7 @@ async fn hammer(port: u16, share: u16, stop: Instant) -> (u32, u32) {
     while Instant::now() < stop {
         let index = share + 3 * (k % 11);
         k += 1;
-        let by_param = k % 2 == 0;
+        let by_param = k.is_multiple_of(2);
         if by_param {
             c.send(&MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
                 param_index: index as i16,
