@@ -13,6 +13,8 @@ echo "== cargo clippy (all targets, warnings are errors)"
 cargo clippy --release --all-targets -- -D warnings
 echo "== cargo test --release"
 cargo test --release
+echo "== the criterion benches, each run once as a test (cargo test --release --benches)"
+cargo test --release --benches
 
 echo "== pymavlink and MAVProxy tests (tests/pymavlink)"
 VENV=.venv

@@ -124,3 +124,55 @@ def test_mavproxy_loads_lists_fetches_and_switches_modes(start_sim, tmp_path):
     auto, hold = out.index("AP: Mode AUTO"), out.rindex("AP: Mode HOLD")
     assert auto < hold
     assert "AUTO>" in out[auto:hold] and "HOLD>" in out[hold:], out
+
+
+def test_mavproxy_as_the_readme_runs_it(tmp_path):
+    """The README's form: `sim` sends to a UDP port (14550 by default; a free one here) and
+    MAVProxy listens there with `--master=udpin:127.0.0.1:PORT`."""
+    from conftest import BIN, _die_with_parent, free_udp_port
+
+    port = free_udp_port()
+    sim = subprocess.Popen(
+        [str(BIN), "sim", "--quiet", "--no-noise", "--speedup", "10",
+         "--gcs", f"udpout:127.0.0.1:{port}", "--out", str(tmp_path / "out"),
+         "--state-dir", str(tmp_path / "state")],
+        cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, preexec_fn=_die_with_parent)
+    stage2 = tmp_path / "stage2.txt"
+    stage2.write_text("repeat clean\nwp list\nmode HOLD\n")
+    cmd = [
+        mavproxy_exe(), f"--master=udpin:127.0.0.1:{port}", "--target-system=1",
+        "--target-component=1", "--non-interactive", "--no-state",
+        f"--cmd=set param_ftp 0; param fetch; repeat add 3 script {stage2}",
+    ]
+    proc = subprocess.Popen(
+        cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        stdin=subprocess.DEVNULL, start_new_session=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    lines = []
+    reader = threading.Thread(target=lambda: [lines.append(l.rstrip("\n")) for l in proc.stdout], daemon=True)
+    reader.start()
+    deadline = time.monotonic() + 45
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            if re.search(r"AP: Mode HOLD|Got COMMAND_ACK: DO_SET_MODE", "\n".join(lines)) and \
+                    "Requesting 5 waypoints" in "\n".join(lines):
+                time.sleep(0.5)
+                break
+            time.sleep(0.1)
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=5)
+        reader.join(timeout=5)
+        sim.kill()
+        sim.wait()
+    out = "\n".join(lines)
+    print(out)
+    assert "Detected vehicle 1:1" in out, out
+    assert f"Received {len(cli_param_names())} parameters" in out, out
+    assert "Requesting 5 waypoints" in out, out
+    assert "Got COMMAND_ACK: DO_SET_MODE: ACCEPTED" in out, out
