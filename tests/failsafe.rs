@@ -4,7 +4,6 @@
 
 mod common;
 
-use std::process::Command;
 use std::time::{Duration, Instant};
 
 use common::gcs::*;
@@ -57,24 +56,9 @@ fn the_heel_limit_eases_the_sail_whatever_the_controller_says() {
     // this course (results/REPORT.md); with a 5 deg hard limit the failsafe must step in.
     let run = |extra: &[&str]| {
         let out = temp_dir(&format!("fs-heel-{}", extra.len()));
-        let o = Command::new(env!("CARGO_BIN_EXE_sailmpc"))
-            .args([
-                "sim",
-                "--auto",
-                "--lockstep",
-                "--quiet",
-                "--no-noise",
-                "--gcs",
-                "udpout:127.0.0.1:9",
-            ])
-            .args(["--set", "CTRL_TYPE=1", "--duration", "800"])
-            .args(extra)
-            .arg("--out")
-            .arg(&out)
-            .output()
-            .expect("run sim");
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let stdout = String::from_utf8_lossy(&o.stdout).to_string();
+        let mut args = vec!["--set", "CTRL_TYPE=1", "--duration", "800"];
+        args.extend_from_slice(extra);
+        let stdout = run_unattended(&out, &args);
         let heel: f64 = stdout
             .split("heel max ")
             .nth(1)

@@ -5,7 +5,6 @@
 
 mod common;
 
-use std::process::Command;
 use std::time::{Duration, Instant};
 
 use common::gcs::*;
@@ -103,22 +102,7 @@ async fn a_ground_station_uploads_arms_and_the_mission_completes() {
 #[test]
 fn an_unattended_lockstep_run_matches_the_in_process_experiment() {
     let out = temp_dir("auto");
-    let o = Command::new(env!("CARGO_BIN_EXE_sailmpc"))
-        .args([
-            "sim",
-            "--auto",
-            "--lockstep",
-            "--quiet",
-            "--no-noise",
-            "--gcs",
-            "udpout:127.0.0.1:9",
-            "--out",
-        ])
-        .arg(&out)
-        .output()
-        .expect("run sim");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let stdout = String::from_utf8_lossy(&o.stdout);
+    let stdout = run_unattended(&out, &[]);
     println!("{stdout}");
     let times: Vec<f64> = stdout
         .split('#')

@@ -896,19 +896,39 @@ impl MissionServer {
         out
     }
 
+    /// Why a download request cannot be served now, if it cannot: another mission type, or an
+    /// upload in progress (the mission is about to change under any reader; ArduPilot refuses
+    /// too).
+    fn refuse_download(
+        &self,
+        from: Address,
+        mission_type: MavMissionType,
+    ) -> Option<Vec<Outgoing>> {
+        if mission_type != MavMissionType::MAV_MISSION_TYPE_MISSION {
+            return Some(vec![ack(
+                from,
+                MavMissionResult::MAV_MISSION_UNSUPPORTED,
+                mission_type,
+                0,
+            )]);
+        }
+        if self.upload.is_some() {
+            return Some(vec![ack_mission(
+                from,
+                MavMissionResult::MAV_MISSION_DENIED,
+            )]);
+        }
+        None
+    }
+
     fn on_request_list(
         &mut self,
         now_ms: u64,
         from: Address,
         mission_type: MavMissionType,
     ) -> Vec<Outgoing> {
-        use MavMissionResult::*;
-        if mission_type != MavMissionType::MAV_MISSION_TYPE_MISSION {
-            return vec![ack(from, MAV_MISSION_UNSUPPORTED, mission_type, 0)];
-        }
-        // The mission is about to change under any reader; ArduPilot refuses too.
-        if self.upload.is_some() {
-            return vec![ack_mission(from, MAV_MISSION_DENIED)];
+        if let Some(refusal) = self.refuse_download(from, mission_type) {
+            return refusal;
         }
         let len = self.mission.len();
         self.downloads.retain(|d| d.partner != from);
@@ -941,11 +961,8 @@ impl MissionServer {
         mission_type: MavMissionType,
     ) -> Vec<Outgoing> {
         use MavMissionResult::*;
-        if mission_type != MavMissionType::MAV_MISSION_TYPE_MISSION {
-            return vec![ack(from, MAV_MISSION_UNSUPPORTED, mission_type, 0)];
-        }
-        if self.upload.is_some() {
-            return vec![ack_mission(from, MAV_MISSION_DENIED)];
+        if let Some(refusal) = self.refuse_download(from, mission_type) {
+            return refusal;
         }
         let Some(item) = self.mission.items.get(usize::from(seq)) else {
             return vec![ack_mission(from, MAV_MISSION_INVALID_SEQUENCE)];

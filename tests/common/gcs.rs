@@ -271,3 +271,18 @@ pub async fn download(c: &mut Client) -> Vec<MISSION_ITEM_INT_DATA> {
     }
     items
 }
+
+/// Runs `sailmpc sim --auto --lockstep` (no noise, telemetry to the discard port) with `extra`
+/// arguments, writing into `out`; returns its stdout, the summary line among it.
+pub fn run_unattended(out: &std::path::Path, extra: &[&str]) -> String {
+    let o = Command::new(env!("CARGO_BIN_EXE_sailmpc"))
+        .args(["sim", "--auto", "--lockstep", "--quiet", "--no-noise"])
+        .args(["--gcs", "udpout:127.0.0.1:9"])
+        .args(extra)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .expect("run sim");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stdout).to_string()
+}

@@ -46,6 +46,37 @@ def mavproxy_exe():
     return exe
 
 
+def run_mavproxy(cmd, done, timeout=45):
+    """Runs MAVProxy `cmd` (headless) until `done(text)` holds on its output or `timeout` s
+    pass, then stops it; returns the output."""
+    proc = subprocess.Popen(
+        cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        stdin=subprocess.DEVNULL, start_new_session=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    lines = []
+    # Collect line by line so the test can stop as soon as the last step shows.
+    reader = threading.Thread(target=lambda: [lines.append(l.rstrip("\n")) for l in proc.stdout], daemon=True)
+    reader.start()
+    deadline = time.monotonic() + timeout
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            if done("\n".join(lines)):
+                break
+            time.sleep(0.1)
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=5)
+        reader.join(timeout=5)
+    out = "\n".join(lines)
+    print(out)
+    return out
+
+
 def test_mavproxy_loads_lists_fetches_and_switches_modes(start_sim, tmp_path):
     sim = start_sim(speedup=10)
     conn = sim.connect()
@@ -69,35 +100,9 @@ def test_mavproxy_loads_lists_fetches_and_switches_modes(start_sim, tmp_path):
         f"--cmd=set param_ftp 0; wp load {WAYPOINTS.relative_to(REPO)}; param fetch; "
         f"repeat add 3 script {stage2}",
     ]
-    proc = subprocess.Popen(
-        cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-        stdin=subprocess.DEVNULL, start_new_session=True,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    out = run_mavproxy(
+        cmd, lambda text: re.search(r"AP: Mode AUTO[\s\S]*AP: Mode HOLD[\s\S]*HOLD>", text)
     )
-    lines = []
-    # Collect line by line so the test can stop as soon as the last step shows.
-    def read():
-        for line in proc.stdout:
-            lines.append(line.rstrip("\n"))
-    reader = threading.Thread(target=read, daemon=True)
-    reader.start()
-    deadline = time.monotonic() + 45
-    try:
-        while time.monotonic() < deadline and proc.poll() is None:
-            text = "\n".join(lines)
-            if re.search(r"AP: Mode AUTO[\s\S]*AP: Mode HOLD[\s\S]*HOLD>", text):
-                break
-            time.sleep(0.1)
-    finally:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=5)
-        reader.join(timeout=5)
-    out = "\n".join(lines)
-    print(out)
 
     # wp load: read the file, sent it, the vehicle accepted it.
     assert re.search(r"Loaded 5 waypoints from .*four_point\.waypoints", out), out
@@ -144,34 +149,16 @@ def test_mavproxy_as_the_readme_runs_it(tmp_path):
         "--target-component=1", "--non-interactive", "--no-state",
         f"--cmd=set param_ftp 0; param fetch; repeat add 3 script {stage2}",
     ]
-    proc = subprocess.Popen(
-        cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-        stdin=subprocess.DEVNULL, start_new_session=True,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"},
-    )
-    lines = []
-    reader = threading.Thread(target=lambda: [lines.append(l.rstrip("\n")) for l in proc.stdout], daemon=True)
-    reader.start()
-    deadline = time.monotonic() + 45
     try:
-        while time.monotonic() < deadline and proc.poll() is None:
-            if re.search(r"AP: Mode HOLD|Got COMMAND_ACK: DO_SET_MODE", "\n".join(lines)) and \
-                    "Requesting 5 waypoints" in "\n".join(lines):
-                time.sleep(0.5)
-                break
-            time.sleep(0.1)
+        out = run_mavproxy(
+            cmd,
+            lambda text: all(
+                x in text for x in ("Got COMMAND_ACK: DO_SET_MODE", "Requesting 5 waypoints", "parameters")
+            ) and re.search(r"Received \d+ parameters", text),
+        )
     finally:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=5)
-        reader.join(timeout=5)
         sim.kill()
         sim.wait()
-    out = "\n".join(lines)
-    print(out)
     assert "Detected vehicle 1:1" in out, out
     assert f"Received {len(cli_param_names())} parameters" in out, out
     assert "Requesting 5 waypoints" in out, out
