@@ -27,6 +27,8 @@ pub fn param_tables() -> Vec<&'static [params::ParamDef]> {
         control::MPC_PARAMS,
         control::SAILBOAT_PARAMS,
         guidance::GUIDANCE_PARAMS,
+        guidance::NAVIGATOR_PARAMS,
+        guidance::SAILING_PARAMS,
         companion::autopilot::AUTOPILOT_PARAMS,
         companion::failsafe::FAILSAFE_PARAMS,
         companion::vehicle_link::VEHICLE_LINK_PARAMS,
@@ -62,7 +64,26 @@ mod tests {
 
     #[test]
     fn parameter_defaults_are_the_papers_settings() {
-        let store = default_params();
+        let mut store = default_params();
+        // The one departure by default: roll is steered to the capped max-thrust heel, not 0.
+        for mode in [
+            control::MpcMode::Collaborative,
+            control::MpcMode::Separated,
+            control::MpcMode::OffsetFree,
+        ] {
+            let ours = control::MpcConfig::from_params(&store, mode);
+            assert_eq!(ours.roll_ref_cap, Some(15f64.to_radians()));
+            assert_eq!(
+                control::MpcConfig {
+                    roll_ref_cap: None,
+                    ..ours
+                },
+                control::MpcConfig::paper(mode)
+            );
+        }
+        store
+            .apply_assignments(&["MPC_ROLL_REF=0".into()])
+            .expect("MPC_ROLL_REF");
         for mode in [
             control::MpcMode::Collaborative,
             control::MpcMode::Separated,

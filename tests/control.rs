@@ -180,7 +180,7 @@ fn sidewind_metrics() -> Vec<(ControllerKind, SidewindMetrics)> {
     experiment::sidewind(
         &sc,
         &ControllerKind::ALL,
-        &sailmpc::default_params(),
+        &sc.params_over(&sailmpc::default_params()),
         &|_| {},
     )
     .into_iter()
@@ -283,7 +283,7 @@ fn four_point_completes_for_every_controller_and_collaborative_is_steadier() {
     let results = experiment::four_point(
         &sc,
         &ControllerKind::ALL,
-        &sailmpc::default_params(),
+        &sc.params_over(&sailmpc::default_params()),
         &|_| {},
     );
     for r in &results {

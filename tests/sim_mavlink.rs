@@ -114,7 +114,7 @@ fn an_unattended_lockstep_run_matches_the_in_process_experiment() {
     let runs = sailmpc::experiment::four_point(
         &scenario,
         &[sailmpc::control::ControllerKind::Collaborative],
-        &sailmpc::default_params(),
+        &scenario.params_over(&sailmpc::default_params()),
         &|_| {},
     );
     let expected = &runs[0].metrics.arrival_s;

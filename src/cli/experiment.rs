@@ -70,12 +70,15 @@ impl ExperimentArgs {
             .collect::<anyhow::Result<Vec<_>>>()?;
         std::fs::create_dir_all(&self.out)
             .with_context(|| format!("creating {}", self.out.display()))?;
-        let params = self.params.store()?;
+        // Each scenario brings the parameters it is defined with (the paper's guidance and
+        // roll reference); --params and --set still win.
+        let mut params = self.params.store()?;
         let paper = PaperResults::load();
         let started = Instant::now();
         let (mut sidewind, mut four_point) = (Vec::new(), Vec::new());
         if matches!(self.which, Which::Sidewind | Which::All) {
             let scenario = Scenario::from_file(&self.sidewind)?;
+            params = self.params.store_for(&scenario)?;
             let bar = progress::bar("side wind");
             sidewind = experiment::sidewind(&scenario, &kinds, &params, &|f| {
                 bar.set_position((f * 1000.0) as u64)
@@ -95,6 +98,7 @@ impl ExperimentArgs {
         }
         if matches!(self.which, Which::FourPoint | Which::All) {
             let scenario = Scenario::from_file(&self.four_point)?;
+            params = self.params.store_for(&scenario)?;
             let bar = progress::bar("four point");
             four_point = experiment::four_point(&scenario, &kinds, &params, &|f| {
                 bar.set_position((f * 1000.0) as u64)

@@ -25,7 +25,16 @@ impl ParamArgs {
     /// The defaults with the files and assignments applied; any bad line or value is an error
     /// naming it, and nothing is half applied.
     pub fn store(&self) -> anyhow::Result<ParamStore> {
-        let mut store = sailmpc::default_params();
+        self.store_over(sailmpc::default_params())
+    }
+
+    /// As `store`, on top of the defaults with `scenario`'s `[params]` (the files and
+    /// assignments still win).
+    pub fn store_for(&self, scenario: &sailmpc::scenario::Scenario) -> anyhow::Result<ParamStore> {
+        self.store_over(scenario.params_over(&sailmpc::default_params()))
+    }
+
+    fn store_over(&self, mut store: ParamStore) -> anyhow::Result<ParamStore> {
         for file in &self.files {
             let entries = parm_file::load(file)?;
             parm_file::apply(&mut store, &entries)

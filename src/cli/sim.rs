@@ -117,7 +117,7 @@ impl SimArgs {
             );
         }
         let scenario = Scenario::from_file(&self.scenario)?;
-        let params = self.params.store()?;
+        let params = self.params.store_for(&scenario)?;
         let signing = self.signing.options()?;
         let (lat, lon) = scenario
             .home

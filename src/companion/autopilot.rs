@@ -13,7 +13,7 @@
 
 use crate::control::{Controller, ControllerKind};
 use crate::guidance::geo::GeoOrigin;
-use crate::guidance::{Leg, Point, LOS_LOOKAHEAD, WP_RADIUS};
+use crate::guidance::{Leg, Navigator, Point, SailEvent, Situation, WP_RADIUS};
 use crate::model::{Boat, Input, State, TrueWind};
 use crate::params::{ParamDef, ParamStore};
 use crate::protocol::mission::{Mission, MissionItem};
@@ -107,6 +107,8 @@ pub enum Event {
     Arrived,
     /// The controller fell back to its baseline this period.
     Fallback,
+    /// The sailing guidance tacked, gybed, or found the boat in irons.
+    Sail(SailEvent),
 }
 
 /// Mission progress, as MISSION_CURRENT reports it.
@@ -161,6 +163,7 @@ pub struct Autopilot {
     params: ParamStore,
     kind: ControllerKind,
     controller: Box<dyn Controller>,
+    nav: Navigator,
     armed: bool,
     mode: Mode,
     origin: Option<GeoOrigin>,
@@ -182,11 +185,13 @@ impl Autopilot {
     pub fn new(boat: Boat, params: ParamStore) -> Self {
         let kind = ControllerKind::from_params(&params);
         let controller = kind.build(&boat, &params);
+        let nav = Navigator::new(&boat, &params);
         Autopilot {
             boat,
             params,
             kind,
             controller,
+            nav,
             armed: false,
             mode: Mode::Hold,
             origin: None,
@@ -205,6 +210,7 @@ impl Autopilot {
     pub fn set_params(&mut self, params: ParamStore) {
         self.kind = ControllerKind::from_params(&params);
         self.controller = self.kind.build(&self.boat, &params);
+        self.nav = Navigator::new(&self.boat, &params);
         self.params = params;
     }
 
@@ -447,6 +453,13 @@ impl Autopilot {
             self.progress = Progress::Active;
         }
         self.retarget();
+        let situation = Situation {
+            t,
+            position: self.position,
+            heading: state.heading,
+            surge: state.surge,
+            wind: *wind,
+        };
         let mut nav = None;
         let mut heading_ref = None;
         // Arriving hands over to the next item within the same period, as the experiment's
@@ -459,8 +472,11 @@ impl Autopilot {
                 self.arrive();
                 continue;
             }
-            let lookahead = self.params.read(&LOS_LOOKAHEAD);
-            let h = target.leg.los_heading(&self.position, lookahead);
+            let n = self.nav.steer(&situation, &target.leg);
+            if let Some(e) = n.course.event {
+                self.pending.push(Event::Sail(e));
+            }
+            let h = n.heading_ref;
             heading_ref = Some(h);
             nav = Some(NavStatus {
                 heading_ref: h,
@@ -484,7 +500,11 @@ impl Autopilot {
                         from: self.position,
                         to: point,
                     };
-                    let h = leg.los_heading(&self.position, self.params.read(&LOS_LOOKAHEAD));
+                    let n = self.nav.steer(&situation, &leg);
+                    if let Some(e) = n.course.event {
+                        self.pending.push(Event::Sail(e));
+                    }
+                    let h = n.heading_ref;
                     heading_ref = Some(h);
                     nav = Some(NavStatus {
                         heading_ref: h,

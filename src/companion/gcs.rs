@@ -270,6 +270,7 @@ impl GcsSession {
                 Event::Armed(true) => out.push(info("Armed".into())),
                 Event::Armed(false) => out.push(info("Disarmed".into())),
                 Event::Arrived => out.push(info("Arrived".into())),
+                Event::Sail(e) => out.push(sail_status(e)),
                 Event::Fallback => {
                     // Once at the first fallback and then at every hundredth, not every period.
                     let n = ap.fallbacks();
@@ -334,6 +335,45 @@ impl GcsSession {
     pub fn uploading(&self) -> bool {
         self.missions.is_uploading()
     }
+}
+
+/// The STATUSTEXT for a sailing-guidance event ("Tacking to port", "In irons: bearing away").
+fn sail_status(e: &crate::guidance::SailEvent) -> Outgoing {
+    use crate::guidance::SailEvent;
+    let (severity, text) = match e {
+        SailEvent::StartedBeat { tack, upwind: true } => (
+            MavSeverity::MAV_SEVERITY_INFO,
+            format!("Beating upwind on {} tack", tack.name()),
+        ),
+        SailEvent::StartedBeat {
+            tack,
+            upwind: false,
+        } => (
+            MavSeverity::MAV_SEVERITY_INFO,
+            format!("Gybing downwind, {} gybe", tack.name()),
+        ),
+        SailEvent::Turn { to, upwind: true } => (
+            MavSeverity::MAV_SEVERITY_INFO,
+            format!("Tacking to {}", to.name()),
+        ),
+        SailEvent::Turn { to, upwind: false } => (
+            MavSeverity::MAV_SEVERITY_INFO,
+            format!("Gybing to {}", to.name()),
+        ),
+        SailEvent::TurnDone { seconds } => (
+            MavSeverity::MAV_SEVERITY_INFO,
+            format!("Tack complete in {seconds:.1} s"),
+        ),
+        SailEvent::InIrons => (
+            MavSeverity::MAV_SEVERITY_WARNING,
+            "In irons: bearing away".to_string(),
+        ),
+        SailEvent::Recovered { seconds } => (
+            MavSeverity::MAV_SEVERITY_INFO,
+            format!("Out of irons after {seconds:.1} s"),
+        ),
+    };
+    status_text(severity, &text)
 }
 
 #[cfg(test)]

@@ -60,6 +60,14 @@ pub const MPC_QY_ROLL: ParamDef = ParamDef::real(
     "",
     "MPC weight on the roll angle (collaborative forms)",
 );
+/// MPC_ROLL_REF: what the roll output is steered toward (collaborative forms).
+pub const MPC_ROLL_REF: ParamDef = ParamDef::int(
+    "MPC_ROLL_REF",
+    1.0,
+    0.0,
+    1.0,
+    "Roll reference: 0 upright (the paper); 1 the heel of maximum-thrust trim, capped at SAIL_HEEL_MAX",
+);
 /// MPC_QU_SAIL: sail deviation weight.
 pub const MPC_QU_SAIL: ParamDef = ParamDef::real(
     "MPC_QU_SAIL",
@@ -125,6 +133,7 @@ pub const MPC_YAW_IMAX: ParamDef = ParamDef::real(
 
 /// The MPC's parameters.
 pub const MPC_PARAMS: &[ParamDef] = &[
+    MPC_ROLL_REF,
     MPC_T,
     MPC_N,
     MPC_QY_YAW,
@@ -181,6 +190,12 @@ pub struct MpcConfig {
     pub yaw_integral_gain: f64,
     /// Largest reference shift the yaw integral may make, rad.
     pub yaw_integral_max: f64,
+    /// Roll reference: None steers roll to 0 (the paper); Some(cap) to the heel the
+    /// maximum-thrust trim would give, limited to +-cap rad. The paper's reference keeps a
+    /// boat upright by easing the sail whatever the point of sail, and close-hauled in a
+    /// breeze that leaves no drive at all (it stops head to wind); a capped reference limits
+    /// heel instead of minimising it.
+    pub roll_ref_cap: Option<f64>,
 }
 
 impl MpcConfig {
@@ -204,6 +219,8 @@ impl MpcConfig {
             disturbance_gain: params.read(&MPC_DIST_GAIN),
             yaw_integral_gain: params.read(&MPC_YAW_I),
             yaw_integral_max: params.read_deg(&MPC_YAW_IMAX),
+            roll_ref_cap: (params.read(&MPC_ROLL_REF) >= 0.5)
+                .then(|| params.read_deg(&super::SAIL_HEEL_MAX)),
         }
     }
 
@@ -229,6 +246,7 @@ impl MpcConfig {
             disturbance_gain: 0.3,
             yaw_integral_gain: 0.1,
             yaw_integral_max: 10f64.to_radians(),
+            roll_ref_cap: None,
         }
     }
 }
@@ -368,6 +386,10 @@ impl Mpc {
         };
         let desired_arr = [desired.sail, desired.rudder];
         let lin_arr = [u_lin.sail, u_lin.rudder];
+        let roll_ref = match c.roll_ref_cap {
+            Some(cap) => static_heel(&self.boat, state, wind, desired).clamp(-cap, cap),
+            None => 0.0,
+        };
         let free = free_channels(c.mode);
         let outs = outputs(&c);
         let refs: Vec<f64> = outs
@@ -376,7 +398,7 @@ impl Mpc {
                 if row == 2 {
                     state.heading + wrap_pi(yaw_target - state.heading)
                 } else {
-                    0.0
+                    roll_ref
                 }
             })
             .collect();
@@ -562,6 +584,38 @@ impl Mpc {
         } else {
             0.0
         }
+    }
+}
+
+/// The heel at which the roll moment balances for the boat as it is now (speed, heading,
+/// drift) with `input` and no roll rate: Newton on the model's own roll moment.
+fn static_heel(boat: &Boat, state: &State, wind: &TrueWind, input: Input) -> f64 {
+    let moment = |heel: f64| {
+        let s = State {
+            heel,
+            roll_rate: 0.0,
+            ..*state
+        };
+        crate::model::forces(boat, &s, &input, wind).total().k
+    };
+    let mut heel = state.heel;
+    for _ in 0..8 {
+        let (k, h) = (moment(heel), 1e-4);
+        let slope = (moment(heel + h) - moment(heel - h)) / (2.0 * h);
+        if !slope.is_finite() || slope.abs() < 1e-9 {
+            break;
+        }
+        let next = (heel - k / slope).clamp(-1.2, 1.2);
+        let done = (next - heel).abs() < 1e-6;
+        heel = next;
+        if done {
+            break;
+        }
+    }
+    if heel.is_finite() {
+        heel
+    } else {
+        0.0
     }
 }
 

@@ -40,6 +40,16 @@ pub fn run(
     params: &ParamStore,
     progress: &mut dyn FnMut(f64),
 ) -> Run {
+    run_with_stats(scenario, kind, params, progress).0
+}
+
+/// As [`run`], with what the sailing guidance did (tacks, gybes, irons).
+pub fn run_with_stats(
+    scenario: &Scenario,
+    kind: ControllerKind,
+    params: &ParamStore,
+    progress: &mut dyn FnMut(f64),
+) -> (Run, crate::guidance::SailingStats) {
     let mut pilot = Pilot::new(scenario, kind, params);
     let field = scenario.wind.field();
     let timing = Timing {
@@ -54,12 +64,13 @@ pub fn run(
         &mut pilot,
         progress,
     );
-    Run {
+    let run = Run {
         controller: kind,
         series,
         arrivals: pilot.arrivals.clone(),
         fallbacks: pilot.fallbacks(),
-    }
+    };
+    (run, pilot.sailing_stats())
 }
 
 /// A side-wind run with its metrics.

@@ -2,7 +2,7 @@
 //! a fixed heading (the side-wind experiment) or sails the scenario's waypoints with LOS.
 
 use crate::control::{Controller, ControllerKind};
-use crate::guidance::{GuidanceConfig, Point, WaypointTracker};
+use crate::guidance::{GuidanceConfig, Navigator, Point, SailingStats, Situation, WaypointTracker};
 use crate::model::{Input, State, TrueWind};
 use crate::params::ParamStore;
 use crate::scenario::{Annotations, ControlLaw, Scenario};
@@ -18,7 +18,7 @@ pub struct Arrival {
 
 enum Course {
     Heading(f64),
-    Waypoints(WaypointTracker),
+    Waypoints(WaypointTracker, Box<Navigator>),
 }
 
 /// Guidance plus controller, with the arrival log.
@@ -49,7 +49,10 @@ impl Pilot {
                         )
                     })
                     .collect();
-                Course::Waypoints(WaypointTracker::new(guidance, start, &wps))
+                Course::Waypoints(
+                    WaypointTracker::new(guidance, start, &wps),
+                    Box::new(Navigator::new(&scenario.boat, params)),
+                )
             }
         };
         Pilot {
@@ -63,19 +66,40 @@ impl Pilot {
     pub fn fallbacks(&self) -> u64 {
         self.controller.fallback_count()
     }
+
+    /// Tacks, gybes and irons so far (zero for a heading hold).
+    pub fn sailing_stats(&self) -> SailingStats {
+        match &self.course {
+            Course::Waypoints(_, nav) => nav.stats(),
+            Course::Heading(_) => SailingStats::default(),
+        }
+    }
 }
 
 impl ControlLaw for Pilot {
     fn control(&mut self, t: f64, state: &State, wind: &TrueWind) -> (Input, Annotations) {
         let (heading_ref, cross_track, target) = match &mut self.course {
             Course::Heading(h) => (*h, None, None),
-            Course::Waypoints(tracker) => {
+            Course::Waypoints(tracker, nav) => {
                 match tracker.update(&Point::new(state.north, state.east)) {
                     Some(s) => {
                         if let Some(w) = s.reached {
                             self.arrivals.push(Arrival { waypoint: w, t });
                         }
-                        (s.heading_ref, Some(s.cross_track), Some(s.target))
+                        match tracker.leg() {
+                            Some(leg) => {
+                                let situation = Situation {
+                                    t,
+                                    position: Point::new(state.north, state.east),
+                                    heading: state.heading,
+                                    surge: state.surge,
+                                    wind: *wind,
+                                };
+                                let n = nav.steer(&situation, &leg);
+                                (n.heading_ref, Some(n.cross_track), Some(s.target))
+                            }
+                            None => (s.heading_ref, Some(s.cross_track), Some(s.target)),
+                        }
                     }
                     None => (state.heading, None, None),
                 }
@@ -92,6 +116,6 @@ impl ControlLaw for Pilot {
     }
 
     fn finished(&self) -> bool {
-        matches!(&self.course, Course::Waypoints(t) if t.complete())
+        matches!(&self.course, Course::Waypoints(t, _) if t.complete())
     }
 }

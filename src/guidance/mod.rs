@@ -1,11 +1,22 @@
-//! Guidance: where to steer. LOS along the current leg and waypoint switching, as pure
-//! functions of the position (no clocks, no I/O).
+//! Guidance: where to steer. LOS along the current leg and waypoint switching, and the sailing
+//! guidance that turns a LOS heading into a sailable one (tacking, gybing, irons), as pure
+//! functions of the position, the wind and time (no clocks, no I/O).
 
 pub mod geo;
 mod los;
 mod mission;
+mod navigator;
+mod points_of_sail;
+mod sailing;
 
 pub use los::{Leg, LegPosition, Point};
 pub use mission::{
     GuidanceConfig, Steering, WaypointTracker, GUIDANCE_PARAMS, LOS_LOOKAHEAD, WP_RADIUS,
+};
+pub use navigator::{Navigation, Navigator, LOS_INTEGRAL, NAVIGATOR_PARAMS};
+pub use points_of_sail::{PointsOfSail, PolarTable};
+pub use sailing::{
+    Phase, SailCourse, SailEvent, SailingConfig, SailingGuidance, SailingStats, Situation, Tack,
+    SAILING_PARAMS, SAIL_GYBE_DNWIND, SAIL_NO_GO_ANGLE, SAIL_TACKING, SAIL_TACK_TMAX,
+    SAIL_XTRACK_MAX,
 };

@@ -134,6 +134,8 @@ struct ScenarioFile {
     course: Course,
     fixed_input: Option<FixedInput>,
     home: Option<Home>,
+    #[serde(default)]
+    params: std::collections::BTreeMap<String, f64>,
 }
 
 /// A checked scenario with its boat loaded.
@@ -157,6 +159,9 @@ pub struct Scenario {
     pub fixed_input: Option<FixedInput>,
     /// Geographic origin, if given.
     pub home: Option<Home>,
+    /// Parameter settings the scenario is defined with (its `[params]` table), as
+    /// `NAME=VALUE`: the paper's experiments fix the paper's guidance and roll reference here.
+    pub params: Vec<String>,
 }
 
 /// Why a scenario file was refused.
@@ -206,6 +211,10 @@ impl Scenario {
         };
         let f: ScenarioFile = toml::from_str(text).map_err(|e| invalid(e.to_string()))?;
         validate(&f).map_err(invalid)?;
+        let params: Vec<String> = f.params.iter().map(|(k, v)| format!("{k}={v}")).collect();
+        crate::default_params()
+            .apply_assignments(&params)
+            .map_err(|e| invalid(format!("[params]: {e}")))?;
         let boat = match &f.boat {
             Some(rel) => {
                 let dir = path.parent().unwrap_or(Path::new("."));
@@ -226,7 +235,19 @@ impl Scenario {
             course: f.course,
             fixed_input: f.fixed_input,
             home: f.home,
+            params,
         })
+    }
+
+    /// `base` with the scenario's `[params]` applied (checked when the file was read).
+    pub fn params_over(&self, base: &crate::params::ParamStore) -> crate::params::ParamStore {
+        let mut store = base.clone();
+        // Validated against the same tables in from_toml, so this cannot fail; keep the base
+        // rather than panic if it somehow did.
+        if store.apply_assignments(&self.params).is_err() {
+            return base.clone();
+        }
+        store
     }
 
     /// The fixed input (sail and rudder) in radians, if the file gives one.
