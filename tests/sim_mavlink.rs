@@ -94,9 +94,13 @@ async fn a_ground_station_uploads_arms_and_the_mission_completes() {
     }
     println!("reached {reached:?}; largest cross-track error reported {max_xtrack:.2} m");
     assert_eq!(reached, vec![1, 2, 3, 4]);
-    // The experiment's per-leg maximum is about the 10 m acceptance radius: a new leg starts at
-    // the waypoint just reached, up to 10 m from where the boat switched.
-    assert!(max_xtrack < 15.0, "cross-track {max_xtrack} m");
+    // Legs II and III lie 45 deg off the 3 m/s wind, inside the polar's beat angle (49 deg):
+    // the sailing guidance beats them close-hauled, inside the SAIL_XTRACK_MAX corridor.
+    let corridor = sailmpc::default_params().read(&sailmpc::guidance::SAIL_XTRACK_MAX);
+    assert!(
+        f64::from(max_xtrack) <= corridor,
+        "cross-track {max_xtrack} m"
+    );
 }
 
 #[test]
@@ -114,7 +118,7 @@ fn an_unattended_lockstep_run_matches_the_in_process_experiment() {
     let runs = sailmpc::experiment::four_point(
         &scenario,
         &[sailmpc::control::ControllerKind::Collaborative],
-        &scenario.params_over(&sailmpc::default_params()),
+        &sailmpc::default_params(),
         &|_| {},
     );
     let expected = &runs[0].metrics.arrival_s;

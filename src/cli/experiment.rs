@@ -16,6 +16,9 @@ use sailmpc::scenario::{Scenario, TimeSeries};
 use super::params::ParamArgs;
 use super::progress;
 
+/// The integral LOS gain the report compares against plain LOS.
+const INTEGRAL_LOS_GAIN: f64 = 0.5;
+
 /// Which experiment.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Which {
@@ -116,8 +119,20 @@ impl ExperimentArgs {
                 experiment::four_point_figures(&scenario, &four_point),
             )?;
         }
+        // Beyond the paper: the four-point legs again with integral LOS.
+        let mut leeway = String::new();
+        if matches!(self.which, Which::FourPoint | Which::All) {
+            let scenario = Scenario::from_file(&self.four_point)?;
+            let pairs =
+                experiment::integral_los_study(&scenario, &kinds, &params, INTEGRAL_LOS_GAIN)
+                    .map_err(|e| anyhow::anyhow!("integral LOS study: {e}"))?;
+            leeway = experiment::integral_los_markdown(&pairs, INTEGRAL_LOS_GAIN);
+        }
         let runtime = started.elapsed().as_secs_f64();
-        let report = experiment::report_markdown(&paper, &params, &sidewind, &four_point, runtime);
+        let mut report =
+            experiment::report_markdown(&paper, &params, &sidewind, &four_point, runtime);
+        report.push('\n');
+        report.push_str(&leeway);
         let path = self.out.join("REPORT.md");
         std::fs::write(&path, &report).with_context(|| format!("writing {}", path.display()))?;
         let comps = experiment::comparisons(&paper, &sidewind, &four_point);

@@ -117,7 +117,9 @@ impl SimArgs {
             );
         }
         let scenario = Scenario::from_file(&self.scenario)?;
-        let params = self.params.store_for(&scenario)?;
+        // The program's defaults, not the scenario's [params]: a sim is a boat to sail any
+        // mission in (sailing guidance on); the paper's settings belong to the experiments.
+        let params = self.params.store()?;
         let signing = self.signing.options()?;
         let (lat, lon) = scenario
             .home

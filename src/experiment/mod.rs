@@ -3,12 +3,14 @@
 //! the paper's metrics, figures and a comparison report.
 
 mod figures;
+mod leeway;
 mod metrics;
 mod pilot;
 mod reference;
 mod report;
 
 pub use figures::{four_point_figures, sidewind_figures};
+pub use leeway::{integral_los_markdown, integral_los_study, LosPair};
 pub use metrics::{
     lateral_distance, FourPointMetrics, SidewindMetrics, SETTLED_WINDOW_S, SETTLING_BAND_DEG,
 };

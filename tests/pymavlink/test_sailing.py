@@ -52,12 +52,11 @@ def test_the_four_point_mission_completes_in_order(start_sim):
     assert reached == [1, 2, 3, 4]
     assert M.MISSION_STATE_ACTIVE in states
     assert "Mission complete" in texts and "Reached waypoint #4" in texts
-    # The in-process experiment's per-leg maximum cross-track error is about the 10 m
-    # acceptance radius: each leg starts at the waypoint just reached, and the boat is up to
-    # 10 m off it when it switches. 15 m leaves room for the drift before AUTO (the boat
-    # sailed freely while the test set up) without hiding a boat that wanders off its legs.
+    # Legs II and III lie 45 deg off the 3 m/s wind, inside the boat's beat angle (49 deg):
+    # the sailing guidance beats them close-hauled inside the SAIL_XTRACK_MAX corridor
+    # (25 m), so the cross-track error reaches about 21 m there.
     assert len(xtrack) > 50, "NAV_CONTROLLER_OUTPUT streams while sailing"
-    assert max(xtrack) < 15.0, f"cross-track error up to {max(xtrack):.1f} m"
+    assert max(xtrack) <= 25.0, f"cross-track error up to {max(xtrack):.1f} m"
     print(f"reached {reached}; max |xtrack| {max(xtrack):.2f} m over {len(xtrack)} reports")
 
 
