@@ -28,6 +28,7 @@ pub fn param_tables() -> Vec<&'static [params::ParamDef]> {
         control::SAILBOAT_PARAMS,
         guidance::GUIDANCE_PARAMS,
         companion::autopilot::AUTOPILOT_PARAMS,
+        companion::resume::RESUME_PARAMS,
         companion::failsafe::FAILSAFE_PARAMS,
         companion::vehicle_link::VEHICLE_LINK_PARAMS,
     ]

@@ -10,8 +10,8 @@ use std::time::{Duration, Instant};
 use common::gcs::*;
 
 use mavlink::dialects::ardupilotmega::{
-    MavAutopilot, MavCmd, MavMessage, MavMissionResult, MavMissionType, MavResult, MavType,
-    MissionState, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA,
+    MavAutopilot, MavCmd, MavMessage, MavMissionResult, MavResult, MavType, MissionState,
+    MISSION_ITEM_INT_DATA,
 };
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -38,27 +38,10 @@ async fn a_ground_station_uploads_arms_and_the_mission_completes() {
     );
 
     // Upload: MISSION_COUNT, answer each MISSION_REQUEST_INT, then the ACK.
-    let items = four_point_items();
-    c.send(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-        count: items.len() as u16,
-        target_system: 1,
-        target_component: 1,
-        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-        opaque_id: 0,
-    }))
-    .await;
-    let result = loop {
-        assert!(started.elapsed() < DEADLINE, "upload did not finish");
-        match c.recv(Duration::from_secs(5)).await {
-            Some(MavMessage::MISSION_REQUEST_INT(r)) => {
-                let item = items[usize::from(r.seq)].clone();
-                c.send(&MavMessage::MISSION_ITEM_INT(item)).await;
-            }
-            Some(MavMessage::MISSION_ACK(a)) => break a.mavtype,
-            _ => {}
-        }
-    };
-    assert_eq!(result, MavMissionResult::MAV_MISSION_ACCEPTED);
+    assert_eq!(
+        upload(&mut c, &four_point_items()).await,
+        MavMissionResult::MAV_MISSION_ACCEPTED
+    );
 
     assert_eq!(
         c.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0)
@@ -138,30 +121,10 @@ async fn an_uploaded_mission_survives_a_restart() {
         let (_sim, port) = start_sim(&out, &state);
         let mut c = Client::connect(port).await;
         greet(&mut c).await;
-        c.send(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-            count: items.len() as u16,
-            target_system: 1,
-            target_component: 1,
-            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-            opaque_id: 0,
-        }))
-        .await;
-        loop {
-            match c.recv(Duration::from_secs(5)).await {
-                Some(MavMessage::MISSION_REQUEST_INT(r)) => {
-                    c.send(&MavMessage::MISSION_ITEM_INT(
-                        items[usize::from(r.seq)].clone(),
-                    ))
-                    .await
-                }
-                Some(MavMessage::MISSION_ACK(a)) => {
-                    assert_eq!(a.mavtype, MavMissionResult::MAV_MISSION_ACCEPTED);
-                    break;
-                }
-                Some(_) => {}
-                None => panic!("upload stalled"),
-            }
-        }
+        assert_eq!(
+            upload(&mut c, &items).await,
+            MavMissionResult::MAV_MISSION_ACCEPTED
+        );
     } // the sim is killed here, as a power cut would
     let (_sim, port) = start_sim(&out, &state);
     let mut c = Client::connect(port).await;

@@ -59,6 +59,7 @@ impl CompanionArgs {
             boat,
             params: self.params.store()?,
             state_dir: Some(self.state_dir),
+            resume: true,
             initial_mission: None,
             tlog: self.tlog,
             status_line: !self.quiet,

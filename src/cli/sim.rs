@@ -180,6 +180,7 @@ impl SimArgs {
                 boat: scenario.boat.clone(),
                 params,
                 state_dir: Some(self.state_dir.unwrap_or_else(|| out.join("state"))),
+                resume: false,
                 initial_mission: Some(scenario_mission(&scenario, &home)),
                 tlog: Some(out.join("sim.tlog")),
                 status_line: !self.quiet,

@@ -11,7 +11,8 @@
 //!   socket with its peer table), [`gcs_signing`] (MAVLink 2 signing on that link: what passes,
 //!   SETUP_SIGNING, the stored key and timestamps), [`telemetry`], [`streams`].
 //! - [`run`] joins them: the control loop and the GCS task; [`persist`] keeps the mission and
-//!   parameters across restarts; [`tlog`] writes the telemetry log.
+//!   parameters across restarts, [`resume`] the mission progress (carrying on after a crash);
+//!   [`tlog`] writes the telemetry log.
 
 pub mod autopilot;
 pub mod estimator;
@@ -20,6 +21,7 @@ pub mod gcs;
 pub mod gcs_link;
 pub mod gcs_signing;
 pub mod persist;
+pub mod resume;
 pub mod run;
 pub mod streams;
 pub mod summary;

@@ -1,6 +1,7 @@
-//! The companion's state directory: the mission (QGC WPL 110) and the parameters (`.parm`),
-//! each written atomically (temporary file, fsync, rename) whenever it changes, and read back
-//! at start-up so a restart resumes with the same mission and settings. A file that does not
+//! The companion's state directory: the mission (QGC WPL 110), the parameters (`.parm`) and
+//! the mission progress (`progress.toml`, see [`super::resume`]), each written atomically
+//! (temporary file, fsync, rename) whenever it changes, and read back at start-up so a
+//! restart resumes with the same mission, settings and progress. A file that does not
 //! parse is reported, moved aside (never deleted: it may be the only copy of a mission), and
 //! the defaults are used; the program never panics on it.
 
@@ -9,9 +10,12 @@ use std::path::{Path, PathBuf};
 use crate::params::{parm_file, ParamStore};
 use crate::protocol::mission::Mission;
 
+use super::resume::Saved;
+
 /// File names inside the state directory.
 const MISSION_FILE: &str = "mission.waypoints";
 const PARAMS_FILE: &str = "params.parm";
+const PROGRESS_FILE: &str = "progress.toml";
 
 /// The state directory.
 #[derive(Debug, Clone)]
@@ -55,7 +59,9 @@ impl StateDir {
                 .and_then(|m| m.validate().map(|_| m).map_err(|e| format!("{e:?}")));
             match parsed {
                 Ok(m) => loaded.mission = Some(m),
-                Err(e) => loaded.problems.push(self.set_aside(&mission_path, &e)),
+                Err(e) => loaded
+                    .problems
+                    .push(self.set_aside(&mission_path, &e, "using defaults")),
             }
         }
         let params_path = self.dir.join(PARAMS_FILE);
@@ -65,14 +71,37 @@ impl StateDir {
                 .and_then(|entries| parm_file::apply(params, &entries).map_err(|e| e.to_string()));
             match applied {
                 Ok(changed) => loaded.params_applied = changed.len(),
-                Err(e) => loaded.problems.push(self.set_aside(&params_path, &e)),
+                Err(e) => loaded
+                    .problems
+                    .push(self.set_aside(&params_path, &e, "using defaults")),
             }
         }
         loaded
     }
 
-    /// Moves a bad file to `NAME.corrupt-N` (the first free N) and says so.
-    fn set_aside(&self, path: &Path, why: &str) -> String {
+    /// The stored mission progress, None when there is none. A file that does not parse is
+    /// moved aside and the problem returned.
+    pub fn load_progress(&self) -> Result<Option<Saved>, String> {
+        let path = self.dir.join(PROGRESS_FILE);
+        if !path.exists() {
+            return Ok(None);
+        }
+        std::fs::read_to_string(&path)
+            .map_err(|e| e.to_string())
+            .and_then(|t| Saved::from_toml(&t))
+            .map(Some)
+            .map_err(|e| self.set_aside(&path, &e, "not resuming"))
+    }
+
+    /// Stores the mission progress.
+    pub fn save_progress(&self, saved: &Saved) -> std::io::Result<()> {
+        let text = saved.to_toml().map_err(std::io::Error::other)?;
+        parm_file::write_atomic(self.dir.join(PROGRESS_FILE), text.as_bytes())
+    }
+
+    /// Moves a bad file to `NAME.corrupt-N` (the first free N) and says so, and what is done
+    /// `instead`.
+    fn set_aside(&self, path: &Path, why: &str, instead: &str) -> String {
         let mut n = 1;
         let aside = loop {
             let mut name = path.as_os_str().to_owned();
@@ -85,12 +114,12 @@ impl StateDir {
         };
         match std::fs::rename(path, &aside) {
             Ok(()) => format!(
-                "{}: {why}; moved to {}, using defaults",
+                "{}: {why}; moved to {}, {instead}",
                 path.display(),
                 aside.display()
             ),
             Err(e) => format!(
-                "{}: {why}; could not move it aside ({e}), using defaults",
+                "{}: {why}; could not move it aside ({e}), {instead}",
                 path.display()
             ),
         }

@@ -31,6 +31,7 @@ use super::gcs::{GcsSession, Undecodable};
 use super::gcs_link::GcsLink;
 use super::gcs_signing::SigningOptions;
 use super::persist::StateDir;
+use super::resume::{self, Recorder};
 use super::telemetry::{self, Snapshot};
 use super::tlog::Tlog;
 use super::vehicle_link::{LinkConfig, VehicleLink, VehicleLinkError};
@@ -79,8 +80,11 @@ pub struct CompanionConfig {
     pub boat: Boat,
     /// Parameters (before the state directory's are applied).
     pub params: ParamStore,
-    /// Where the mission and parameters persist; None keeps nothing.
+    /// Where the mission, parameters and progress persist; None keeps nothing.
     pub state_dir: Option<PathBuf>,
+    /// Carry on a run that a restart interrupted (BOOT_RESUME); off for `sim`, whose emulator
+    /// starts afresh with the companion, so there is nothing to carry on.
+    pub resume: bool,
     /// A mission to load when the state directory holds none.
     pub initial_mission: Option<Mission>,
     /// Telemetry log of the GCS link.
@@ -181,6 +185,7 @@ struct Core {
     gcs: GcsSession,
     snap: Snapshot,
     store: Option<StateDir>,
+    progress: Recorder,
     failsafe: Failsafe,
     /// The wall clock both tasks measure GCS silence on.
     wall0: Instant,
@@ -189,6 +194,25 @@ struct Core {
 impl Core {
     fn wall_ms(&self) -> u64 {
         self.wall0.elapsed().as_millis() as u64
+    }
+
+    /// Stores the mission progress if it changed (a restart carries on from it).
+    fn record_progress(&mut self) {
+        if let Some(store) = &self.store {
+            if let Err(e) = self.progress.note(store, &self.ap) {
+                eprintln!("sailmpc: error: saving the mission progress: {e}");
+            }
+        }
+    }
+
+    /// The run ends on purpose (Ctrl-C, its duration, the mission done): the next start does
+    /// not carry it on.
+    fn stopped_on_purpose(&mut self) {
+        if let Some(store) = &self.store {
+            if let Err(e) = self.progress.stop(store, &self.ap) {
+                eprintln!("sailmpc: error: saving the mission progress: {e}");
+            }
+        }
     }
 }
 
@@ -238,14 +262,31 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
     let own = (sysid, params.read(&GCS_COMP_ID) as u8);
     let mut ap = Autopilot::new(cfg.boat.clone(), params.clone());
     ap.set_mission(mission.clone());
+    boot_texts.extend(resume::at_boot(
+        store.as_ref(),
+        cfg.resume,
+        &params,
+        &mut ap,
+    ));
+    let mut gcs = GcsSession::new(own, params.clone(), mission);
+    // MISSION_CURRENT must name a resumed item from the first message on.
+    let _ = gcs.missions.set_current(ap.current_item());
     let core = Arc::new(Mutex::new(Core {
         ap,
-        gcs: GcsSession::new(own, params.clone(), mission),
+        gcs,
         snap: Snapshot::default(),
         store,
+        progress: Recorder::default(),
         failsafe: Failsafe::new(&params),
         wall0: Instant::now(),
     }));
+    lock(&core).record_progress();
+
+    // One listener for the whole run, from before the first HEARTBEAT goes out (a script may
+    // interrupt as soon as it sees one): a Ctrl-C that arrives while the loop is busy outside
+    // the select (most of the time, in lockstep) is kept until the loop next waits.
+    let interrupted = Arc::new(tokio::sync::Notify::new());
+    listen_for_ctrl_c(interrupted.clone())?;
 
     let gcs_link =
         GcsLink::bind_signed(&cfg.gcs, own, cfg.signing.clone(), cfg.state_dir.as_deref())
@@ -281,7 +322,17 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
         // A vehicle that falls silent must trip the data failsafe, not end the program.
         link_cfg.tick_timeout = Duration::from_secs_f64(params.read(&FS_SENS_TIMEOUT));
     }
-    let mut link = VehicleLink::connect_with(&cfg.vehicle, link_cfg).await?;
+    let mut link = tokio::select! {
+        link = VehicleLink::connect_with(&cfg.vehicle, link_cfg) => link?,
+        _ = interrupted.notified() => {
+            // Ctrl-C before the vehicle answered: a clean stop with nothing run.
+            lock(&core).stopped_on_purpose();
+            return Ok(RunSummary {
+                wall_s: started.elapsed().as_secs_f64(),
+                ..Default::default()
+            });
+        }
+    };
     let control_ms = (params.read(&MPC_T) * 1000.0).round() as u64;
     // Telemetry goes out at tick granularity, so ticks come every 100 ms (or each control
     // period, if shorter) in lockstep too: a 4 Hz ATTITUDE stream must not become 2 Hz.
@@ -291,17 +342,6 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
     let mut status = StatusLine::new(cfg.status_line);
     let mut completion_reported = false;
     let mut pace: Option<(Instant, u64)> = None;
-    // One listener for the whole run: a Ctrl-C that arrives while the loop is busy outside the
-    // select (most of the time, in lockstep) is kept until the loop next waits.
-    let interrupted = Arc::new(tokio::sync::Notify::new());
-    {
-        let interrupted = interrupted.clone();
-        tokio::spawn(async move {
-            if tokio::signal::ctrl_c().await.is_ok() {
-                interrupted.notify_one();
-            }
-        });
-    }
     let result: anyhow::Result<()> = loop {
         let tick = tokio::select! {
             t = link.next_tick(tick_ms) => match t {
@@ -387,6 +427,7 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
                     record(&mut summary, &c.ap, &c.snap, &events, now);
                 }
             }
+            c.record_progress();
             let mut out = c.gcs.telemetry(&c.snap, &c.ap, &events);
             for ch in &changes {
                 let severity = match ch {
@@ -443,7 +484,10 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
     };
     status.finish();
     {
-        let c = lock(&core);
+        let mut c = lock(&core);
+        if result.is_ok() {
+            c.stopped_on_purpose();
+        }
         summary.fallbacks = c.ap.fallbacks();
         summary.waypoints = waypoints(&c.ap, c.gcs.missions.mission(), &params);
     }
@@ -454,6 +498,29 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
     drop(tx);
     let _ = tokio::time::timeout(Duration::from_millis(500), gcs_task).await;
     result.map(|()| summary)
+}
+
+/// Notifies `interrupted` at Ctrl-C (SIGINT). On Unix the handler is installed here and now;
+/// `tokio::signal::ctrl_c()` would install it only when its task is first polled, and a SIGINT
+/// before that would kill the process instead of stopping it cleanly.
+fn listen_for_ctrl_c(interrupted: Arc<tokio::sync::Notify>) -> std::io::Result<()> {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        let mut sigint = signal(SignalKind::interrupt())?;
+        tokio::spawn(async move {
+            if sigint.recv().await.is_some() {
+                interrupted.notify_one();
+            }
+        });
+    }
+    #[cfg(not(unix))]
+    tokio::spawn(async move {
+        if tokio::signal::ctrl_c().await.is_ok() {
+            interrupted.notify_one();
+        }
+    });
+    Ok(())
 }
 
 /// In lockstep, keeps simulated time to the wall clock while the boat is disarmed and lets it
@@ -589,6 +656,9 @@ async fn gcs_loop(
                             }
                         }
                     }
+                    // After the mission: a crash between the two leaves a progress that names
+                    // the old mission, which is then not resumed.
+                    c.record_progress();
                     out.extend(fx.out);
                 }
                 for frame in link.take_undecoded() {

@@ -5,8 +5,9 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use mavlink::dialects::ardupilotmega::{
-    MavAutopilot, MavCmd, MavFrame, MavMessage, MavMissionType, MavModeFlag, MavResult, MavState,
-    MavType, COMMAND_LONG_DATA, HEARTBEAT_DATA, MISSION_ITEM_INT_DATA,
+    MavAutopilot, MavCmd, MavFrame, MavMessage, MavMissionResult, MavMissionType, MavModeFlag,
+    MavResult, MavState, MavType, COMMAND_LONG_DATA, HEARTBEAT_DATA, MISSION_COUNT_DATA,
+    MISSION_ITEM_INT_DATA,
 };
 use tokio::net::UdpSocket;
 
@@ -110,24 +111,53 @@ pub struct Client {
     framer: Framer,
     decoder: Decoder,
     buf: Vec<u8>,
+    /// For a listening client (`--gcs udpout:` toward it): where the vehicle last sent from.
+    peer: Option<std::net::SocketAddr>,
+    listening: bool,
+    /// The vehicle's clock as last seen in ATTITUDE or GLOBAL_POSITION_INT, ms.
+    pub vehicle_ms: Option<u32>,
+    /// Every MISSION_ITEM_REACHED received, whichever helper read it, with `vehicle_ms` then.
+    pub reached: Vec<(u16, Option<u32>)>,
 }
 
 impl Client {
     pub async fn connect(port: u16) -> Client {
         let socket = UdpSocket::bind("127.0.0.1:0").await.expect("bind");
         socket.connect(("127.0.0.1", port)).await.expect("connect");
+        Client::on(socket, false)
+    }
+
+    /// A client on a port of its own that a vehicle started with `--gcs udpout:127.0.0.1:PORT`
+    /// sends to (as QGC listens on 14550); it answers whoever sent last, so a restarted vehicle,
+    /// on another source port, is followed. Returns the port.
+    pub async fn listen() -> (Client, u16) {
+        let socket = UdpSocket::bind("127.0.0.1:0").await.expect("bind");
+        let port = socket.local_addr().expect("addr").port();
+        (Client::on(socket, true), port)
+    }
+
+    fn on(socket: UdpSocket, listening: bool) -> Client {
         Client {
             socket,
             framer: Framer::new(255, 190),
             decoder: Decoder::new(),
             buf: vec![0; 65536],
+            peer: None,
+            listening,
+            vehicle_ms: None,
+            reached: Vec::new(),
         }
     }
 
     pub async fn send(&mut self, msg: &MavMessage) {
         let bytes = self.framer.frame(msg);
-        // The sim may not be listening yet during start-up; the caller retries.
-        let _ = self.socket.send(&bytes).await;
+        // The sim may not be listening yet during start-up (or, for a listening client, not
+        // heard from yet); the caller retries.
+        let _ = match (self.listening, self.peer) {
+            (false, _) => self.socket.send(&bytes).await,
+            (true, Some(peer)) => self.socket.send_to(&bytes, peer).await,
+            (true, None) => return,
+        };
     }
 
     /// The next message from the vehicle (1, 1), or None after `wait`.
@@ -136,13 +166,26 @@ impl Client {
         loop {
             if let Some((h, m)) = self.decoder.next_message() {
                 if h.system_id == 1 && h.component_id == 1 {
+                    match &m {
+                        MavMessage::ATTITUDE(a) => self.vehicle_ms = Some(a.time_boot_ms),
+                        MavMessage::GLOBAL_POSITION_INT(g) => {
+                            self.vehicle_ms = Some(g.time_boot_ms)
+                        }
+                        MavMessage::MISSION_ITEM_REACHED(r) => {
+                            self.reached.push((r.seq, self.vehicle_ms))
+                        }
+                        _ => {}
+                    }
                     return Some(m);
                 }
                 continue;
             }
             let left = until.checked_duration_since(Instant::now())?;
-            match tokio::time::timeout(left, self.socket.recv(&mut self.buf)).await {
-                Ok(Ok(n)) => self.decoder.push(&self.buf[..n]),
+            match tokio::time::timeout(left, self.socket.recv_from(&mut self.buf)).await {
+                Ok(Ok((n, from))) => {
+                    self.peer = Some(from);
+                    self.decoder.push(&self.buf[..n]);
+                }
                 _ => return None,
             }
         }
@@ -232,6 +275,32 @@ pub async fn greet(c: &mut Client) {
         c.send(&gcs_heartbeat()).await;
         if let Some(MavMessage::HEARTBEAT(_)) = c.recv(Duration::from_millis(300)).await {
             return;
+        }
+    }
+}
+
+/// Uploads `items` (MISSION_COUNT, each MISSION_REQUEST_INT answered) and returns the ACK's
+/// result.
+pub async fn upload(c: &mut Client, items: &[MISSION_ITEM_INT_DATA]) -> MavMissionResult {
+    c.send(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+        count: items.len() as u16,
+        target_system: 1,
+        target_component: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        opaque_id: 0,
+    }))
+    .await;
+    let started = Instant::now();
+    loop {
+        assert!(started.elapsed() < DEADLINE, "upload did not finish");
+        match c.recv(Duration::from_secs(5)).await {
+            Some(MavMessage::MISSION_REQUEST_INT(r)) => {
+                let item = items[usize::from(r.seq)].clone();
+                c.send(&MavMessage::MISSION_ITEM_INT(item)).await;
+            }
+            Some(MavMessage::MISSION_ACK(a)) => return a.mavtype,
+            Some(_) => {}
+            None => panic!("upload stalled"),
         }
     }
 }
