@@ -30,6 +30,7 @@ pub fn param_tables() -> Vec<&'static [params::ParamDef]> {
         guidance::NAVIGATOR_PARAMS,
         guidance::SAILING_PARAMS,
         companion::autopilot::AUTOPILOT_PARAMS,
+        companion::resume::RESUME_PARAMS,
         companion::failsafe::FAILSAFE_PARAMS,
         companion::vehicle_link::VEHICLE_LINK_PARAMS,
     ]
