@@ -66,8 +66,8 @@ def test_rtl_comes_home_and_hold_eases_the_sail(start_sim):
     arm_and_auto(conn)
     sail_in_auto = []
     # Sail two legs; the boat is then about 200 m north of home, and home is a beam reach
-    # away (wind from 270). (From waypoint 1, home lies 45 deg off the wind, a course the
-    # boat cannot hold without tacking, which the companion does not do yet.)
+    # away (wind from 270). (From waypoint 1 home lies 45 deg off the wind and the boat
+    # beats home: test_rtl_from_waypoint_1_beats_home.)
     while True:
         m = recv(conn, ["MISSION_ITEM_REACHED", "SERVO_OUTPUT_RAW"], 30)
         assert m is not None, "waypoint 2 not reached"
@@ -107,3 +107,23 @@ def test_rtl_comes_home_and_hold_eases_the_sail(start_sim):
         servo = expect(conn, "SERVO_OUTPUT_RAW", 5)
         assert servo.servo4_raw == 2000, f"sail {servo.servo4_raw} us in HOLD"
         assert servo.servo1_raw == 1500, f"rudder {servo.servo1_raw} us in HOLD"
+
+
+def test_rtl_from_waypoint_1_beats_home(start_sim):
+    """From waypoint I home lies 45 deg off the 3 m/s wind, inside the boat's beat angle:
+    RTL has to beat there (before the sailing guidance, the boat stalled and never arrived)."""
+    sim = start_sim(speedup=SPEEDUP)
+    conn = sim.connect()
+    arm_and_auto(conn)
+    expect(conn, "MISSION_ITEM_REACHED", 30, lambda m: m.seq == 1, "waypoint 1")
+    conn.set_mode_rtl()
+    expect(conn, "HEARTBEAT", 5, lambda h: h.get_srcSystem() == 1 and h.custom_mode == 11)
+    texts = []
+    while "Arrived" not in texts:
+        m = recv(conn, "STATUSTEXT", 60)
+        assert m is not None, f"RTL did not arrive in 60 s wall; status texts {texts}"
+        texts.append(m.text)
+    print(texts)
+    assert any(t.startswith("Beating upwind") or t.startswith("Tacking") for t in texts), texts
+    pos = expect(conn, "GLOBAL_POSITION_INT", 5)
+    assert distance_m(HOME_LAT, HOME_LON, pos.lat / 1e7, pos.lon / 1e7) < 15.0
