@@ -100,6 +100,17 @@ impl PolarTable {
         }
     }
 
+    /// A table that answers `points` at every wind speed (for exercising the guidance on a
+    /// polar other than the boat's).
+    pub fn fixed(boat: Boat, points: PointsOfSail) -> Self {
+        PolarTable {
+            boat,
+            heel_max: None,
+            no_go: 0.0,
+            rows: vec![Some(Some(points)); TABLE_SPEEDS],
+        }
+    }
+
     fn row(&mut self, i: usize) -> Option<PointsOfSail> {
         let i = i.min(TABLE_SPEEDS - 1);
         if self.rows[i].is_none() {

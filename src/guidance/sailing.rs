@@ -291,6 +291,17 @@ impl SailingGuidance {
         }
     }
 
+    /// Guidance that sails by `polar` instead of the boat's own.
+    pub fn with_polar(config: SailingConfig, polar: PolarTable) -> Self {
+        SailingGuidance {
+            config,
+            polar,
+            phase: Phase::Direct,
+            slow_since: None,
+            stats: SailingStats::default(),
+        }
+    }
+
     /// What it has done so far.
     pub fn stats(&self) -> SailingStats {
         self.stats
@@ -389,8 +400,15 @@ impl SailingGuidance {
             None
         };
         let Some(upwind) = upwind else {
-            self.phase = Phase::Direct;
             let sailable = self.sailable(los_heading, rel_mark, &points, wind);
+            // Out of the zone while beating: the mark is fetched. On the other tack (past the
+            // layline) that is a tack (or gybe) like any other, flown and timed as one.
+            if let Phase::Beating { tack, upwind } = self.phase {
+                if Tack::of_heading(sailable, wind) != tack {
+                    return self.start_turn(s, tack.other(), upwind, &points);
+                }
+            }
+            self.phase = Phase::Direct;
             return SailCourse {
                 heading_ref: lead_toward(s.heading, sailable),
                 phase: Phase::Direct,
@@ -407,23 +425,8 @@ impl SailingGuidance {
                 tack
             }
         };
-        if self.should_turn(s, leg, tack, upwind, rel_mark, &points) {
-            let to = tack.other();
-            self.phase = Phase::Turning {
-                to,
-                upwind,
-                since: s.t,
-            };
-            if upwind {
-                self.stats.tacks += 1;
-            } else {
-                self.stats.gybes += 1;
-            }
-            return SailCourse {
-                heading_ref: lead_toward(s.heading, self.course_on(to, upwind, &points, wind)),
-                phase: self.phase,
-                event: Some(SailEvent::Turn { to, upwind }),
-            };
+        if self.at_corridor_edge(s, leg, tack, upwind, &points) {
+            return self.start_turn(s, tack.other(), upwind, &points);
         }
         SailCourse {
             heading_ref: self.course_on(tack, upwind, &points, wind),
@@ -442,29 +445,41 @@ impl SailingGuidance {
         crate::model::wrap_2pi(wind + tack.sign() * angle)
     }
 
-    /// True when it is time to tack (or gybe): the corridor edge ahead, or the other tack
-    /// fetching the mark.
-    fn should_turn(
+    /// Begins a tack (upwind) or gybe onto `to`.
+    fn start_turn(
+        &mut self,
+        s: &Situation,
+        to: Tack,
+        upwind: bool,
+        points: &PointsOfSail,
+    ) -> SailCourse {
+        self.phase = Phase::Turning {
+            to,
+            upwind,
+            since: s.t,
+        };
+        if upwind {
+            self.stats.tacks += 1;
+        } else {
+            self.stats.gybes += 1;
+        }
+        let course = self.course_on(to, upwind, points, s.wind.from);
+        SailCourse {
+            heading_ref: lead_toward(s.heading, course),
+            phase: self.phase,
+            event: Some(SailEvent::Turn { to, upwind }),
+        }
+    }
+
+    /// True when the beat on `tack` has reached the corridor's edge (allowing for the turn).
+    fn at_corridor_edge(
         &self,
         s: &Situation,
         leg: &Leg,
         tack: Tack,
         upwind: bool,
-        rel_mark: f64,
         points: &PointsOfSail,
     ) -> bool {
-        let other = tack.other();
-        let on_other = other.sign() * rel_mark;
-        let fetches = if upwind {
-            on_other >= points.tack_limit
-        } else {
-            points
-                .run
-                .is_some_and(|(_, limit)| (0.0..=limit).contains(&on_other))
-        };
-        if fetches {
-            return true;
-        }
         if self.config.xtrack_max <= 0.0 {
             return false;
         }
@@ -521,4 +536,216 @@ impl SailingGuidance {
 fn lead_toward(heading: f64, target: f64) -> f64 {
     let error = wrap_pi(target - heading);
     crate::model::wrap_2pi(heading + error.clamp(-TURN_LEAD, TURN_LEAD))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const BEAT: f64 = 0.75;
+
+    fn config() -> SailingConfig {
+        SailingConfig {
+            no_go: 0.6,
+            xtrack_max: 20.0,
+            tack_time_max: 30.0,
+            gybe_downwind: true,
+            heel_max: None,
+            enabled: true,
+        }
+    }
+
+    /// Guidance on a polar with a 43 deg beat and (downwind) a 145 deg run, gybing beyond 155.
+    fn guidance() -> SailingGuidance {
+        let points = PointsOfSail {
+            beat: BEAT,
+            beat_speed: 2.0,
+            tack_limit: BEAT,
+            run: Some((145f64.to_radians(), 155f64.to_radians())),
+        };
+        SailingGuidance::with_polar(config(), PolarTable::fixed(Boat::fujin(), points))
+    }
+
+    /// A leg 1 km north from the origin; the wind from `wind_deg` at 5 m/s.
+    fn at(t: f64, north: f64, east: f64, heading_deg: f64, surge: f64, wind_deg: f64) -> Situation {
+        Situation {
+            t,
+            position: Point::new(north, east),
+            heading: heading_deg.to_radians(),
+            surge,
+            wind: TrueWind::from_degrees(5.0, wind_deg),
+        }
+    }
+
+    fn north_leg(sign: f64) -> Leg {
+        Leg {
+            from: Point::new(0.0, 0.0),
+            to: Point::new(sign * 1000.0, 0.0),
+        }
+    }
+
+    fn deg(h: f64) -> f64 {
+        h.to_degrees()
+    }
+
+    #[test]
+    fn a_mark_upwind_is_beaten_to_on_the_tack_the_boat_is_on() {
+        let mut g = guidance();
+        // Heading 40, wind from the north: port tack (heading clockwise of the wind).
+        let c = g.steer(&at(0.0, 0.0, 0.0, 40.0, 2.0, 0.0), &north_leg(1.0), 0.0);
+        assert_eq!(
+            c.phase,
+            Phase::Beating {
+                tack: Tack::Port,
+                upwind: true
+            }
+        );
+        assert!((deg(c.heading_ref) - deg(BEAT)).abs() < 1e-9);
+        assert_eq!(
+            c.event,
+            Some(SailEvent::StartedBeat {
+                tack: Tack::Port,
+                upwind: true
+            })
+        );
+    }
+
+    #[test]
+    fn it_tacks_before_the_corridor_edge_and_the_reference_leads_the_bow() {
+        let mut g = guidance();
+        let leg = north_leg(1.0);
+        g.steer(&at(0.0, 0.0, 0.0, 43.0, 2.0, 0.0), &leg, 0.0);
+        // 15 m right of the line heading away from it at 2 m/s: the 6 s lead (2 m/s x
+        // sin 43 deg x 6 s = 8.2 m) puts the edge at 11.8 m, so it tacks now.
+        let c = g.steer(&at(1.0, 50.0, 15.0, 43.0, 2.0, 0.0), &leg, 0.0);
+        assert_eq!(
+            c.event,
+            Some(SailEvent::Turn {
+                to: Tack::Starboard,
+                upwind: true
+            })
+        );
+        // The new course is 317 deg, but the reference runs 0.5 rad ahead of the bow.
+        assert!((deg(wrap_pi(c.heading_ref - 43f64.to_radians())) + deg(TURN_LEAD)).abs() < 1e-9);
+        // Round within 10 deg of 317: the tack is done, and how long it took is reported.
+        let c = g.steer(&at(7.0, 55.0, 16.0, 320.0, 1.5, 0.0), &leg, 0.0);
+        assert_eq!(c.event, Some(SailEvent::TurnDone { seconds: 6.0 }));
+        assert_eq!(g.stats().tacks, 1);
+        // 10 m left of the line and heading further left: not yet at the edge.
+        let c = g.steer(&at(20.0, 70.0, -10.0, 317.0, 2.0, 0.0), &leg, 0.0);
+        assert_eq!(c.event, None);
+    }
+
+    #[test]
+    fn it_tacks_on_the_layline_and_then_sails_straight_at_the_mark() {
+        let mut g = guidance();
+        let leg = north_leg(1.0);
+        g.steer(&at(0.0, 0.0, 0.0, 317.0, 2.0, 0.0), &leg, 0.0);
+        // No corridor here: 200 m left of the line and 50 m short of the mark, which bears
+        // 76 deg: the port tack (43 deg) fetches it.
+        let mut g2 = SailingGuidance::with_polar(
+            SailingConfig {
+                xtrack_max: 0.0,
+                ..config()
+            },
+            g.polar.clone(),
+        );
+        g2.steer(&at(0.0, 900.0, -10.0, 317.0, 2.0, 0.0), &leg, 0.0);
+        let c = g2.steer(&at(1.0, 950.0, -200.0, 317.0, 2.0, 0.0), &leg, 0.0);
+        assert_eq!(
+            c.event,
+            Some(SailEvent::Turn {
+                to: Tack::Port,
+                upwind: true
+            })
+        );
+        // Round on port: the tack is done and the boat heads for the mark directly.
+        let c = g2.steer(&at(10.0, 952.0, -199.0, 43.0, 1.5, 0.0), &leg, 0.0);
+        assert_eq!(c.event, Some(SailEvent::TurnDone { seconds: 9.0 }));
+        assert_eq!(c.phase, Phase::Direct);
+        assert_eq!(g2.stats().tacks, 1);
+    }
+
+    #[test]
+    fn a_heading_the_boat_cannot_sail_is_moved_to_the_tack_limit() {
+        let mut g = guidance();
+        // The mark bears 60 deg (outside the beat), but LOS asks for 20 deg, inside it.
+        let leg = Leg {
+            from: Point::new(0.0, 0.0),
+            to: Point::new(500.0, 866.0),
+        };
+        let c = g.steer(&at(0.0, 0.0, 0.0, 60.0, 2.0, 0.0), &leg, 20f64.to_radians());
+        assert_eq!(c.phase, Phase::Direct);
+        assert!(
+            (deg(c.heading_ref) - deg(BEAT)).abs() < 1e-9,
+            "{}",
+            deg(c.heading_ref)
+        );
+    }
+
+    #[test]
+    fn downwind_it_gybes_where_the_polar_says_it_pays() {
+        let mut g = guidance();
+        // Wind from the north, the mark 1 km south: dead downwind, beyond the 155 deg limit.
+        let leg = north_leg(-1.0);
+        let c = g.steer(&at(0.0, 0.0, 0.0, 145.0, 2.0, 0.0), &leg, PI_F);
+        assert_eq!(
+            c.phase,
+            Phase::Beating {
+                tack: Tack::Port,
+                upwind: false
+            }
+        );
+        assert!((deg(c.heading_ref) - 145.0).abs() < 1e-9);
+        // Sailing south-east the boat moves left of a southward track: gybe at the edge.
+        let c = g.steer(&at(1.0, -100.0, 19.0, 145.0, 2.0, 0.0), &leg, PI_F);
+        assert_eq!(
+            c.event,
+            Some(SailEvent::Turn {
+                to: Tack::Starboard,
+                upwind: false
+            })
+        );
+        assert_eq!(g.stats().gybes, 1);
+    }
+
+    const PI_F: f64 = std::f64::consts::PI;
+
+    #[test]
+    fn a_boat_stopped_head_to_wind_is_in_irons_and_bears_away() {
+        let mut g = guidance();
+        let leg = north_leg(1.0);
+        let mut irons = None;
+        for k in 0..20 {
+            let c = g.steer(&at(k as f64, 0.0, 0.0, 5.0, 0.1, 0.0), &leg, 0.0);
+            if c.event == Some(SailEvent::InIrons) {
+                irons = Some(k);
+            }
+        }
+        assert_eq!(irons, Some(8), "in irons after IRONS_TIME_S of no way");
+        // Bearing away on the side the bow points (port): beat + 0.8 rad.
+        let c = g.steer(&at(21.0, 0.0, 0.0, 5.0, 0.1, 0.0), &leg, 0.0);
+        assert!((c.heading_ref - (BEAT + BEAR_AWAY)).abs() < 1e-9);
+        // Moving again on that heading: recovered, beating on port.
+        let c = g.steer(
+            &at(40.0, 0.0, 0.0, deg(BEAT + BEAR_AWAY), 1.5, 0.0),
+            &leg,
+            0.0,
+        );
+        assert_eq!(c.event, Some(SailEvent::Recovered { seconds: 32.0 }));
+        assert_eq!(g.stats().irons, 1);
+    }
+
+    #[test]
+    fn switched_off_it_passes_the_los_heading_through() {
+        let mut g = SailingGuidance::with_polar(
+            SailingConfig {
+                enabled: false,
+                ..config()
+            },
+            guidance().polar,
+        );
+        let c = g.steer(&at(0.0, 0.0, 0.0, 40.0, 2.0, 0.0), &north_leg(1.0), 0.1);
+        assert_eq!((c.heading_ref, c.phase), (0.1, Phase::Direct));
+    }
 }
