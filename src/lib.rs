@@ -1,10 +1,11 @@
 //! sailmpc: a MAVLink sailing companion with line-of-sight guidance and a model-predictive
 //! controller that sets sail and rudder together, plus the boat model it is built on.
 //!
-//! Layers, top to bottom (each depends only on those below it): `experiment` (the paper's
-//! runs and report), `protocol` (MAVLink microservices as state machines), `scenario` (files
-//! and the in-process simulation loop), `control` (MPC and baselines), `guidance` (LOS and
-//! waypoints), `params` (parameter tables and `.parm` files), `model` (the 4-DOF boat).
+//! Layers, top to bottom (each depends only on those below it): `sweep` (every controller on
+//! a matrix of winds), `experiment` (the paper's runs and report), `protocol` (MAVLink
+//! microservices as state machines), `scenario` (files and the in-process simulation loop),
+//! `control` (MPC and baselines), `guidance` (LOS and waypoints), `params` (parameter tables
+//! and `.parm` files), `model` (the 4-DOF boat).
 //! Control, guidance and model are pure functions; time is an argument.
 
 pub mod companion;
@@ -18,6 +19,7 @@ pub mod plot;
 pub mod protocol;
 pub mod scenario;
 pub mod sitl;
+pub mod sweep;
 
 /// Every parameter table of the program, in the order the parameters are served.
 pub fn param_tables() -> Vec<&'static [params::ParamDef]> {

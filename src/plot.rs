@@ -313,6 +313,18 @@ impl Figure {
     }
 }
 
+/// How a polar series is drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PolarStyle {
+    /// A line through the points.
+    #[default]
+    Line,
+    /// A filled dot at each point, no line (marked angles).
+    Dots,
+    /// An open ring at each point, no line (measurements over a model curve).
+    Rings,
+}
+
 /// One curve of a polar diagram.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PolarSeries {
@@ -320,15 +332,39 @@ pub struct PolarSeries {
     pub name: String,
     /// (angle in degrees, 0 = up, clockwise; radius) pairs.
     pub points: Vec<(f64, f64)>,
+    /// How the points are drawn.
+    pub style: PolarStyle,
+    /// Any SVG colour; None takes the palette colour of the series' position.
+    pub colour: Option<String>,
 }
 
 impl PolarSeries {
-    /// Creates a polar series.
+    /// Creates a polar series drawn as a line in its palette colour.
     pub fn new(name: impl Into<String>, points: impl Into<Vec<(f64, f64)>>) -> Self {
         PolarSeries {
             name: name.into(),
             points: points.into(),
+            style: PolarStyle::Line,
+            colour: None,
         }
+    }
+
+    /// Draws the points as filled dots instead of a line.
+    pub fn dots(mut self) -> Self {
+        self.style = PolarStyle::Dots;
+        self
+    }
+
+    /// Draws the points as open rings instead of a line.
+    pub fn rings(mut self) -> Self {
+        self.style = PolarStyle::Rings;
+        self
+    }
+
+    /// Sets an explicit colour (so that marks can share their curve's colour).
+    pub fn with_colour(mut self, colour: impl Into<String>) -> Self {
+        self.colour = Some(colour.into());
+        self
     }
 }
 
@@ -871,7 +907,12 @@ fn write_segments(out: &mut String, segs: &[Vec<(f64, f64)>], colour: &str) -> f
 }
 
 fn series_colour(s: &Series, i: usize) -> String {
-    match &s.colour {
+    colour_or_palette(&s.colour, i)
+}
+
+/// An explicit colour (escaped), else the palette colour of position `i`.
+fn colour_or_palette(colour: &Option<String>, i: usize) -> String {
+    match colour {
         Some(c) => esc(c),
         None => PALETTE[i % PALETTE.len()].to_string(),
     }
@@ -1128,7 +1169,8 @@ fn write_panel(
                 },
                 colour: series_colour(s, i),
                 dash: s.stroke.dash_attr(),
-                marker: s.markers,
+                line: true,
+                mark: if s.markers { Mark::Dot } else { Mark::None },
             }
         })
         .collect();
@@ -1142,7 +1184,38 @@ struct LegendEntry {
     name: String,
     colour: String,
     dash: &'static str,
-    marker: bool,
+    /// False for a series drawn as marks only.
+    line: bool,
+    mark: Mark,
+}
+
+/// The mark a legend entry shows on its sample.
+#[derive(Clone, Copy, PartialEq)]
+enum Mark {
+    None,
+    Dot,
+    Ring,
+}
+
+/// A dot or ring of radius `r` at (x, y) in `colour`.
+fn write_mark(out: &mut String, mark: Mark, x: f64, y: f64, r: f64, colour: &str) -> fmt::Result {
+    match mark {
+        Mark::None => Ok(()),
+        Mark::Dot => writeln!(
+            out,
+            "<circle cx=\"{}\" cy=\"{}\" r=\"{}\" fill=\"{colour}\" stroke=\"#ffffff\" stroke-width=\"0.6\"/>",
+            Px(x),
+            Px(y),
+            Px(r)
+        ),
+        Mark::Ring => writeln!(
+            out,
+            "<circle cx=\"{}\" cy=\"{}\" r=\"{}\" fill=\"#ffffff\" stroke=\"{colour}\" stroke-width=\"1.4\"/>",
+            Px(x),
+            Px(y),
+            Px(r)
+        ),
+    }
 }
 
 const LEGEND_FONT: f64 = 11.0;
@@ -1174,24 +1247,18 @@ fn write_legend(out: &mut String, entries: &[LegendEntry], bx: f64, by: f64) -> 
     for (k, e) in entries.iter().enumerate() {
         let y = by + 4.0 + LEGEND_ROW * (k as f64 + 0.5);
         let (lx0, lx1) = (bx + 8.0, bx + 8.0 + LEGEND_SAMPLE);
-        writeln!(
-            out,
-            "<path d=\"M{} {}H{}\" stroke=\"{}\" stroke-width=\"2\" fill=\"none\"{}/>",
-            Px(lx0),
-            Px(y),
-            Px(lx1),
-            e.colour,
-            e.dash
-        )?;
-        if e.marker {
+        if e.line {
             writeln!(
                 out,
-                "<circle cx=\"{}\" cy=\"{}\" r=\"2.8\" fill=\"{}\" stroke=\"#ffffff\" stroke-width=\"0.6\"/>",
-                Px((lx0 + lx1) / 2.0),
+                "<path d=\"M{} {}H{}\" stroke=\"{}\" stroke-width=\"2\" fill=\"none\"{}/>",
+                Px(lx0),
                 Px(y),
-                e.colour
+                Px(lx1),
+                e.colour,
+                e.dash
             )?;
         }
+        write_mark(out, e.mark, (lx0 + lx1) / 2.0, y, 2.8, &e.colour)?;
         writeln!(
             out,
             "<text x=\"{}\" y=\"{}\">{}</text>",
@@ -1275,9 +1342,14 @@ fn write_polar(
             } else {
                 format!("{} (no data)", p.name)
             },
-            colour: PALETTE[i % PALETTE.len()].to_string(),
+            colour: colour_or_palette(&p.colour, i),
             dash: "",
-            marker: false,
+            line: p.style == PolarStyle::Line,
+            mark: match p.style {
+                PolarStyle::Line => Mark::None,
+                PolarStyle::Dots => Mark::Dot,
+                PolarStyle::Rings => Mark::Ring,
+            },
         })
         .collect();
     let legend_w = if entries.is_empty() {
@@ -1384,7 +1456,21 @@ fn write_polar(
 
     out.push_str("<g fill=\"none\" stroke-width=\"1.8\" stroke-linejoin=\"round\">\n");
     for (i, p) in series.iter().enumerate() {
-        let colour = PALETTE[i % PALETTE.len()];
+        let colour = colour_or_palette(&p.colour, i);
+        if p.style != PolarStyle::Line {
+            let mark = if p.style == PolarStyle::Dots {
+                Mark::Dot
+            } else {
+                Mark::Ring
+            };
+            for &(a, rad) in &p.points {
+                if polar_valid(a, rad) {
+                    let (x, y) = pos(a, rad * s);
+                    write_mark(out, mark, x, y, 3.2, &colour)?;
+                }
+            }
+            continue;
+        }
         let mapped = p.points.iter().map(|&(a, rad)| {
             if polar_valid(a, rad) {
                 Some(pos(a, rad * s))
@@ -1414,7 +1500,7 @@ fn write_polar(
             continue;
         }
         writeln!(out, "<g stroke=\"{colour}\">")?;
-        write_segments(out, &segs, colour)?;
+        write_segments(out, &segs, &colour)?;
         out.push_str("</g>\n");
     }
     out.push_str("</g>\n");
@@ -1957,5 +2043,29 @@ mod tests {
         let empty = polar_svg("none", "kn", &[PolarSeries::new("x", Vec::new())]);
         assert!(empty.contains(">no data</text>") && empty.contains("x (no data)"));
         assert_well_formed(&empty);
+    }
+
+    #[test]
+    fn polar_dots_and_rings_are_marks_without_lines() {
+        let curve = PolarSeries::new("model", vec![(30.0, 1.0), (90.0, 2.0), (150.0, 1.5)]);
+        let best = PolarSeries::new("", vec![(45.0, 1.4), (160.0, 1.5)])
+            .dots()
+            .with_colour("#123456");
+        let sailed = PolarSeries::new("sailed", vec![(90.0, 1.8)]).rings();
+        let svg = polar_svg("p", "m/s", &[curve, best, sailed]);
+        assert_eq!(
+            svg.matches("<polyline").count(),
+            1,
+            "only the curve is a line"
+        );
+        // Two dots in the chosen colour; one ring on the plot and one in the legend, in the
+        // palette colour of the third series.
+        assert_eq!(svg.matches("fill=\"#123456\"").count(), 2);
+        let ring = format!("fill=\"#ffffff\" stroke=\"{}\"", PALETTE[2]);
+        assert_eq!(svg.matches(&ring).count(), 2);
+        // The unnamed dots stay out of the legend, and the rings' legend entry has no line.
+        assert!(svg.contains(">sailed</text>") && !svg.contains(">p (no data)"));
+        assert!(!svg.contains(&format!("stroke=\"{}\" stroke-width=\"2\"", PALETTE[2])));
+        assert_well_formed(&svg);
     }
 }

@@ -192,3 +192,37 @@ fn the_experiment_command_regenerates_the_report() {
         );
     }
 }
+
+#[test]
+fn the_sweep_command_regenerates_the_committed_sweep() {
+    // README: `cargo run --release -- sweep --out results/sweep` (into a temporary folder).
+    let out = std::env::temp_dir().join(format!("sailmpc-readme-sweep-{}", std::process::id()));
+    let o = sailmpc()
+        .args(["sweep", "--out"])
+        .arg(&out)
+        .output()
+        .expect("run");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("320 runs (80 cells x 4 controllers)"),
+        "{stdout}"
+    );
+    // The committed results are this command's output: the same rows, in the same order
+    // (the numbers themselves are compared by whoever regenerates them).
+    let keys = |csv: &str| -> Vec<String> {
+        csv.lines()
+            .map(|l| l.split(',').take(5).collect::<Vec<_>>().join(","))
+            .collect()
+    };
+    let fresh = std::fs::read_to_string(out.join("sweep.csv")).expect("sweep.csv");
+    let committed = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("results/sweep/sweep.csv"),
+    )
+    .expect("results/sweep/sweep.csv");
+    assert_eq!(keys(&fresh), keys(&committed));
+    for f in ["SWEEP.md", "polar.svg"] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}

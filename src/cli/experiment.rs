@@ -9,10 +9,10 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 
-use sailmpc::control::ControllerKind;
 use sailmpc::experiment::{self, PaperResults};
 use sailmpc::scenario::{Scenario, TimeSeries};
 
+use super::controllers;
 use super::params::ParamArgs;
 use super::progress;
 
@@ -36,11 +36,7 @@ pub struct ExperimentArgs {
     #[arg(long, default_value = "out/experiment")]
     out: PathBuf,
     /// Controllers to run, comma separated (collaborative, separated, offset-free, ardupilot).
-    #[arg(
-        long,
-        value_delimiter = ',',
-        default_value = "collaborative,separated,offset-free,ardupilot"
-    )]
+    #[arg(long, value_delimiter = ',', default_value = controllers::ALL)]
     controllers: Vec<String>,
     /// Side-wind scenario file.
     #[arg(long, default_value = "sitl/sidewind.toml")]
@@ -55,19 +51,7 @@ pub struct ExperimentArgs {
 impl ExperimentArgs {
     /// Runs the experiments and writes the outputs.
     pub fn run(self) -> anyhow::Result<()> {
-        let kinds = self
-            .controllers
-            .iter()
-            .map(|s| {
-                ControllerKind::from_slug(s.trim()).with_context(|| {
-                    let known: Vec<&str> = ControllerKind::ALL.iter().map(|k| k.slug()).collect();
-                    format!(
-                        "--controllers: unknown controller `{s}` (known: {})",
-                        known.join(", ")
-                    )
-                })
-            })
-            .collect::<anyhow::Result<Vec<_>>>()?;
+        let kinds = controllers::parse(&self.controllers)?;
         std::fs::create_dir_all(&self.out)
             .with_context(|| format!("creating {}", self.out.display()))?;
         let params = self.params.store()?;
@@ -144,7 +128,8 @@ fn write_csv(dir: &Path, name: &str, series: &TimeSeries) -> anyhow::Result<()> 
         .with_context(|| format!("writing {}", path.display()))
 }
 
-fn write_all(dir: &Path, files: Vec<(String, String)>) -> anyhow::Result<()> {
+/// Writes each (file name, text) pair into `dir`.
+pub(super) fn write_all(dir: &Path, files: Vec<(String, String)>) -> anyhow::Result<()> {
     for (name, text) in files {
         let path = dir.join(name);
         std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;

@@ -2,6 +2,7 @@
 //! done by the library's layers below.
 
 mod companion;
+mod controllers;
 mod experiment;
 mod params;
 mod progress;
@@ -9,6 +10,7 @@ mod scenario;
 mod signing;
 mod sim;
 mod sitl;
+mod sweep;
 
 use clap::{Parser, Subcommand};
 
@@ -30,6 +32,9 @@ enum Command {
     /// List or save the parameters (ArduPilot-style names, `.parm` files).
     #[command(subcommand)]
     Params(params::ParamsCommand),
+    /// Sail every controller over a matrix of wind directions, speeds and gusts on one leg;
+    /// write sweep.csv, SWEEP.md and the model's polar.svg.
+    Sweep(sweep::SweepArgs),
     /// Run the emulator and the companion together: the paper's mission, GCS on UDP 14550.
     Sim(sim::SimArgs),
     /// Run the companion against a flight controller (ArduPilot Rover or `sailmpc sitl`).
@@ -44,6 +49,7 @@ impl Cli {
         match self.command {
             Command::Scenario(cmd) => cmd.run(),
             Command::Experiment(args) => args.run(),
+            Command::Sweep(args) => args.run(),
             Command::Params(cmd) => cmd.run(),
             Command::Sitl(args) => args.run(),
             Command::Sim(args) => args.run(),

@@ -10,10 +10,10 @@ mod qp;
 
 pub use baseline::{
     ArduPilotConfig, ArduPilotController, HeadingPid, SAILBOAT_PARAMS, SAIL_ANGLE_MAX,
-    SAIL_ANGLE_MIN,
+    SAIL_ANGLE_MIN, SAIL_HEEL_MAX,
 };
 pub use linearize::{jacobians, Jacobians};
-pub use mpc::{Mpc, MpcConfig, MpcMode, MpcStep, MPC_PARAMS, MPC_T};
+pub use mpc::{Mpc, MpcConfig, MpcMode, MpcStep, MPC_PARAMS, MPC_QY_ROLL, MPC_T, MPC_TIME_MAX};
 pub use qp::{solve_box_qp, BoxQp, QpLimits, QpSolution, QpStatus};
 
 use crate::model::{Boat, Input, State, TrueWind};

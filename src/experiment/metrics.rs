@@ -11,7 +11,8 @@ pub const SETTLED_WINDOW_S: f64 = 20.0;
 /// Band around the settled yaw error that counts as converged, deg.
 pub const SETTLING_BAND_DEG: f64 = 2.0;
 
-fn mean(values: impl Iterator<Item = f64>) -> f64 {
+/// The mean of `values` (NaN when there are none).
+pub fn mean(values: impl Iterator<Item = f64>) -> f64 {
     let (sum, n) = values.fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
     if n == 0 {
         f64::NAN

@@ -10,7 +10,7 @@ mod report;
 
 pub use figures::{four_point_figures, sidewind_figures};
 pub use metrics::{
-    lateral_distance, FourPointMetrics, SidewindMetrics, SETTLED_WINDOW_S, SETTLING_BAND_DEG,
+    lateral_distance, mean, FourPointMetrics, SidewindMetrics, SETTLED_WINDOW_S, SETTLING_BAND_DEG,
 };
 pub use pilot::{Arrival, Pilot};
 pub use reference::PaperResults;

@@ -9,6 +9,7 @@ mod boat;
 mod dynamics;
 mod forces;
 mod integrate;
+mod polar;
 mod sail_polar;
 mod sail_trim;
 mod wind;
@@ -17,6 +18,7 @@ pub use boat::{Boat, BoatError};
 pub use dynamics::derivatives;
 pub use forces::{forces, Forces, GenForce};
 pub use integrate::{rk4_step, DEFAULT_STEP_S};
+pub use polar::{PolarCurve, PolarPoint, SpeedPolar};
 pub use sail_polar::SailPolar;
 pub use wind::{apparent_wind, ApparentWind, TrueWind};
 

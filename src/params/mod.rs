@@ -319,6 +319,14 @@ impl ParamStore {
         widen(self.get(def.name).unwrap_or(def.default))
     }
 
+    /// `NAME = value` for every parameter not at its default, in index order (for reports).
+    pub fn changed_from_defaults(&self) -> Vec<String> {
+        self.iter()
+            .filter(|(def, value)| *value != def.default)
+            .map(|(def, value)| format!("{} = {value}", def.name))
+            .collect()
+    }
+
     /// The value of an angle parameter given in degrees, in radians.
     pub fn read_deg(&self, def: &ParamDef) -> f64 {
         self.read(def).to_radians()
