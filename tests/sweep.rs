@@ -100,7 +100,7 @@ fn a_small_sweep_writes_its_csv_report_and_polar() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(
-        stdout.contains("4 runs (4 cells x 1 controllers)") && stdout.contains("s wall"),
+        stdout.contains("4 runs (4 cells x 1 controller)") && stdout.contains("s wall"),
         "{stdout}"
     );
     assert!(stdout.contains("| collaborative MPC |"), "{stdout}");

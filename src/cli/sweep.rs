@@ -116,10 +116,12 @@ impl SweepArgs {
             )
         );
         println!(
-            "{} runs ({} cells x {} controllers) in {seconds:.1} s wall on {threads} threads ({cores} cores); wrote {}",
-            outcomes.len(),
-            sweep.matrix.cells().len(),
-            sweep.controllers.len(),
+            "{} in {seconds:.1} s wall on {threads} threads ({cores} cores); wrote {}",
+            sweep::run_count(
+                outcomes.len(),
+                sweep.matrix.cells().len(),
+                sweep.controllers.len()
+            ),
             ["SWEEP.md", "sweep.csv", "polar.svg"]
                 .map(|f| self.out.join(f).display().to_string())
                 .join(", ")

@@ -42,7 +42,7 @@ pub fn time_limit_s(curve: &PolarCurve) -> f64 {
 }
 
 /// The gust seed of a cell: a function of its direction and speed only, so every controller
-/// meets the same gusts in a cell and a sweep repeats exactly.
+/// meets the same gusts in a cell and a re-run meets them again.
 pub fn gust_seed(cell: &Cell) -> u64 {
     let direction = (cell.wind_from_deg.rem_euclid(360.0) * 10.0).round() as u64;
     let speed = (cell.tws * 100.0).round() as u64;

@@ -23,7 +23,7 @@ pub use figure::polar_figure;
 pub use matrix::{format_deg, Cell, Gusts, Matrix, MatrixError, MAX_DIRECTIONS, MAX_WIND_SPEED};
 pub use metrics::{manoeuvres, RunMetrics, MANOEUVRE_HOLD_S, MANOEUVRE_HYSTERESIS};
 pub use parallel::{default_threads, map_in_parallel};
-pub use report::{sweep_markdown, WallClock};
+pub use report::{run_count, sweep_markdown, WallClock};
 pub use run::{run_cell, Outcome};
 pub use summary::{common_cells, summarise, summary_table, ControllerSummary};
 
