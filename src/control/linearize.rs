@@ -1,7 +1,8 @@
 //! Jacobians of the model, `A_J = df/dx` and `B_J = df/du`, by central finite differences of
 //! the very `derivatives` function the simulator integrates (so the MPC predicts with the same
 //! physics). The sail polar is C1 (PCHIP), so the differences are well defined everywhere
-//! except at a gybe, where the boom flips.
+//! except at a gybe, where the boom flips: there the smooth side's one-sided difference is
+//! taken.
 
 // Matrix code indexes rows and columns by number, as the equations in the docs do.
 #![allow(clippy::needless_range_loop)]
@@ -36,8 +37,9 @@ pub fn jacobians(boat: &Boat, state: &State, input: &Input, wind: &TrueWind) -> 
         xp[j] += h;
         xm[j] -= h;
         let (fp, fm) = (f(&xp, input), f(&xm, input));
+        let column = difference(&f0, &fp, &fm, h);
         for i in 0..NX {
-            a[i][j] = (fp[i] - fm[i]) / (2.0 * h);
+            a[i][j] = column[i];
         }
     }
     let mut b = [[0.0; NU]; NX];
@@ -64,6 +66,35 @@ pub fn jacobians(boat: &Boat, state: &State, input: &Input, wind: &TrueWind) -> 
         }
     }
     Jacobians { f0, a, b }
+}
+
+/// How much larger one one-sided difference must be than the other to count as a jump.
+const JUMP_RATIO: f64 = 10.0;
+
+/// The derivative along one variable from f at x0, x0 + h and x0 - h: the central difference,
+/// unless the two sides disagree by more than JUMP_RATIO. Then a discontinuity lies within h
+/// (the boom flipping side with the apparent wind dead astern), and the smooth side's one-sided
+/// difference is the derivative of the branch the boat is on.
+fn difference(f0: &[f64; NX], fp: &[f64; NX], fm: &[f64; NX], h: f64) -> [f64; NX] {
+    let mut fwd = [0.0; NX];
+    let mut bwd = [0.0; NX];
+    for i in 0..NX {
+        fwd[i] = (fp[i] - f0[i]) / h;
+        bwd[i] = (f0[i] - fm[i]) / h;
+    }
+    let norm = |v: &[f64; NX]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let (nf, nb) = (norm(&fwd), norm(&bwd));
+    if nf > JUMP_RATIO * nb + 1e-9 {
+        bwd
+    } else if nb > JUMP_RATIO * nf + 1e-9 {
+        fwd
+    } else {
+        let mut c = [0.0; NX];
+        for i in 0..NX {
+            c[i] = (fp[i] - fm[i]) / (2.0 * h);
+        }
+        c
+    }
 }
 
 #[cfg(test)]
@@ -127,5 +158,32 @@ mod tests {
             j.b[6][1] > 0.0,
             "more rudder, more clockwise yaw acceleration"
         );
+    }
+
+    #[test]
+    fn dead_downwind_the_boom_flip_does_not_enter_the_jacobian() {
+        // Heading north, wind from the south: the apparent wind is dead astern and a heading
+        // step of 1e-6 rad either way puts the boom on the other side. A central difference
+        // across that flip gave d(sway acceleration)/d(heading) of about -943.
+        let boat = Boat::fujin();
+        let wind = TrueWind::from_degrees(2.0, 180.0);
+        let s = State {
+            surge: 1.0,
+            ..State::default()
+        };
+        let input = Input {
+            sail: boat.optimal_sail(std::f64::consts::PI),
+            rudder: 0.0,
+        };
+        let j = jacobians(&boat, &s, &input, &wind);
+        for row in &j.a {
+            assert!(row[2].abs() < 10.0, "{row:?}");
+        }
+        let mut mpc = crate::control::Mpc::new(
+            boat,
+            crate::control::MpcConfig::paper(crate::control::MpcMode::Collaborative),
+        );
+        let step = mpc.step(&s, &wind, 0.0);
+        assert_eq!(step.status, crate::control::QpStatus::Solved);
     }
 }
