@@ -175,6 +175,9 @@ pub struct Autopilot {
     /// Point LOITER (and a finished RTL/GUIDED/loiter item) stays near, with whether it is
     /// sailing back to it now.
     loiter: Option<(Point, bool)>,
+    /// Where the boat was when it began sailing back to the loiter point: the return leg's
+    /// start, so a return that must beat has a line (and a corridor) to beat along.
+    loiter_return_from: Option<Point>,
     guided: Option<Point>,
     position: Point,
     pending: Vec<Event>,
@@ -224,6 +227,7 @@ impl Autopilot {
             progress: Progress::NoMission,
             target: None,
             loiter: None,
+            loiter_return_from: None,
             guided: None,
             position: Point::default(),
             pending: Vec::new(),
@@ -582,11 +586,12 @@ impl Autopilot {
                     distance > self.params.read(&LOIT_RADIUS)
                 };
                 self.loiter = Some((point, back));
+                if !back {
+                    self.loiter_return_from = None;
+                }
                 if back {
-                    let leg = Leg {
-                        from: self.position,
-                        to: point,
-                    };
+                    let from = *self.loiter_return_from.get_or_insert(self.position);
+                    let leg = Leg { from, to: point };
                     let n = self.nav.steer(&situation, &leg);
                     if let Some(e) = n.course.event {
                         self.pending.push(Event::Sail(e));
@@ -838,6 +843,46 @@ mod tests {
             .find(|(_, _, e)| *e == Event::Arrived)
             .expect("arrives");
         assert!(at.north.hypot(at.east) <= 10.5, "{at:?}");
+    }
+
+    #[test]
+    fn a_loitering_boat_blown_downwind_beats_back_to_its_point() {
+        let mut ap = autopilot();
+        ap.set_home(origin());
+        ap.arm(true, false).expect("home set");
+        // Loiter at the origin; the boat is 60 m downwind of it (wind from the north), past
+        // LOIT_RADIUS, and must beat back.
+        ap.set_mode(Mode::Loiter).expect("loiter");
+        let at_start = State {
+            heading: 45f64.to_radians(),
+            surge: 2.0,
+            ..Default::default()
+        };
+        // The first period fixes the loiter point where the boat is; then it is blown away.
+        let (lat, lon) = origin().to_global(0.0, 0.0);
+        ap.step(0.0, &at_start, lat, lon, &TrueWind::from_degrees(5.0, 0.0));
+        let start = State {
+            north: -60.0,
+            ..at_start
+        };
+        let log = sail(&mut ap, start, TrueWind::from_degrees(5.0, 0.0), 300.0);
+        let tacks = events(&log)
+            .iter()
+            .filter(|(_, _, e)| matches!(e, Event::Sail(SailEvent::Turn { upwind: true, .. })))
+            .count();
+        let closest = log
+            .iter()
+            .map(|(_, s, _)| s.north.hypot(s.east))
+            .fold(f64::MAX, f64::min);
+        assert!(closest <= 10.5, "closest {closest:.1} m, {tacks} tacks");
+        assert!(tacks >= 1, "a dead beat back needs a tack");
+        // Along the return leg (due north) the beat stays inside the corridor.
+        let widest = log
+            .iter()
+            .take_while(|(_, s, _)| s.north.hypot(s.east) > 10.5)
+            .map(|(_, s, _)| s.east.abs())
+            .fold(0.0, f64::max);
+        assert!(widest <= 25.0, "{widest:.1} m off the return line");
     }
 
     #[test]
