@@ -126,17 +126,9 @@ fn feed(gcs: &mut GcsSession, ap: &mut Autopilot, bytes: &[u8], now: u64) -> usi
 }
 
 fn check_invariants(gcs: &GcsSession) {
-    for (def, value) in gcs.params.store().iter() {
-        assert!(
-            value.is_finite() && value >= def.min && value <= def.max,
-            "{} = {value}",
-            def.name
-        );
+    if let Err(e) = gcs.check_consistent() {
+        panic!("{e}");
     }
-    assert!(
-        gcs.missions.mission().validate().is_ok(),
-        "the stored mission must stay valid"
-    );
 }
 
 #[test]

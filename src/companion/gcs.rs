@@ -334,6 +334,24 @@ impl GcsSession {
     pub fn uploading(&self) -> bool {
         self.missions.is_uploading()
     }
+
+    /// What must hold whatever a ground station sent (the fuzz tests check it after every
+    /// frame): every parameter finite and in its range, the stored mission valid. The error
+    /// names what broke.
+    pub fn check_consistent(&self) -> Result<(), String> {
+        for (def, value) in self.params.store().iter() {
+            if !(value.is_finite() && value >= def.min && value <= def.max) {
+                return Err(format!(
+                    "parameter {} = {value}, outside {}..{}",
+                    def.name, def.min, def.max
+                ));
+            }
+        }
+        self.missions
+            .mission()
+            .validate()
+            .map_err(|e| format!("the stored mission is invalid: {e}"))
+    }
 }
 
 #[cfg(test)]

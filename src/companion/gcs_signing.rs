@@ -15,7 +15,8 @@
 //! rotation), or, while no key is set, unsigned but only if the companion was started with
 //! `--allow-signing-setup` (off by default: otherwise anyone on the network could take the
 //! boat by setting a key first). An all-zero key turns signing off (MAVProxy's
-//! `signing remove`). SETUP_SIGNING never leaves this module: it is not handed on to the
+//! `signing remove`). One whose initial timestamp does not fit the 48 bits a signature
+//! carries is refused. SETUP_SIGNING never leaves this module: it is not handed on to the
 //! session, not forwarded, not written to the tlog, and its key is never printed.
 //!
 //! Which key wins at start: the command line's, then the stored `signing.key`, else none.
@@ -186,7 +187,9 @@ impl GcsSigning {
                 None => self.allow_setup,
             };
             let for_us = setup.target_system == self.own.0 || setup.target_system == 0;
-            if trusted && for_us {
+            // A timestamp no signature can carry would end (or wrap) the vehicle's clock.
+            let valid = setup.initial_timestamp <= signing::TIMESTAMP_MAX;
+            if trusted && for_us && valid {
                 self.setup(
                     SecretKey::from_bytes(setup.secret_key),
                     setup.initial_timestamp,

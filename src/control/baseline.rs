@@ -194,6 +194,8 @@ pub struct ArduPilotConfig {
     pub heel_ki: f64,
     /// The rudder's heading PID.
     pub heading: HeadingPid,
+    /// RUD_MAX: rudder travel either side the controller may use, rad.
+    pub rudder_max: f64,
     /// Control period, s.
     pub period_s: f64,
 }
@@ -207,6 +209,7 @@ impl ArduPilotConfig {
             sail_angle_ideal: params.read_deg(&SAIL_ANGLE_IDEAL),
             sail_heel_max: params.read_deg(&SAIL_HEEL_MAX),
             heading: HeadingPid::from_params(params),
+            rudder_max: params.read_deg(&super::RUD_MAX),
             period_s: params.read(&super::mpc::MPC_T),
             ..ArduPilotConfig::default()
         }
@@ -224,6 +227,7 @@ impl Default for ArduPilotConfig {
             heel_kp: 2.0,
             heel_ki: 0.5,
             heading: HeadingPid::default(),
+            rudder_max: deg(&super::RUD_MAX),
             period_s: 0.5,
         }
     }
@@ -267,7 +271,11 @@ impl Controller for ArduPilotController {
         let aw = apparent_wind(state, wind);
         let dt = self.config.period_s;
         let error = wrap_pi(heading_ref - state.heading);
-        let rudder = self.heading.rudder(error, state.yaw_rate, state.surge, dt);
+        let max = self.config.rudder_max;
+        let rudder = self
+            .heading
+            .rudder(error, state.yaw_rate, state.surge, dt)
+            .clamp(-max, max);
         let sail = self.sail(aw.angle, state.heel, dt);
         Command {
             input: Input { sail, rudder }.clamped(&self.boat),

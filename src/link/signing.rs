@@ -37,6 +37,9 @@ pub const SIGNATURE_LEN: usize = 13;
 pub const REPLAY_WINDOW: u64 = 6_000_000;
 /// How far ahead of the last used outgoing timestamp the persisted one is reserved (20 s).
 pub const RESERVE: u64 = 2_000_000;
+/// The largest timestamp a signature can carry (48 bits; about the year 2104). Outgoing
+/// timestamps stop there rather than wrap on the wire.
+pub const TIMESTAMP_MAX: u64 = (1 << 48) - 1;
 /// The key file in the state directory (a key set by SETUP_SIGNING).
 pub const KEY_FILE: &str = "signing.key";
 /// The timestamp file in the state directory.
@@ -322,7 +325,7 @@ impl Signer {
             key,
             link_id,
             // A stored reservation covers every timestamp used before the restart.
-            last_own: stored.own.max(now),
+            last_own: stored.own.max(now).min(TIMESTAMP_MAX),
             reserved: 0,
             streams: stored.streams,
             dirty: true,
@@ -335,28 +338,34 @@ impl Signer {
     }
 
     /// Replaces the key (SETUP_SIGNING); timestamps go on, and the own clock moves up to
-    /// `initial_timestamp` if that is ahead.
+    /// `initial_timestamp` if that is ahead (at most to [`TIMESTAMP_MAX`]).
     pub fn set_key(&mut self, key: SecretKey, initial_timestamp: u64) {
         self.key = key;
-        self.last_own = self.last_own.max(initial_timestamp);
+        self.last_own = self.last_own.max(initial_timestamp.min(TIMESTAMP_MAX));
         self.dirty = true;
     }
 
-    /// The next outgoing timestamp at `now`: above every one used, and at least `now`.
+    /// The next outgoing timestamp at `now`: above every one used, and at least `now` (until
+    /// [`TIMESTAMP_MAX`], where it stays).
     fn next_own(&mut self, now: u64) -> u64 {
-        self.last_own = (self.last_own + 1).max(now);
+        self.last_own = self.last_own.saturating_add(1).max(now).min(TIMESTAMP_MAX);
         self.last_own
     }
 
     /// Whether the persisted reservation must move before frames are signed at `now`: the
     /// caller then persists [`Signer::reserve`]'s timestamps first.
     pub fn needs_reserve(&self, now: u64, frames: usize) -> bool {
-        self.last_own.max(now) + frames as u64 + 1 >= self.reserved
+        let frames = u64::try_from(frames).unwrap_or(u64::MAX);
+        self.last_own
+            .max(now)
+            .saturating_add(frames)
+            .saturating_add(1)
+            >= self.reserved
     }
 
     /// Reserves outgoing timestamps [`RESERVE`] ahead and returns what to persist.
     pub fn reserve(&mut self, now: u64) -> Timestamps {
-        self.reserved = self.last_own.max(now) + RESERVE;
+        self.reserved = self.last_own.max(now).saturating_add(RESERVE);
         self.dirty = false;
         Timestamps {
             own: self.reserved,
