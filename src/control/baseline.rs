@@ -35,14 +35,14 @@ pub const SAIL_ANGLE_IDEAL: ParamDef = ParamDef::real(
     "deg",
     "ArduPilot-style sail law: angle of attack to trim to",
 );
-/// SAIL_HEEL_MAX: heel above which the ArduPilot-style law eases the sail.
+/// SAIL_HEEL_MAX: the heel the controllers sail to at most (a soft limit).
 pub const SAIL_HEEL_MAX: ParamDef = ParamDef::real(
     "SAIL_HEEL_MAX",
     15.0,
     0.0,
     90.0,
     "deg",
-    "ArduPilot-style sail law: heel above which the sail is eased",
+    "Heel limit: the ArduPilot-style law eases above it; the MPC roll reference and the polar cap at it",
 );
 /// HDG_KP: heading PID proportional gain.
 pub const HDG_KP: ParamDef = ParamDef::real(
