@@ -3,8 +3,7 @@
 //! telemetry is signed; a restart does not take timestamps older than those it saw before;
 //! SETUP_SIGNING sets a key only where it is allowed and never reaches the tlog.
 
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 use mavlink::dialects::ardupilotmega::{
@@ -17,63 +16,11 @@ use tokio::net::UdpSocket;
 use sailmpc::link::signing::{self, check, sign_frame, SecretKey};
 use sailmpc::link::{Decoder, Framer};
 
+mod common;
+use common::gcs::{start_sim_with, temp_dir};
+
 /// How long a refused command is given to be (wrongly) answered.
 const SILENCE: Duration = Duration::from_millis(1500);
-
-struct Sim(Child);
-
-impl Drop for Sim {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("sailmpc-signing-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
-
-/// Starts `sailmpc sim --lockstep` with the GCS link on a free port and `extra` options;
-/// returns it with the port it printed.
-fn start_sim(out: &Path, state: &Path, extra: &[&str]) -> (Sim, u16) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_sailmpc"))
-        .args(["sim", "--lockstep", "--quiet", "--no-noise"])
-        .args([
-            "--duration",
-            "1000000",
-            "--gcs",
-            "udpin:127.0.0.1:0",
-            "--out",
-        ])
-        .arg(out)
-        .arg("--state-dir")
-        .arg(state)
-        .args(extra)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("start sim");
-    let stdout = child.stdout.take().expect("piped stdout");
-    let sim = Sim(child);
-    let mut lines = std::io::BufRead::lines(std::io::BufReader::new(stdout));
-    let port = loop {
-        let line = lines
-            .next()
-            .expect("sim printed its GCS port")
-            .expect("utf-8 stdout");
-        if let Some(addr) = line.strip_prefix("sailmpc: GCS link on ") {
-            break addr
-                .rsplit(':')
-                .next()
-                .and_then(|p| p.parse().ok())
-                .expect("a port");
-        }
-    };
-    std::thread::spawn(move || lines.for_each(drop));
-    (sim, port)
-}
 
 fn key(p: &str) -> SecretKey {
     SecretKey::from_passphrase(p).expect("key")
@@ -256,7 +203,7 @@ fn signed_timestamp(frame: &[u8], k: &SecretKey) -> u64 {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn only_correctly_signed_fresh_commands_are_obeyed() {
-    let (_sim, port) = start_sim(
+    let (_sim, port) = start_sim_with(
         &temp_dir("obey-out"),
         &temp_dir("obey-state"),
         &["--signing-passphrase", "secret"],
@@ -318,7 +265,7 @@ async fn only_correctly_signed_fresh_commands_are_obeyed() {
 async fn a_restart_refuses_timestamps_older_than_it_saw_and_sends_newer_ones() {
     let (out, state) = (temp_dir("restart-out"), temp_dir("restart-state"));
     let opts = ["--signing-passphrase", "secret"];
-    let (sim, port) = start_sim(&out, &state, &opts);
+    let (sim, port) = start_sim_with(&out, &state, &opts);
     let mut c = Client::connect(port, 255, Some(key("secret"))).await;
     let mut newest_out = signed_timestamp(&c.greet().await, &key("secret"));
     c.quiet_streams().await;
@@ -339,7 +286,7 @@ async fn a_restart_refuses_timestamps_older_than_it_saw_and_sends_newer_ones() {
     }
     drop(sim); // killed: no chance to save anything at exit
 
-    let (_sim, port) = start_sim(&out, &state, &opts);
+    let (_sim, port) = start_sim_with(&out, &state, &opts);
     let mut c = Client::connect(port, 255, Some(key("secret"))).await;
     // An unsigned HEARTBEAT is enough to be heard; the stream's timestamps stay where they were.
     c.key = None;
@@ -386,7 +333,7 @@ fn setup_signing(k: &SecretKey) -> MavMessage {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn setup_signing_needs_the_flag_and_never_reaches_the_tlog() {
     // Without --allow-signing-setup an unsigned SETUP_SIGNING does nothing.
-    let (sim, port) = start_sim(&temp_dir("nosetup-out"), &temp_dir("nosetup-state"), &[]);
+    let (sim, port) = start_sim_with(&temp_dir("nosetup-out"), &temp_dir("nosetup-state"), &[]);
     let mut c = Client::connect(port, 255, None).await;
     let hb = c.greet().await;
     assert!(check(&hb, &key("secret")).is_none(), "signing is off");
@@ -397,7 +344,7 @@ async fn setup_signing_needs_the_flag_and_never_reaches_the_tlog() {
     // With it, the key is set: unsigned commands are refused from then on, signed ones obeyed,
     // and the key is stored (owner-only) so that a restart keeps signing.
     let (out, state) = (temp_dir("setup-out"), temp_dir("setup-state"));
-    let (sim, port) = start_sim(&out, &state, &["--allow-signing-setup"]);
+    let (sim, port) = start_sim_with(&out, &state, &["--allow-signing-setup"]);
     let mut c = Client::connect(port, 255, None).await;
     c.greet().await;
     c.send(&setup_signing(&key("secret"))).await;

@@ -742,6 +742,15 @@ mod tests {
             .collect()
     }
 
+    /// Where the boat was when RTL or GUIDED declared its arrival.
+    fn arrival(log: &[Period]) -> State {
+        events(log)
+            .into_iter()
+            .find(|(_, _, e)| *e == Event::Arrived)
+            .map(|(_, s, _)| s)
+            .expect("arrives")
+    }
+
     fn reached(log: &[Period]) -> Vec<u16> {
         events(log)
             .into_iter()
@@ -838,10 +847,7 @@ mod tests {
             ..Default::default()
         };
         let log = sail(&mut ap, start, TrueWind::from_degrees(4.0, 90.0), 300.0);
-        let (_, at, _) = events(&log)
-            .into_iter()
-            .find(|(_, _, e)| *e == Event::Arrived)
-            .expect("arrives");
+        let at = arrival(&log);
         assert!(at.north.hypot(at.east) <= 10.5, "{at:?}");
     }
 
@@ -900,10 +906,7 @@ mod tests {
             ..Default::default()
         };
         let log = sail(&mut ap, start, TrueWind::from_degrees(4.0, 45.0), 200.0);
-        let (_, at, _) = events(&log)
-            .into_iter()
-            .find(|(_, _, e)| *e == Event::Arrived)
-            .expect("arrives");
+        let at = arrival(&log);
         assert!((at.north + 80.0).hypot(at.east - 80.0) <= 10.5, "{at:?}");
     }
 

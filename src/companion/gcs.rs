@@ -401,7 +401,7 @@ mod tests {
     use crate::guidance::geo::GeoOrigin;
     use crate::model::{Boat, State};
     use mavlink::dialects::ardupilotmega::{
-        MavCmd, MavFrame, MavMissionResult, MavMissionType, COMMAND_LONG_DATA, MISSION_COUNT_DATA,
+        MavCmd, MavFrame, MavMissionResult, MavMissionType, MISSION_COUNT_DATA,
         MISSION_ITEM_INT_DATA, PARAM_SET_DATA,
     };
 
@@ -414,21 +414,7 @@ mod tests {
         (gcs, ap, Snapshot::default())
     }
 
-    fn command(command: MavCmd, p: [f32; 7]) -> MavMessage {
-        MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-            param1: p[0],
-            param2: p[1],
-            param3: p[2],
-            param4: p[3],
-            param5: p[4],
-            param6: p[5],
-            param7: p[6],
-            command,
-            target_system: 1,
-            target_component: 1,
-            confirmation: 0,
-        })
-    }
+    use crate::protocol::commands::command_long as command;
 
     fn ack_of(fx: &Effects) -> Option<MavResult> {
         fx.out.iter().find_map(|o| match &o.msg {

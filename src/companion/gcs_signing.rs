@@ -340,6 +340,16 @@ mod tests {
         }
     }
 
+    /// A SETUP_SIGNING to (1, 1).
+    fn setup(secret_key: [u8; 32], initial_timestamp: u64) -> MavMessage {
+        MavMessage::SETUP_SIGNING(SETUP_SIGNING_DATA {
+            target_system: 1,
+            target_component: 1,
+            secret_key,
+            initial_timestamp,
+        })
+    }
+
     fn arm() -> MavMessage {
         MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
             command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
@@ -377,12 +387,7 @@ mod tests {
     fn off_everything_passes_and_setup_needs_the_flag() {
         let mut s = GcsSigning::new((1, 1), SigningOptions::default(), None).expect("off");
         assert!(admit(&mut s, &frame(&arm(), None, 0)));
-        let setup = MavMessage::SETUP_SIGNING(SETUP_SIGNING_DATA {
-            target_system: 1,
-            target_component: 1,
-            secret_key: *key("secret").bytes(),
-            initial_timestamp: 0,
-        });
+        let setup = setup(*key("secret").bytes(), 0);
         assert!(!admit(&mut s, &frame(&setup, None, 0)));
         assert!(!s.enabled());
         assert_eq!(s.counters().refused_setup, 1);
@@ -425,12 +430,7 @@ mod tests {
     fn setup_needs_the_current_key_and_zero_turns_off() {
         let mut s = on("secret");
         let now = signing::now();
-        let rotate = MavMessage::SETUP_SIGNING(SETUP_SIGNING_DATA {
-            target_system: 1,
-            target_component: 1,
-            secret_key: *key("new").bytes(),
-            initial_timestamp: now,
-        });
+        let rotate = setup(*key("new").bytes(), now);
         assert!(!admit(&mut s, &frame(&rotate, None, 0)));
         assert!(!admit(&mut s, &frame(&rotate, Some(&key("wrong")), now)));
         assert_eq!(s.counters().refused_setup, 2);
@@ -446,12 +446,7 @@ mod tests {
         s.before_send(1);
         s.sign(&mut hb);
         assert!(check(&hb, &key("new")).expect("signed").2);
-        let off = MavMessage::SETUP_SIGNING(SETUP_SIGNING_DATA {
-            target_system: 1,
-            target_component: 1,
-            secret_key: [0; 32],
-            initial_timestamp: 0,
-        });
+        let off = setup([0; 32], 0);
         assert!(!admit(&mut s, &frame(&off, Some(&key("new")), now + 3)));
         assert!(!s.enabled());
         assert!(admit(&mut s, &frame(&arm(), None, 0)));
@@ -466,12 +461,7 @@ mod tests {
             allow_setup: true,
         };
         let mut s = GcsSigning::new((1, 1), opts.clone(), Some(&dir)).expect("off");
-        let setup = MavMessage::SETUP_SIGNING(SETUP_SIGNING_DATA {
-            target_system: 1,
-            target_component: 1,
-            secret_key: *key("secret").bytes(),
-            initial_timestamp: 0,
-        });
+        let setup = setup(*key("secret").bytes(), 0);
         assert!(!admit(&mut s, &frame(&setup, None, 0)));
         let now = signing::now();
         let first = frame(&arm(), Some(&key("secret")), now);

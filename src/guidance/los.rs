@@ -77,11 +77,17 @@ impl Leg {
 
     /// LOS heading for a boat at `p` with look-ahead distance `lookahead` m.
     pub fn los_heading(&self, p: &Point, lookahead: f64) -> f64 {
+        self.los_heading_biased(p, lookahead, 0.0)
+    }
+
+    /// LOS heading steering as if the cross-track error were `bias_m` larger (integral LOS
+    /// adds its integral here).
+    pub fn los_heading_biased(&self, p: &Point, lookahead: f64, bias_m: f64) -> f64 {
         let pos = self.locate(p);
         if pos.length == 0.0 {
             return p.bearing(&self.to);
         }
-        wrap_2pi(pos.course - (pos.cross_track / lookahead).atan())
+        wrap_2pi(pos.course - ((pos.cross_track + bias_m) / lookahead).atan())
     }
 }
 

@@ -8,7 +8,7 @@ use super::los::Leg;
 use super::sailing::Phase;
 use super::sailing::{SailCourse, SailingConfig, SailingGuidance, SailingStats, Situation};
 use super::LOS_LOOKAHEAD;
-use crate::model::{wrap_2pi, Boat};
+use crate::model::Boat;
 use crate::params::{ParamDef, ParamStore};
 
 /// LOS_INTEGRAL: the integral LOS gain.
@@ -32,8 +32,6 @@ const MAX_DT: f64 = 1.0;
 pub struct Navigation {
     /// Heading to steer, rad.
     pub heading_ref: f64,
-    /// What LOS alone asked for, rad.
-    pub los_heading: f64,
     /// Signed cross-track error, m (positive right of the track).
     pub cross_track: f64,
     /// The sailing guidance's course and any event.
@@ -69,11 +67,6 @@ impl Navigator {
         self.sailing.stats()
     }
 
-    /// The integral LOS state, m (the cross-track offset it is cancelling).
-    pub fn integral(&self) -> f64 {
-        self.integral
-    }
-
     /// The heading to steer along `leg` for the boat in `situation`.
     pub fn steer(&mut self, situation: &Situation, leg: &Leg) -> Navigation {
         if self.leg != Some(*leg) {
@@ -88,12 +81,8 @@ impl Navigator {
         self.last_t = Some(situation.t);
         let pos = leg.locate(&situation.position);
         let delta = self.lookahead;
-        let los_heading = if pos.length == 0.0 {
-            situation.position.bearing(&leg.to)
-        } else {
-            let e = pos.cross_track + self.kappa * self.integral;
-            wrap_2pi(pos.course - (e / delta).atan())
-        };
+        let los_heading =
+            leg.los_heading_biased(&situation.position, delta, self.kappa * self.integral);
         let course = self.sailing.steer(situation, leg, los_heading);
         // Integrate only while the boat follows the line: a beat sails off it on purpose.
         if self.kappa > 0.0 && course.phase == Phase::Direct {
@@ -104,7 +93,6 @@ impl Navigator {
         }
         Navigation {
             heading_ref: course.heading_ref,
-            los_heading,
             cross_track: pos.cross_track,
             course,
         }

@@ -282,13 +282,8 @@ pub struct SailingGuidance {
 impl SailingGuidance {
     /// Guidance for `boat` with `config`.
     pub fn new(boat: &Boat, config: SailingConfig) -> Self {
-        SailingGuidance {
-            config,
-            polar: PolarTable::new(boat.clone(), config.heel_max, config.no_go),
-            phase: Phase::Direct,
-            slow_since: None,
-            stats: SailingStats::default(),
-        }
+        let polar = PolarTable::new(boat.clone(), config.heel_max, config.no_go);
+        Self::with_polar(config, polar)
     }
 
     /// Guidance that sails by `polar` instead of the boat's own.
@@ -305,11 +300,6 @@ impl SailingGuidance {
     /// What it has done so far.
     pub fn stats(&self) -> SailingStats {
         self.stats
-    }
-
-    /// The present phase.
-    pub fn phase(&self) -> Phase {
-        self.phase
     }
 
     /// Forget any beat in progress (a new leg, or a mode change).

@@ -60,9 +60,8 @@ const MIN_SURGE: f64 = 0.05;
 
 impl SpeedPolar {
     /// The polar of `boat` at each of `wind_speeds` (m/s, increasing), every 2 deg of wind
-    /// angle. About a millisecond per wind speed.
-    /// `heel_max` (rad), when given, eases the sail wherever the optimum trim would heel the
-    /// boat further, as the controllers do.
+    /// angle, about 1.5 ms per wind speed. `heel_max` (rad), when given, eases the sail
+    /// wherever the optimum trim would heel the boat further, as the controllers do.
     pub fn compute(boat: &Boat, wind_speeds: &[f64], heel_max: Option<f64>) -> Self {
         SpeedPolar {
             curves: wind_speeds
@@ -70,49 +69,6 @@ impl SpeedPolar {
                 .map(|&tws| PolarCurve::compute(boat, tws, heel_max))
                 .collect(),
         }
-    }
-
-    /// The polar the guidance uses: 1 to 16 m/s in 1 m/s steps, heel held to `heel_max` rad.
-    pub fn standard(boat: &Boat, heel_max: Option<f64>) -> Self {
-        let speeds: Vec<f64> = (1..=16).map(f64::from).collect();
-        Self::compute(boat, &speeds, heel_max)
-    }
-
-    /// The close-hauled angle (rad off the true wind) that maximises velocity made good to
-    /// windward at `tws`, interpolated between the tabulated wind speeds.
-    pub fn beat_angle(&self, tws: f64) -> Option<f64> {
-        self.interpolate(tws, |c| c.best_vmg(true).map(|p| p.twa))
-    }
-
-    /// The broad-reach angle (rad off the true wind) that maximises velocity made good
-    /// downwind at `tws`.
-    pub fn run_angle(&self, tws: f64) -> Option<f64> {
-        self.interpolate(tws, |c| c.best_vmg(false).map(|p| p.twa))
-    }
-
-    /// Steady speed over the ground at `twa` rad off the wind in `tws` m/s (0 where the boat
-    /// does not sail).
-    pub fn speed(&self, tws: f64, twa: f64) -> f64 {
-        self.interpolate(tws, |c| Some(c.speed(twa))).unwrap_or(0.0)
-    }
-
-    /// Linear interpolation in wind speed of a per-curve quantity; held beyond the table.
-    fn interpolate(&self, tws: f64, f: impl Fn(&PolarCurve) -> Option<f64>) -> Option<f64> {
-        let first = self.curves.first()?;
-        if tws <= first.tws || self.curves.len() == 1 {
-            return f(first);
-        }
-        for pair in self.curves.windows(2) {
-            let (a, b) = (&pair[0], &pair[1]);
-            if tws <= b.tws {
-                let w = (tws - a.tws) / (b.tws - a.tws);
-                return match (f(a), f(b)) {
-                    (Some(x), Some(y)) => Some(x + w * (y - x)),
-                    (x, y) => x.or(y),
-                };
-            }
-        }
-        self.curves.last().and_then(f)
     }
 }
 
@@ -418,7 +374,7 @@ mod tests {
             assert_eq!(c.speed(5f64.to_radians()), 0.0);
         }
         // More wind, more speed on a reach.
-        let reach = |tws| polar.speed(tws, 100f64.to_radians());
-        assert!(reach(8.0) > reach(3.0));
+        let reach = |i: usize| polar.curves[i].speed(100f64.to_radians());
+        assert!(reach(1) > reach(0));
     }
 }

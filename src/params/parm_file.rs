@@ -243,15 +243,7 @@ mod tests {
     use crate::params::{ParamDef, ParamKind};
 
     const fn def(name: &'static str, default: f32, min: f32, max: f32) -> ParamDef {
-        ParamDef {
-            name,
-            default,
-            min,
-            max,
-            unit: "",
-            description: "test parameter",
-            kind: ParamKind::Real32,
-        }
+        ParamDef::real(name, default, min, max, "", "test parameter")
     }
 
     const TABLE: &[ParamDef] = &[

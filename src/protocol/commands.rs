@@ -225,6 +225,24 @@ pub fn ack(to: Address, command: MavCmd, result: MavResult) -> Outgoing {
     )
 }
 
+/// A COMMAND_LONG to system 1, component 1 with `p` as its seven parameters (for tests).
+#[cfg(test)]
+pub(crate) fn command_long(command: MavCmd, p: [f32; 7]) -> MavMessage {
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: p[0],
+        param2: p[1],
+        param3: p[2],
+        param4: p[3],
+        param5: p[4],
+        param6: p[5],
+        param7: p[6],
+        command,
+        target_system: 1,
+        target_component: 1,
+        confirmation: 0,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -232,19 +250,7 @@ mod tests {
     const OWN: Address = (1, 1);
 
     fn long_cmd(command: MavCmd, p: [f32; 7]) -> MavMessage {
-        MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-            param1: p[0],
-            param2: p[1],
-            param3: p[2],
-            param4: p[3],
-            param5: p[4],
-            param6: p[5],
-            param7: p[6],
-            command,
-            target_system: 1,
-            target_component: 1,
-            confirmation: 0,
-        })
+        command_long(command, p)
     }
 
     fn req(msg: &MavMessage) -> Request {

@@ -208,15 +208,7 @@ mod tests {
     const GCS: Address = (255, 190);
 
     const fn real(name: &'static str, default: f32, min: f32, max: f32) -> ParamDef {
-        ParamDef {
-            name,
-            default,
-            min,
-            max,
-            unit: "",
-            description: "test parameter",
-            kind: ParamKind::Real32,
-        }
+        ParamDef::real(name, default, min, max, "", "test parameter")
     }
 
     const GUIDANCE: &[ParamDef] = &[
