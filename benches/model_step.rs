@@ -1,7 +1,10 @@
-//! Criterion bench: one model evaluation and one RK4 step of the boat model on a beam reach.
+//! Criterion bench: one model evaluation and one RK4 step of the boat model on a beam reach,
+//! and one wind speed's speed polar (80 steady states, heel capped at 15 deg).
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use sailmpc::model::{derivatives, rk4_step, Boat, Input, State, TrueWind, DEFAULT_STEP_S};
+use sailmpc::model::{
+    derivatives, rk4_step, Boat, Input, PolarCurve, State, TrueWind, DEFAULT_STEP_S,
+};
 
 fn bench(c: &mut Criterion) {
     let boat = Boat::fujin();
@@ -36,6 +39,10 @@ fn bench(c: &mut Criterion) {
                 DEFAULT_STEP_S,
             )
         })
+    });
+    let heel_max = Some(15f64.to_radians());
+    c.bench_function("polar_curve_8mps", |b| {
+        b.iter(|| PolarCurve::compute(black_box(&boat), black_box(8.0), heel_max))
     });
 }
 

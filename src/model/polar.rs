@@ -60,7 +60,7 @@ const MIN_SURGE: f64 = 0.05;
 
 impl SpeedPolar {
     /// The polar of `boat` at each of `wind_speeds` (m/s, increasing), every 2 deg of wind
-    /// angle, about 1.5 ms per wind speed. `heel_max` (rad), when given, eases the sail
+    /// angle, about a millisecond per wind speed (bench `polar_curve_8mps`). `heel_max` (rad), when given, eases the sail
     /// wherever the optimum trim would heel the boat further, as the controllers do.
     pub fn compute(boat: &Boat, wind_speeds: &[f64], heel_max: Option<f64>) -> Self {
         SpeedPolar {
