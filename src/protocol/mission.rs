@@ -1130,11 +1130,12 @@ fn ack(
 }
 
 /// An ACK for the flight plan that carries no plan id (errors and denials).
-fn ack_mission(to: Address, result: MavMissionResult) -> Outgoing {
+pub(super) fn ack_mission(to: Address, result: MavMissionResult) -> Outgoing {
     ack(to, result, MavMissionType::MAV_MISSION_TYPE_MISSION, 0)
 }
 
-fn request(to: Address, seq: u16) -> Outgoing {
+/// MISSION_REQUEST_INT for item `seq` of the flight plan.
+pub(super) fn request(to: Address, seq: u16) -> Outgoing {
     Outgoing::to(
         to,
         MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {

@@ -8,6 +8,7 @@ use mavlink::dialects::ardupilotmega::{MavMessage, MavSeverity, STATUSTEXT_DATA}
 
 pub mod commands;
 pub mod mission;
+pub mod mission_client;
 pub mod params;
 pub use crate::params::parm_file;
 
