@@ -1,10 +1,14 @@
-//! `sailmpc companion`: the companion alone, pointed at a flight controller (ArduPilot Rover
-//! or `sailmpc sitl`) and serving ground stations.
+//! `sailmpc companion`: the companion alone, pointed at a flight controller. With
+//! `--behind-fc` it is component 191 behind ArduPilot Rover (the flight controller owns the
+//! mission, the modes and the ground stations); without, it serves ground stations itself as
+//! the vehicle, in front of `sailmpc sitl` (the emulator's topology until it becomes a flight
+//! controller too).
 
 use std::path::PathBuf;
 
 use clap::Args;
 
+use sailmpc::companion::behind;
 use sailmpc::companion::run::{run, CompanionConfig, StopWhen};
 use sailmpc::link::Endpoint;
 use sailmpc::model::Boat;
@@ -42,6 +46,10 @@ pub struct CompanionArgs {
     /// Arm and start the stored mission as soon as the boat's state is known (unattended).
     #[arg(long)]
     auto: bool,
+    /// Component 191 behind a flight controller that owns the mission, modes and ground
+    /// stations (ArduPilot Rover with ardupilot/scripts/sailmpc_servo.lua): no GCS link.
+    #[arg(long, conflicts_with_all = ["auto", "lockstep", "signing_key_file", "signing_passphrase"])]
+    behind_fc: bool,
     #[command(flatten)]
     params: ParamArgs,
     #[command(flatten)]
@@ -52,6 +60,28 @@ impl CompanionArgs {
     /// Runs the companion until Ctrl-C (or `--duration`).
     pub fn run(self) -> anyhow::Result<()> {
         let boat = Boat::from_file(&self.boat)?;
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()?;
+        if self.behind_fc {
+            let cfg = behind::BehindConfig {
+                vehicle: self.vehicle,
+                boat,
+                params: self.params.store()?,
+                duration_s: self.duration,
+            };
+            let s = runtime.block_on(behind::run(cfg))?;
+            println!(
+                "companion: {:.1} s of vehicle time, commanded {} control periods, {} items reached, {} mission downloads, {} reconnects",
+                s.vehicle_time_s,
+                s.periods_commanded,
+                s.arrivals.len(),
+                s.downloads,
+                s.reconnects
+            );
+            return Ok(());
+        }
         let cfg = CompanionConfig {
             vehicle: self.vehicle,
             gcs: self.gcs,
@@ -71,10 +101,6 @@ impl CompanionArgs {
             on_complete: None,
             signing: self.signing.options()?,
         };
-        let runtime = tokio::runtime::Builder::new_multi_thread()
-            .worker_threads(2)
-            .enable_all()
-            .build()?;
         let summary = runtime.block_on(run(cfg))?;
         println!(
             "companion: {:.1} s of vehicle time, {} items reached, {} fallbacks",

@@ -185,6 +185,28 @@ pub struct Home {
     pub source: HomeSource,
 }
 
+/// Where the companion's true wind comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WindSource {
+    /// WIND with a speed: the flight controller has a wind speed sensor.
+    Sensor,
+    /// The apparent wind and the boat's velocity (a vane alone: WIND's speed is 0).
+    Apparent,
+}
+
+/// The flight controller's MISSION_CURRENT: the item it is sailing to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MissionCurrent {
+    /// The current item's sequence number (0 is home).
+    pub seq: u16,
+    /// Items in its mission, home included (0 when the firmware does not say).
+    pub total: u16,
+    /// MISSION_STATE (0 unknown, 1 no mission, 2 not started, 3 active, 4 paused, 5 complete).
+    pub state: u8,
+    /// The mission's opaque id (0 when the firmware does not say).
+    pub mission_id: u32,
+}
+
 /// The vehicle's HEARTBEAT.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VehicleHeartbeat {
@@ -215,6 +237,7 @@ pub struct VehicleView {
     system_time_unix_us: Option<Stamped<u64>>,
     heartbeat: Option<Stamped<VehicleHeartbeat>>,
     servo_pwm: Option<Stamped<[u16; 16]>>,
+    mission_current: Option<Stamped<MissionCurrent>>,
     rejected: u64,
     last_rejection: Option<&'static str>,
 }
@@ -241,6 +264,7 @@ impl VehicleView {
             system_time_unix_us: None,
             heartbeat: None,
             servo_pwm: None,
+            mission_current: None,
             rejected: 0,
             last_rejection: None,
         }
@@ -399,6 +423,16 @@ impl VehicleView {
                 let t = self.clock.now_ms();
                 put(&mut self.servo_pwm, pwm, t)
             }
+            MavMessage::MISSION_CURRENT(m) => {
+                let value = MissionCurrent {
+                    seq: m.seq,
+                    total: m.total,
+                    state: m.mission_state as u8,
+                    mission_id: m.mission_id,
+                };
+                let t = self.clock.now_ms();
+                put(&mut self.mission_current, value, t)
+            }
             MavMessage::HEARTBEAT(h) => {
                 let value = VehicleHeartbeat {
                     system_id: from.0,
@@ -479,14 +513,35 @@ impl VehicleView {
         Some(origin.to_local(lat_deg.to_radians(), lon_deg.to_radians()))
     }
 
-    /// The true wind, from WIND.
+    /// The true wind: WIND when it has a speed (ArduPilot knows the true wind only with a wind
+    /// speed sensor), else the apparent wind (`AppWndSpd`, `AppWndDir`) with the boat's own
+    /// velocity added back ([`crate::model::true_wind`]). A WIND of speed 0 with no apparent
+    /// wind to go on gives None: a vane without a speed sensor says 0 too, so 0 is no reading.
     pub fn wind(&self) -> Option<TrueWind> {
-        self.wind.map(|w| w.value)
+        self.wind_with_source().map(|(w, _, _)| w)
     }
 
-    /// The true wind with its time.
-    pub fn wind_stamped(&self) -> Option<Stamped<TrueWind>> {
-        self.wind
+    /// The true wind, where it came from, and the vehicle time of its oldest input, ms.
+    pub fn wind_with_source(&self) -> Option<(TrueWind, WindSource, u64)> {
+        if let Some(w) = self.wind.filter(|w| w.value.speed > 0.0) {
+            return Some((w.value, WindSource::Sensor, w.time_ms));
+        }
+        let (speed, angle) = (self.app_wind_speed?, self.app_wind_angle?);
+        let apparent = ApparentWind {
+            speed: speed.value,
+            angle: angle.value,
+        };
+        let t = speed.time_ms.min(angle.time_ms).min(self.state_time_ms()?);
+        Some((
+            crate::model::true_wind(&self.state()?, &apparent),
+            WindSource::Apparent,
+            t,
+        ))
+    }
+
+    /// The flight controller's latest MISSION_CURRENT.
+    pub fn mission_current(&self) -> Option<Stamped<MissionCurrent>> {
+        self.mission_current
     }
 
     /// The apparent wind (AppWndSpd, AppWndDir), once both have arrived.
@@ -760,6 +815,49 @@ mod tests {
         view.fold(FC, &wind(360.0, 3.0));
         assert_eq!(view.wind().expect("wind").from, 0.0);
         assert_eq!(view.rejected(), 0);
+    }
+
+    #[test]
+    fn a_vane_without_a_speed_sensor_gives_the_true_wind_from_the_apparent() {
+        // ArduPilot with WNDVN_SPEED_TYPE 0: WIND says 0 m/s; AppWndSpd/AppWndDir still come.
+        let origin = GeoOrigin::from_degrees(36.0664, 120.37);
+        let s = states()[2];
+        let t = truth(s, 2_000_000);
+        let mut view = VehicleView::new(1);
+        feed(
+            &mut view,
+            &t,
+            &origin,
+            &[Stream::Attitude, Stream::LocalPositionNed],
+        );
+        let calm = MavMessage::WIND(WIND_DATA {
+            direction: 200.0,
+            speed: 0.0,
+            speed_z: 0.0,
+        });
+        view.fold(FC, &calm);
+        assert_eq!(view.wind(), None, "a speed of 0 is no reading");
+        feed(&mut view, &t, &origin, &[Stream::AppWind]);
+        let (w, source, _) = view
+            .wind_with_source()
+            .expect("wind from the apparent wind");
+        assert_eq!(source, WindSource::Apparent);
+        assert!((w.speed - 6.0).abs() < 1e-3, "{w:?}");
+        assert!(wrap_pi(w.from - 200f64.to_radians()).abs() < 1e-4, "{w:?}");
+        // With a speed sensor, WIND wins.
+        view.fold(
+            FC,
+            &MavMessage::WIND(WIND_DATA {
+                direction: 90.0,
+                speed: 4.0,
+                speed_z: 0.0,
+            }),
+        );
+        assert_eq!(
+            view.wind_with_source().map(|w| w.1),
+            Some(WindSource::Sensor)
+        );
+        assert_eq!(view.wind().map(|w| w.speed), Some(4.0));
     }
 
     #[test]

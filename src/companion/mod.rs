@@ -15,13 +15,16 @@
 //!   [`tlog`] writes the telemetry log.
 
 pub mod autopilot;
+pub mod behind;
 pub mod estimator;
 pub mod failsafe;
+pub mod follow;
 pub mod gcs;
 pub mod gcs_link;
 pub mod gcs_signing;
 pub mod persist;
 pub mod resume;
+pub mod rudder_watch;
 pub mod run;
 pub mod streams;
 pub mod summary;

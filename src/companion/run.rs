@@ -346,6 +346,19 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
         let tick = tokio::select! {
             t = link.next_tick(tick_ms) => match t {
                 Ok(t) => t,
+                Err(e @ (VehicleLinkError::Closed { .. } | VehicleLinkError::Io { .. }))
+                    if !cfg.lockstep =>
+                {
+                    // A flight controller that reboots or a cable that is pulled: control
+                    // pauses (its own sailing carries on) until the link is back.
+                    match reconnect(&cfg.vehicle, link_cfg, &e, &tx, &interrupted).await {
+                        Some(l) => {
+                            link = l;
+                            continue;
+                        }
+                        None => break Ok(()),
+                    }
+                }
                 Err(VehicleLinkError::NoTick { .. }) if !cfg.lockstep => {
                     // No vehicle data at all: the safe state, said once, and keep listening.
                     let (change, safe) = {
@@ -368,6 +381,7 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
         let now = tick.time_ms;
         clock.store(now, Ordering::Relaxed);
         let mut input = None;
+        let mut control_tick = false;
         let out = {
             let mut guard = lock(&core);
             let c = &mut *guard;
@@ -395,8 +409,16 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
                 }
                 changes.push(ch);
             }
-            let age = tick.view.state_time_ms().map(|t| now.saturating_sub(t));
+            // The state and the wind: the controller needs both fresh.
+            let age = tick
+                .view
+                .state_time_ms()
+                .zip(tick.view.wind_with_source().map(|w| w.2))
+                .map(|(s, w)| now.saturating_sub(s.min(w)));
             changes.extend(c.failsafe.check_sensors(age));
+            if now >= next_control {
+                control_tick = true;
+            }
             if now >= next_control && c.failsafe.sensors_stale() {
                 next_control = now + control_ms;
                 input = c.ap.safe_input();
@@ -475,8 +497,17 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
             .stop
             .duration_s
             .is_some_and(|d| now as f64 / 1000.0 >= d);
-        if let Err(e) = link.command(input).await {
-            break Err(e.into());
+        let sent = if control_tick {
+            link.command(input).await
+        } else {
+            link.keep().await
+        };
+        if let Err(e) = sent {
+            if cfg.lockstep {
+                break Err(e.into());
+            }
+            // The next read finds the closed link and reconnects.
+            eprintln!("sailmpc: {e}");
         }
         if done || timed_out {
             break Ok(());
@@ -500,10 +531,33 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
     result.map(|()| summary)
 }
 
+/// Connects to the vehicle again after `lost`, saying so to the ground stations, until it
+/// answers (None: interrupted first).
+async fn reconnect(
+    vehicle: &Endpoint,
+    link_cfg: LinkConfig,
+    lost: &VehicleLinkError,
+    tx: &mpsc::UnboundedSender<Vec<Outgoing>>,
+    interrupted: &tokio::sync::Notify,
+) -> Option<VehicleLink> {
+    eprintln!("sailmpc: {lost}; reconnecting");
+    let _ = tx.send(vec![status_text(
+        MavSeverity::MAV_SEVERITY_CRITICAL,
+        "Vehicle link lost: control paused, reconnecting",
+    )]);
+    let link = VehicleLink::reconnect(vehicle, link_cfg, interrupted).await?;
+    eprintln!("sailmpc: vehicle link {vehicle} back");
+    let _ = tx.send(vec![status_text(
+        MavSeverity::MAV_SEVERITY_INFO,
+        "Vehicle link back",
+    )]);
+    Some(link)
+}
+
 /// Notifies `interrupted` at Ctrl-C (SIGINT). On Unix the handler is installed here and now;
 /// `tokio::signal::ctrl_c()` would install it only when its task is first polled, and a SIGINT
 /// before that would kill the process instead of stopping it cleanly.
-fn listen_for_ctrl_c(interrupted: Arc<tokio::sync::Notify>) -> std::io::Result<()> {
+pub(crate) fn listen_for_ctrl_c(interrupted: Arc<tokio::sync::Notify>) -> std::io::Result<()> {
     #[cfg(unix)]
     {
         use tokio::signal::unix::{signal, SignalKind};

@@ -131,10 +131,10 @@ pub const SERVO_SAIL_MAX: ParamDef = pwm_param(
 /// SERVO_MODE: how servo commands go out.
 pub const SERVO_MODE: ParamDef = ParamDef::int(
     "SERVO_MODE",
+    2.0,
     0.0,
-    0.0,
-    1.0,
-    "Servo commands: 0 MAV_CMD_DO_SET_SERVO, 1 RC_CHANNELS_OVERRIDE",
+    2.0,
+    "Servo commands: 0 MAV_CMD_DO_SET_SERVO, 1 RC_CHANNELS_OVERRIDE, 2 MAV_CMD_USER_1 to the flight controller's sailmpc_servo.lua",
 );
 /// SYSID_VEHICLE: the flight controller's system id.
 pub const SYSID_VEHICLE: ParamDef = ParamDef::int(
@@ -194,11 +194,6 @@ pub const STREAM_RATES: &[StreamRate] = &[
         hz: 2.0,
     },
     StreamRate {
-        message_id: 251,
-        name: "NAMED_VALUE_FLOAT",
-        hz: 2.0,
-    },
-    StreamRate {
         message_id: 2,
         name: "SYSTEM_TIME",
         hz: 1.0,
@@ -207,6 +202,12 @@ pub const STREAM_RATES: &[StreamRate] = &[
         message_id: 36,
         name: "SERVO_OUTPUT_RAW",
         hz: 2.0,
+    },
+    // Behind a flight controller, the mission item it is sailing to (and its mission's size).
+    StreamRate {
+        message_id: 42,
+        name: "MISSION_CURRENT",
+        hz: 1.0,
     },
 ];
 
@@ -222,10 +223,16 @@ pub const DATA_STREAM_RATES: &[(MavDataStream, u16)] = &[
 const HOME_POSITION_ID: u32 = 242;
 /// Vehicle time between HOME_POSITION requests until one arrives, ms.
 const HOME_RETRY_MS: u64 = 5_000;
+/// Vehicle time between repeated stream requests in real time, ms. ArduPilot forgets the
+/// intervals at a reboot, and a reboot quicker than [`super::estimator::REBOOT_BACKSTEP_MS`]
+/// does not show on the clock; asking again now and then costs nine small commands.
+pub const STREAM_REFRESH_MS: u64 = 30_000;
 /// HOME_POSITION requests before giving up (the first fix stays home).
 const HOME_ATTEMPTS: u32 = 10;
 /// Wait between TCP connection attempts.
 const RETRY: Duration = Duration::from_millis(200);
+/// Pause between reconnection attempts that failed at once.
+const RECONNECT_PAUSE: Duration = Duration::from_millis(500);
 /// Own commands awaiting an ACK, at most (older ones are forgotten).
 const PENDING_MAX: usize = 256;
 /// Reads folded in before a real-time tick is returned, at most.
@@ -236,8 +243,35 @@ const DRAIN_MAX: usize = 64;
 pub enum ServoMode {
     /// MAV_CMD_DO_SET_SERVO per channel (needs SERVOn_FUNCTION 0 or 1 on ArduPilot).
     DoSetServo,
-    /// One RC_CHANNELS_OVERRIDE for both channels (the RC inputs, in MANUAL mode).
+    /// One RC_CHANNELS_OVERRIDE for both channels (the RC inputs, in MANUAL mode; ArduPilot
+    /// obeys it only from its ground station's system id).
     RcOverride,
+    /// The servo contract of `ardupilot/scripts/sailmpc_servo.lua` (and the emulator):
+    /// MAV_CMD_USER_1 with both pulses and a hold time, applied by the flight controller to
+    /// its GroundSteering and MainSail outputs only while it lets the companion sail, and
+    /// handed back to its own sailing when the hold runs out.
+    Script,
+}
+
+/// The servo contract's command: MAV_CMD_USER_1, kept from ArduPilot by the script's
+/// `mavlink:block_command`.
+pub const SERVO_COMMAND: MavCmd = MavCmd::MAV_CMD_USER_1;
+
+/// The hold time asked for with every [`ServoMode::Script`] command, ms: the flight controller
+/// has its outputs back this long after the companion's last command. Commands go out every
+/// tick (100 ms), so up to five in a row may be lost before the flight controller takes over.
+pub const SERVO_HOLD_MS: u16 = 600;
+
+/// Whether the flight controller applies the companion's servo commands.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ServoPath {
+    /// No answer yet.
+    Unknown,
+    /// The last command was applied.
+    Accepted,
+    /// The last command was refused with this result (TEMPORARILY_REJECTED: not armed or not in
+    /// a mode where the companion sails; UNSUPPORTED: no script on the flight controller).
+    Refused(MavResult),
 }
 
 /// How the telemetry streams are asked for.
@@ -322,10 +356,10 @@ impl ServoConfig {
                 * SAIL_TRAVEL_DEG.to_radians(),
             angle_max: SAIL_TRAVEL_DEG.to_radians(),
         };
-        let mode = if params.read(&SERVO_MODE).round() as u8 == 1 {
-            ServoMode::RcOverride
-        } else {
-            ServoMode::DoSetServo
+        let mode = match params.read(&SERVO_MODE).round() as u8 {
+            0 => ServoMode::DoSetServo,
+            1 => ServoMode::RcOverride,
+            _ => ServoMode::Script,
         };
         Ok(ServoConfig {
             rudder_channel,
@@ -506,6 +540,10 @@ pub enum Notice {
     },
     /// SET_MESSAGE_INTERVAL is not supported: REQUEST_DATA_STREAM was sent instead.
     DataStreamFallback,
+    /// The flight controller's answer to the servo contract changed.
+    ServoPath(ServoPath),
+    /// The flight controller rebooted (its clock went back): streams asked for again.
+    Rebooted,
 }
 
 impl Notice {
@@ -516,6 +554,8 @@ impl Notice {
             Notice::DataStreamFallback => {
                 "vehicle has no SET_MESSAGE_INTERVAL; using REQUEST_DATA_STREAM".to_string()
             }
+            Notice::ServoPath(path) => servo_path_text(*path).to_string(),
+            Notice::Rebooted => "Flight controller rebooted: streams asked again".to_string(),
         }
     }
 
@@ -524,7 +564,12 @@ impl Notice {
         match self {
             Notice::ServoRefused { .. } => MavSeverity::MAV_SEVERITY_ERROR,
             Notice::StreamRefused { .. } => MavSeverity::MAV_SEVERITY_WARNING,
-            Notice::DataStreamFallback => MavSeverity::MAV_SEVERITY_NOTICE,
+            Notice::DataStreamFallback | Notice::Rebooted => MavSeverity::MAV_SEVERITY_NOTICE,
+            Notice::ServoPath(ServoPath::Refused(MavResult::MAV_RESULT_TEMPORARILY_REJECTED)) => {
+                MavSeverity::MAV_SEVERITY_INFO
+            }
+            Notice::ServoPath(ServoPath::Refused(_)) => MavSeverity::MAV_SEVERITY_ERROR,
+            Notice::ServoPath(_) => MavSeverity::MAV_SEVERITY_INFO,
         }
     }
 }
@@ -543,6 +588,11 @@ pub struct Tick {
     pub forward: Vec<(MavHeader, MavMessage)>,
     /// What the link noticed since the last tick.
     pub notices: Vec<Notice>,
+    /// Messages addressed to the companion's own component (not COMMAND_ACKs), since the last
+    /// tick: a ground station's parameter requests routed by the flight controller, the
+    /// flight controller's answers to a mission download; and the flight controller's
+    /// MISSION_CURRENT, which says when its mission changed.
+    pub inbox: Vec<(MavHeader, MavMessage)>,
 }
 
 enum Source {
@@ -612,12 +662,19 @@ pub struct VehicleLink {
     pending: VecDeque<PendingCommand>,
     forward: Vec<(MavHeader, MavMessage)>,
     notices: Vec<Notice>,
+    inbox: Vec<(MavHeader, MavMessage)>,
     refused_servo: u64,
     refused_channels: Vec<u8>,
+    refused_streams: Vec<u32>,
     fell_back: bool,
     home_requests: u32,
     next_home_request_ms: u64,
     servo_commands: u64,
+    /// The pulses (rudder, sail) the companion holds the servos at, in [`ServoMode::Script`].
+    held: Option<(u16, u16)>,
+    servo_path: ServoPath,
+    next_stream_request_ms: u64,
+    reboots_seen: u64,
     ticks: u64,
     buf: Vec<u8>,
 }
@@ -668,12 +725,18 @@ impl VehicleLink {
             pending: VecDeque::new(),
             forward: Vec::new(),
             notices: Vec::new(),
+            inbox: Vec::new(),
             refused_servo: 0,
             refused_channels: Vec::new(),
+            refused_streams: Vec::new(),
             fell_back: false,
             home_requests: 0,
             next_home_request_ms: 0,
             servo_commands: 0,
+            held: None,
+            servo_path: ServoPath::Unknown,
+            next_stream_request_ms: STREAM_REFRESH_MS,
+            reboots_seen: 0,
             ticks: 0,
             buf: vec![0u8; 65_536],
         };
@@ -684,6 +747,25 @@ impl VehicleLink {
         link.request_streams()?;
         link.request_home()?;
         Ok(link)
+    }
+
+    /// Connects again and again (each attempt bounded by the connect timeout, a refused one
+    /// followed by a short pause) until the vehicle answers; None when `interrupted` first.
+    pub async fn reconnect(
+        endpoint: &Endpoint,
+        cfg: LinkConfig,
+        interrupted: &tokio::sync::Notify,
+    ) -> Option<VehicleLink> {
+        loop {
+            tokio::select! {
+                r = Self::connect_with(endpoint, cfg) => match r {
+                    Ok(link) => return Some(link),
+                    // A refused connection fails at once: do not spin.
+                    Err(_) => tokio::time::sleep(RECONNECT_PAUSE).await,
+                },
+                _ = interrupted.notified() => return None,
+            }
+        }
     }
 
     /// The endpoint, as given.
@@ -709,6 +791,11 @@ impl VehicleLink {
     /// Servo commands sent (DO_SET_SERVO counts one per channel).
     pub fn servo_commands_sent(&self) -> u64 {
         self.servo_commands
+    }
+
+    /// The flight controller's last answer to the servo contract ([`ServoMode::Script`]).
+    pub fn servo_path(&self) -> ServoPath {
+        self.servo_path
     }
 
     /// Ticks returned so far.
@@ -791,6 +878,29 @@ impl VehicleLink {
                 }
                 Ok(())
             }
+        }
+    }
+
+    /// Asks for the streams again after a reboot of the flight controller (its clock went
+    /// back) and, in real time, every [`STREAM_REFRESH_MS`].
+    fn refresh_streams(&mut self, now_ms: u64) -> Result<(), VehicleLinkError> {
+        let rebooted = self.view.clock().reboots() > self.reboots_seen;
+        let due = !self.cfg.lockstep && now_ms >= self.next_stream_request_ms;
+        if !(rebooted || due) {
+            return Ok(());
+        }
+        self.next_stream_request_ms = now_ms + STREAM_REFRESH_MS;
+        if rebooted {
+            self.reboots_seen = self.view.clock().reboots();
+            self.notices.push(Notice::Rebooted);
+            // The new boot knows no home yet either.
+            self.home_requests = 0;
+            self.next_home_request_ms = now_ms;
+        }
+        if self.fell_back {
+            self.request_data_streams()
+        } else {
+            self.request_streams()
         }
     }
 
@@ -896,6 +1006,7 @@ impl VehicleLink {
             next += ((t - next) / period + 1) * period;
         }
         self.next_due_ms = Some(next);
+        self.refresh_streams(t)?;
         let home_known = self
             .view
             .home_point()
@@ -910,12 +1021,17 @@ impl VehicleLink {
             lockstep: self.cfg.lockstep,
             forward: std::mem::take(&mut self.forward),
             notices: std::mem::take(&mut self.notices),
+            inbox: std::mem::take(&mut self.inbox),
         })
     }
 
-    /// Sends the servo commands for `input` (nothing when `None`: disarmed, MANUAL) and then,
-    /// in lockstep, the marker that lets the emulator advance one period.
+    /// Sends the servo commands for `input` (nothing when `None`: disarmed, MANUAL; in
+    /// [`ServoMode::Script`] the flight controller then takes its outputs back when the hold
+    /// runs out) and then, in lockstep, the marker that lets the emulator advance one period.
     pub async fn command(&mut self, input: Option<Input>) -> Result<(), VehicleLinkError> {
+        if input.is_none() {
+            self.held = None;
+        }
         if let Some(u) = input {
             let servos = self.cfg.servos;
             let rudder = servos.rudder_pwm(u.rudder);
@@ -938,8 +1054,43 @@ impl VehicleLink {
                     self.send(msg)?;
                     self.servo_commands += 1;
                 }
+                ServoMode::Script => {
+                    self.held = Some((rudder, sail));
+                    self.send_held()?;
+                }
             }
         }
+        self.answer_marker()
+    }
+
+    /// Between control periods: renews the hold on the servos in [`ServoMode::Script`] (the
+    /// other modes set a servo once and it stays), then answers the lockstep marker.
+    pub async fn keep(&mut self) -> Result<(), VehicleLinkError> {
+        if self.held.is_some() {
+            self.send_held()?;
+        }
+        self.answer_marker()
+    }
+
+    fn send_held(&mut self) -> Result<(), VehicleLinkError> {
+        let Some((rudder, sail)) = self.held else {
+            return Ok(());
+        };
+        let p = [
+            f32::from(rudder),
+            f32::from(sail),
+            f32::from(SERVO_HOLD_MS),
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+        ];
+        self.send_command(SERVO_COMMAND, p, 0)?;
+        self.servo_commands += 1;
+        Ok(())
+    }
+
+    fn answer_marker(&mut self) -> Result<(), VehicleLinkError> {
         if let Some(m) = self.unanswered.take() {
             self.answer(m, self.period_ms)?;
         }
@@ -1090,8 +1241,25 @@ impl VehicleLink {
         let worth = matches!(msg, MavMessage::STATUSTEXT(_) | MavMessage::COMMAND_ACK(_));
         if worth && !own {
             self.forward.push((header, msg));
+        } else if !worth
+            && (self.addressed_to_us(&msg)
+                || (matches!(msg, MavMessage::MISSION_CURRENT(_))
+                    && self.view.is_from_vehicle(from)))
+        {
+            // Bounded: a caller that never ticks (a test) must not grow it without end.
+            if self.inbox.len() < PENDING_MAX {
+                self.inbox.push((header, msg));
+            }
         }
         Ok(())
+    }
+
+    /// Whether `msg` names the companion's own component as its target (not a broadcast:
+    /// those are the flight controller's to answer).
+    fn addressed_to_us(&self, msg: &MavMessage) -> bool {
+        use mavlink::Message;
+        msg.target_system_id() == Some(self.cfg.own.0)
+            && msg.target_component_id() == Some(self.cfg.own.1)
     }
 
     fn for_us(&self, ack: &COMMAND_ACK_DATA) -> bool {
@@ -1111,6 +1279,19 @@ impl VehicleLink {
         let Some(cmd) = self.pending.remove(i) else {
             return Ok(false);
         };
+        if ack.command == SERVO_COMMAND {
+            let path = if ack.result == MavResult::MAV_RESULT_ACCEPTED {
+                ServoPath::Accepted
+            } else {
+                self.refused_servo += 1;
+                ServoPath::Refused(ack.result)
+            };
+            if path != self.servo_path {
+                self.servo_path = path;
+                self.notices.push(Notice::ServoPath(path));
+            }
+            return Ok(true);
+        }
         if ack.result == MavResult::MAV_RESULT_ACCEPTED {
             return Ok(true);
         }
@@ -1136,7 +1317,9 @@ impl VehicleLink {
                         self.request_data_streams()?;
                         self.notices.push(Notice::DataStreamFallback);
                     }
-                } else {
+                } else if !self.refused_streams.contains(&cmd.param) {
+                    // Said once: the streams are asked for again every STREAM_REFRESH_MS.
+                    self.refused_streams.push(cmd.param);
                     let name = STREAM_RATES
                         .iter()
                         .find(|s| s.message_id == cmd.param)
@@ -1155,6 +1338,25 @@ impl VehicleLink {
             _ => {}
         }
         Ok(true)
+    }
+}
+
+/// What to tell the operator when the flight controller's answer to the servo contract changes
+/// (at most 50 bytes: one STATUSTEXT).
+pub fn servo_path_text(path: ServoPath) -> &'static str {
+    match path {
+        ServoPath::Unknown => "Companion steering: no answer yet",
+        ServoPath::Accepted => "Companion steering: accepted by the FC",
+        ServoPath::Refused(MavResult::MAV_RESULT_TEMPORARILY_REJECTED) => {
+            "Companion steering paused: FC mode or disarmed"
+        }
+        ServoPath::Refused(MavResult::MAV_RESULT_UNSUPPORTED) => {
+            "Companion steering refused: no sailmpc_servo.lua"
+        }
+        ServoPath::Refused(MavResult::MAV_RESULT_DENIED) => {
+            "Companion steering refused: pulse out of range"
+        }
+        ServoPath::Refused(_) => "Companion steering failed: FC servo functions?",
     }
 }
 
@@ -1360,7 +1562,7 @@ mod tests {
         assert_eq!(store.len(), 9);
         let c = ServoConfig::from_params(&store).expect("defaults");
         assert_eq!((c.rudder_channel, c.sail_channel), (1, 4));
-        assert_eq!(c.mode, ServoMode::DoSetServo);
+        assert_eq!(c.mode, ServoMode::Script);
         assert_eq!(c.rudder, EmulatorServo::rudder());
         assert_eq!(c.sail, EmulatorServo::mainsail());
         let cfg = LinkConfig::from_params(&store, (1, 191), true).expect("cfg");

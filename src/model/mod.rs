@@ -20,7 +20,7 @@ pub use forces::{forces, Forces, GenForce};
 pub use integrate::{rk4_step, DEFAULT_STEP_S};
 pub use polar::{PolarCurve, PolarPoint, SpeedPolar};
 pub use sail_polar::SailPolar;
-pub use wind::{apparent_wind, ApparentWind, TrueWind};
+pub use wind::{apparent_wind, true_wind, ApparentWind, TrueWind};
 
 use std::f64::consts::{PI, TAU};
 

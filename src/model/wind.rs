@@ -51,6 +51,23 @@ pub fn apparent_wind(state: &State, wind: &TrueWind) -> ApparentWind {
     ApparentWind { speed, angle }
 }
 
+/// The true wind that gives `apparent` on a boat in `state`: the inverse of [`apparent_wind`].
+///
+/// ArduPilot's wind vane without a speed sensor sends WIND with speed 0 (`AP_WindVane::send_wind`
+/// knows the true wind only with one), but always the apparent wind (NAMED_VALUE_FLOAT
+/// `AppWndSpd`, `AppWndDir`); the companion then adds the boat's own velocity back.
+pub fn true_wind(state: &State, apparent: &ApparentWind) -> TrueWind {
+    // Air velocity relative to the boat, along (forward, starboard), then over the ground.
+    let ax = -apparent.speed * apparent.angle.cos() + state.surge;
+    let ay = -apparent.speed * apparent.angle.sin() + state.sway * state.heel.cos();
+    let speed = ax.hypot(ay);
+    let rel = if speed > 0.0 { (-ay).atan2(-ax) } else { 0.0 };
+    TrueWind {
+        speed,
+        from: super::wrap_2pi(state.heading + rel),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -83,6 +100,36 @@ mod tests {
             "{}",
             aw.angle.to_degrees()
         );
+    }
+
+    #[test]
+    fn true_wind_undoes_apparent_wind() {
+        let s = State {
+            heading: 1.2,
+            surge: 2.6,
+            sway: -0.3,
+            heel: 0.25,
+            ..Default::default()
+        };
+        for (speed, from_deg) in [(3.0, 180.0), (8.0, 10.0), (0.5, 275.0), (11.0, 95.0)] {
+            let w = TrueWind::from_degrees(speed, from_deg);
+            let back = true_wind(&s, &apparent_wind(&s, &w));
+            assert!((back.speed - speed).abs() < 1e-9, "{back:?}");
+            let d = (back.from - w.from).rem_euclid(std::f64::consts::TAU);
+            assert!(d < 1e-9 || d > std::f64::consts::TAU - 1e-9, "{back:?}");
+        }
+        // A boat sailing at 2 m/s in still air sees 2 m/s from dead ahead: no true wind.
+        let calm = true_wind(
+            &State {
+                surge: 2.0,
+                ..Default::default()
+            },
+            &ApparentWind {
+                speed: 2.0,
+                angle: 0.0,
+            },
+        );
+        assert!(calm.speed < 1e-12);
     }
 
     #[test]

@@ -252,3 +252,8 @@ def distance_m(lat1, lon1, lat2, lon2):
     dn = math.radians(lat2 - lat1) * r
     de = math.radians(lon2 - lon1) * r * math.cos(math.radians((lat1 + lat2) / 2))
     return math.hypot(dn, de)
+
+
+# The ArduPilot SITL flight controller (tests/pymavlink/ardupilot_fc.py): its fixture, registered
+# here so any test module can ask for it.
+from ardupilot_fc import ardupilot_fc  # noqa: E402,F401

@@ -1,0 +1,212 @@
+//! `sailmpc companion --behind-fc`: the companion as component 191 behind a flight controller
+//! (ArduPilot Rover with `ardupilot/scripts/sailmpc_servo.lua`), the topology of a real boat.
+//! There is no ground-station link here: ground stations talk to the flight controller, which
+//! routes what is meant for component 191 (parameters) to this link, and this component's
+//! STATUSTEXTs to them.
+//!
+//! Each tick of the vehicle link: answer what was addressed to the companion (parameter
+//! requests, the mission download), say what the link noticed; each control period, let the
+//! [`Follower`] mirror the flight controller and sail; then command (or renew the hold on the
+//! servos). A lost link is reconnected with control paused, never an exit.
+
+use std::time::{Duration, Instant};
+
+use mavlink::dialects::ardupilotmega::{MavMessage, MavSeverity};
+
+use crate::control::MPC_T;
+use crate::link::Endpoint;
+use crate::model::Boat;
+use crate::params::ParamStore;
+use crate::protocol::mission_client::{MissionClient, Outcome};
+use crate::protocol::params::ParamServer;
+use crate::protocol::{status_text, Outgoing};
+// The emulator's message builder; it belongs below both (issue 13 moves it).
+use crate::sitl::telemetry::named_float;
+
+use super::autopilot::Event;
+use super::failsafe::FS_SENS_TIMEOUT;
+use super::follow::Follower;
+use super::run::{listen_for_ctrl_c, SYSID_THISMAV};
+use super::vehicle_link::{LinkConfig, VehicleLink, VehicleLinkError, COMPANION_COMPONENT};
+
+/// NAMED_VALUE_FLOAT with the rudder pulse the companion commands, us.
+pub const COMMANDED_RUDDER: &str = "SmpcRud";
+/// NAMED_VALUE_FLOAT with the mainsail pulse the companion commands, us.
+pub const COMMANDED_SAIL: &str = "SmpcSail";
+
+/// Everything a run behind a flight controller is set up with.
+pub struct BehindConfig {
+    /// The flight controller's companion port (ArduPilot SITL: SERIAL1, tcp 5762).
+    pub vehicle: Endpoint,
+    /// The boat the controller predicts with.
+    pub boat: Boat,
+    /// Parameters (served as component 191).
+    pub params: ParamStore,
+    /// Stop after this much vehicle time, s.
+    pub duration_s: Option<f64>,
+}
+
+/// What a run behind a flight controller did.
+#[derive(Debug, Clone, Default)]
+pub struct BehindSummary {
+    /// Vehicle time at the end, s.
+    pub vehicle_time_s: f64,
+    /// Wall time, s.
+    pub wall_s: f64,
+    /// Control periods in which the companion commanded the servos.
+    pub periods_commanded: u64,
+    /// Mission items the companion saw reached, with vehicle times, s.
+    pub arrivals: Vec<(u16, f64)>,
+    /// Mission downloads completed.
+    pub downloads: u64,
+    /// Times the link was lost and reconnected.
+    pub reconnects: u64,
+}
+
+/// Runs behind the flight controller until Ctrl-C or `duration_s`.
+pub async fn run(cfg: BehindConfig) -> anyhow::Result<BehindSummary> {
+    let started = Instant::now();
+    let params = cfg.params.clone();
+    let own = (params.read(&SYSID_THISMAV) as u8, COMPANION_COMPONENT);
+    let mut link_cfg = LinkConfig::from_params(&params, own, false)?;
+    // A flight controller that falls silent pauses control; it does not end the program.
+    link_cfg.tick_timeout = Duration::from_secs_f64(params.read(&FS_SENS_TIMEOUT));
+    let interrupted = std::sync::Arc::new(tokio::sync::Notify::new());
+    listen_for_ctrl_c(interrupted.clone())?;
+    let mut summary = BehindSummary::default();
+    let Some(mut link) = VehicleLink::reconnect(&cfg.vehicle, link_cfg, &interrupted).await else {
+        return Ok(summary);
+    };
+    eprintln!("sailmpc: behind the flight controller on {}", cfg.vehicle);
+    let mut follower = Follower::new(cfg.boat.clone(), params.clone());
+    let mut param_server = ParamServer::new(own, params.clone());
+    let mut missions = MissionClient::new(own, link_cfg.target_sysid);
+    send_all(&mut link, missions.start(0))?;
+
+    let control_ms = (params.read(&MPC_T) * 1000.0).round() as u64;
+    let tick_ms = control_ms.min(100);
+    let mut next_control = 0u64;
+    let mut now = 0u64;
+    let result: anyhow::Result<()> = loop {
+        let tick = tokio::select! {
+            t = link.next_tick(tick_ms) => t,
+            _ = interrupted.notified() => break Ok(()),
+        };
+        let tick = match tick {
+            Ok(t) => t,
+            Err(e @ (VehicleLinkError::Closed { .. } | VehicleLinkError::Io { .. })) => {
+                eprintln!("sailmpc: {e}; control paused, reconnecting");
+                match VehicleLink::reconnect(&cfg.vehicle, link_cfg, &interrupted).await {
+                    Some(l) => link = l,
+                    None => break Ok(()),
+                }
+                summary.reconnects += 1;
+                eprintln!("sailmpc: vehicle link {} back", cfg.vehicle);
+                send_all(&mut link, missions.start(now))?;
+                continue;
+            }
+            Err(VehicleLinkError::NoTick { .. }) => {
+                // Nothing from the flight controller: command nothing (its own sailing, or its
+                // failsafe, has the boat) and keep listening.
+                link.command(None).await?;
+                continue;
+            }
+            Err(e) => break Err(e.into()),
+        };
+        now = tick.time_ms;
+        let mut out = Vec::new();
+        for (header, msg) in &tick.inbox {
+            let from = (header.system_id as u8, header.component_id);
+            out.extend(param_server.handle(now, from, msg));
+            let step = missions.handle(from, msg, now);
+            out.extend(step.out);
+            if let Some(outcome) = step.outcome {
+                out.push(downloaded(&mut follower, outcome, &mut summary));
+            }
+        }
+        let step = missions.poll(now);
+        out.extend(step.out);
+        if let Some(outcome) = step.outcome {
+            out.push(downloaded(&mut follower, outcome, &mut summary));
+        }
+        out.extend(param_server.poll(now));
+        if param_server.take_changed() {
+            follower.set_params(param_server.store().clone());
+        }
+        out.extend(
+            tick.notices
+                .iter()
+                .map(|n| status_text(n.severity(), &n.text())),
+        );
+        let control = now >= next_control;
+        let mut input = None;
+        if control {
+            next_control = now + control_ms;
+            let step = follower.step(now, &tick.view);
+            for e in &step.events {
+                if let Event::ItemReached(seq) = e {
+                    summary.arrivals.push((*seq, now as f64 / 1000.0));
+                }
+            }
+            out.extend(step.out);
+            input = step.input;
+            summary.periods_commanded += u64::from(input.is_some());
+            if let Some(u) = input {
+                // What the companion asked for, beside the flight controller's SERVO_OUTPUT_RAW
+                // on a ground station's graph (and in the tests: the outputs are the companion's).
+                let servos = link.config().servos;
+                let ms = now as u32;
+                for (name, pwm) in [
+                    (COMMANDED_RUDDER, servos.rudder_pwm(u.rudder)),
+                    (COMMANDED_SAIL, servos.sail_pwm(u.sail)),
+                ] {
+                    out.push(Outgoing::broadcast(named_float(ms, name, f32::from(pwm))));
+                }
+            }
+        }
+        for o in &out {
+            if let MavMessage::STATUSTEXT(t) = &o.msg {
+                eprintln!("sailmpc: {}", t.text.to_str().unwrap_or("?"));
+            }
+        }
+        send_all(&mut link, out)?;
+        if control {
+            link.command(input).await?;
+        } else {
+            link.keep().await?;
+        }
+        if cfg.duration_s.is_some_and(|d| now as f64 / 1000.0 >= d) {
+            break Ok(());
+        }
+    };
+    // Give the servos back at once rather than when the hold runs out.
+    let _ = link.command(None).await;
+    summary.vehicle_time_s = now as f64 / 1000.0;
+    summary.wall_s = started.elapsed().as_secs_f64();
+    result.map(|()| summary)
+}
+
+/// Sends `out` on the vehicle link; the flight controller routes each by its target.
+fn send_all(link: &mut VehicleLink, out: Vec<Outgoing>) -> Result<(), VehicleLinkError> {
+    for o in out {
+        link.send(o.msg)?;
+    }
+    Ok(())
+}
+
+/// Hands a finished download to the follower; the STATUSTEXT that says so.
+fn downloaded(follower: &mut Follower, outcome: Outcome, summary: &mut BehindSummary) -> Outgoing {
+    match outcome {
+        Outcome::Downloaded(d) => {
+            summary.downloads += 1;
+            let text = format!(
+                "Mission read from FC: {} items, {} skipped",
+                d.mission.items.len().saturating_sub(1),
+                d.skipped.len()
+            );
+            follower.set_mission(d.mission, d.fc_seqs);
+            status_text(MavSeverity::MAV_SEVERITY_INFO, &text)
+        }
+        Outcome::Failed(e) => status_text(MavSeverity::MAV_SEVERITY_WARNING, &e.to_string()),
+    }
+}
