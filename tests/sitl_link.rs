@@ -1,17 +1,25 @@
 //! The emulator over real MAVLink on loopback sockets: who it says it is, what its servos do
-//! to the boat, that lockstep runs repeat exactly, the lockstep marker rules, UDP peers, and
-//! (loosely) that --speedup runs faster than the wall clock.
+//! to the boat, that lockstep runs repeat exactly, the lockstep marker rules, UDP peers,
+//! (loosely) that --speedup runs faster than the wall clock, and the rules it keeps as
+//! ArduPilot does: DO_SET_SERVO only on free outputs, the companion's MAV_CMD_USER_1, RC
+//! overrides from SYSID_MYGCS only, no interval for NAMED_VALUE_FLOAT, WIND without a speed
+//! sensor, and a reboot.
 
 mod common;
 
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage, MavResult, MavType, HEARTBEAT_DATA};
+use mavlink::dialects::ardupilotmega::{
+    MavCmd, MavMessage, MavResult, MavType, COMMAND_LONG_DATA, HEARTBEAT_DATA, PARAM_SET_DATA,
+    RC_CHANNELS_OVERRIDE_DATA,
+};
+use mavlink::MavHeader;
 use tokio::net::UdpSocket;
 
 use common::*;
 use sailmpc::link::{Decoder, Endpoint, Framer};
+use sailmpc::protocol::params::param_id;
 use sailmpc::scenario::Scenario;
 use sailmpc::sitl::{Marker, Server, TimeMode};
 
@@ -56,7 +64,7 @@ async fn a_client_meets_an_ardupilot_boat_on_component_1() {
 #[tokio::test]
 async fn rudder_to_starboard_turns_the_boat_and_it_heels_as_the_model_says() {
     let scenario = beam_reach();
-    let addr = start_tcp(vehicle(&scenario, None), LOCKSTEP).await;
+    let addr = start_tcp(vehicle_with_free_outputs(&scenario, None), LOCKSTEP).await;
     let mut c = Client::connect(addr).await;
     let (hello, mut marker) = c.until_marker().await;
     let lat0 = hello.iter().find_map(|(_, m)| match m {
@@ -69,9 +77,10 @@ async fn rudder_to_starboard_turns_the_boat_and_it_heels_as_the_model_says() {
             MavResult::MAV_RESULT_ACCEPTED
         );
     }
+    // SERVO3 is the Rover's throttle: a function drives it.
     assert_eq!(
-        c.command(&set_servo(2, 1500)).await,
-        MavResult::MAV_RESULT_DENIED
+        c.command(&set_servo(3, 1500)).await,
+        MavResult::MAV_RESULT_FAILED
     );
     let mut wire = Vec::new();
     let mut last = Vec::new();
@@ -97,7 +106,7 @@ async fn rudder_to_starboard_turns_the_boat_and_it_heels_as_the_model_says() {
     assert!(lat1 > lat0, "sails north: {lat0:?} -> {lat1:?}");
 
     // The same commands given to the model in-process give the very same attitudes.
-    let mut v = vehicle(&scenario, None);
+    let mut v = vehicle_with_free_outputs(&scenario, None);
     v.snapshot();
     for (ch, pwm) in [(4, SAIL_45), (1, RUDDER_5)] {
         v.handle(COMPANION, &set_servo(ch, pwm));
@@ -115,7 +124,11 @@ async fn rudder_to_starboard_turns_the_boat_and_it_heels_as_the_model_says() {
 
 /// A scripted lockstep run with noise on; every message after the connection snapshot.
 async fn scripted_run(seed: u64, periods: u32) -> (Vec<MavMessage>, Duration) {
-    let addr = start_tcp(vehicle(&four_point(), Some(seed)), LOCKSTEP).await;
+    let addr = start_tcp(
+        vehicle_with_free_outputs(&four_point(), Some(seed)),
+        LOCKSTEP,
+    )
+    .await;
     let mut c = Client::connect(addr).await;
     let (_, mut marker) = c.until_marker().await;
     let started = Instant::now();
@@ -292,4 +305,178 @@ async fn speedup_runs_simulated_time_faster_than_the_wall_clock() {
     eprintln!("--speedup {speedup}: measured {ratio:.1}x");
     // Loose on purpose: shared machines stall; the point is "much faster, not unbounded".
     assert!(ratio > 5.0 && ratio < 40.0, "ratio {ratio}");
+}
+
+/// SERVO_OUTPUT_RAW of a batch: (SERVO1, SERVO4).
+fn servo_outputs(batch: &[(MavHeader, MavMessage)]) -> Vec<(u16, u16)> {
+    batch
+        .iter()
+        .filter_map(|(_, m)| match m {
+            MavMessage::SERVO_OUTPUT_RAW(s) => Some((s.servo1_raw, s.servo4_raw)),
+            _ => None,
+        })
+        .collect()
+}
+
+fn command7(cmd: MavCmd, p: [f32; 7]) -> MavMessage {
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: p[0],
+        param2: p[1],
+        param3: p[2],
+        param4: p[3],
+        param5: p[4],
+        param6: p[5],
+        param7: p[6],
+        command: cmd,
+        target_system: 1,
+        target_component: 1,
+        confirmation: 0,
+    })
+}
+
+#[tokio::test]
+async fn do_set_servo_is_refused_on_the_rudder_output_until_its_function_is_0() {
+    let addr = start_tcp(vehicle(&four_point(), None), LOCKSTEP).await;
+    let mut c = Client::connect(addr).await;
+    c.until_marker().await;
+    let (result, text) = c.command_with_text(&set_servo(1, 1700)).await;
+    assert_eq!(result, MavResult::MAV_RESULT_FAILED);
+    assert_eq!(text, "ServoRelayEvent: Channel 1 is already in use");
+    let set = MavMessage::PARAM_SET(PARAM_SET_DATA {
+        param_value: 0.0,
+        target_system: 1,
+        target_component: 1,
+        param_id: param_id("SERVO1_FUNCTION"),
+        ..Default::default()
+    });
+    c.send(&set).await;
+    loop {
+        if let (_, MavMessage::PARAM_VALUE(p)) = c.recv().await {
+            assert_eq!(p.param_value, 0.0);
+            break;
+        }
+    }
+    assert_eq!(
+        c.command(&set_servo(1, 1700)).await,
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+}
+
+#[tokio::test]
+async fn user_1_drives_the_outputs_and_they_return_when_the_commands_stop() {
+    let addr = start_tcp(vehicle(&four_point(), None), LOCKSTEP).await;
+    let mut c = Client::connect(addr).await;
+    let (_, mut marker) = c.until_marker().await;
+    // Every 0.5 s (the lockstep period) with the default 600 ms hold, as the companion does.
+    let user_1 = command(MavCmd::MAV_CMD_USER_1, 1800.0, 1200.0);
+    for _ in 0..4 {
+        assert_eq!(c.command(&user_1).await, MavResult::MAV_RESULT_ACCEPTED);
+        let (batch, next) = c.step(&marker).await;
+        let outs = servo_outputs(&batch);
+        assert!(
+            !outs.is_empty() && outs.iter().all(|&o| o == (1800, 1200)),
+            "{outs:?}"
+        );
+        marker = next;
+    }
+    // Stopped: within the hold the flight controller has them back, rudder at trim and the
+    // sail fully eased.
+    let (_, next) = c.step(&marker).await;
+    let (batch, _) = c.step(&next).await;
+    assert_eq!(servo_outputs(&batch).last(), Some(&(1500, 2000)));
+}
+
+#[tokio::test]
+async fn rc_override_is_obeyed_from_the_ground_station_only() {
+    let addr = start_tcp(vehicle(&four_point(), None), LOCKSTEP).await;
+    let mut companion = Client::connect(addr).await;
+    let (hello, mut marker) = companion.until_marker().await;
+    let before = servo_outputs(&hello)
+        .last()
+        .copied()
+        .expect("SERVO_OUTPUT_RAW");
+    let rc = MavMessage::RC_CHANNELS_OVERRIDE(RC_CHANNELS_OVERRIDE_DATA {
+        chan1_raw: 1900,
+        chan4_raw: 1100,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    });
+    companion.send(&rc).await;
+    let (batch, next) = companion.step(&marker).await;
+    assert_eq!(
+        servo_outputs(&batch).last(),
+        Some(&before),
+        "system 1 is ignored"
+    );
+    marker = next;
+    let mut gcs = Client::connect_as(addr, (255, 190)).await;
+    gcs.send(&rc).await;
+    // Another connection: an answer to a command sent after the override shows the override
+    // has been handled before the companion's next marker.
+    let probe = command(MavCmd::MAV_CMD_REQUEST_MESSAGE, 242.0, 0.0);
+    assert_eq!(gcs.command(&probe).await, MavResult::MAV_RESULT_ACCEPTED);
+    let (batch, _) = companion.step(&marker).await;
+    assert_eq!(servo_outputs(&batch).last(), Some(&(1900, 1100)));
+}
+
+#[tokio::test]
+async fn no_interval_can_be_set_for_named_value_float() {
+    let addr = start_tcp(vehicle(&four_point(), None), LOCKSTEP).await;
+    let mut c = Client::connect(addr).await;
+    c.until_marker().await;
+    let off = command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, 251.0, -1.0);
+    let (result, text) = c.command_with_text(&off).await;
+    assert_eq!(result, MavResult::MAV_RESULT_FAILED);
+    assert_eq!(text, "No ap_message for mavlink id (251)");
+}
+
+#[tokio::test]
+async fn wind_speed_is_0_without_a_wind_speed_sensor() {
+    let text = "name = \"nospeed\"\nduration_s = 60.0\nwind_speed_sensor = false\n\
+                [initial]\nheading_deg = 0.0\nsurge_m_s = 2.0\n[wind]\nsegments = \
+                [{ start_s = 0.0, speed = 8.0, from_deg = 270.0 }]\n[course]\nheading_deg = 0.0\n";
+    let scenario = Scenario::from_toml(text, Path::new("nospeed.toml")).expect("scenario");
+    let addr = start_tcp(vehicle(&scenario, None), LOCKSTEP).await;
+    let mut c = Client::connect(addr).await;
+    let (_, marker) = c.until_marker().await;
+    let (batch, _) = c.step(&marker).await;
+    let winds: Vec<f32> = batch
+        .iter()
+        .filter_map(|(_, m)| match m {
+            MavMessage::WIND(w) => Some(w.speed),
+            _ => None,
+        })
+        .collect();
+    assert!(
+        !winds.is_empty() && winds.iter().all(|&s| s == 0.0),
+        "{winds:?}"
+    );
+}
+
+#[tokio::test]
+async fn a_reboot_restarts_time_boot_ms_and_the_default_intervals() {
+    let addr = start_tcp(vehicle(&four_point(), None), LOCKSTEP).await;
+    let mut c = Client::connect(addr).await;
+    let (_, mut marker) = c.until_marker().await;
+    let fast = command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, 30.0, 20_000.0);
+    assert_eq!(c.command(&fast).await, MavResult::MAV_RESULT_ACCEPTED);
+    for _ in 0..4 {
+        marker = c.step(&marker).await.1;
+    }
+    // The emulated Rover is armed: ArduPilot reboots then only with param6 = 20190226.
+    let plain = command7(
+        MavCmd::MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN,
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    assert_eq!(c.command(&plain).await, MavResult::MAV_RESULT_FAILED);
+    let forced = [1.0, 0.0, 0.0, 0.0, 0.0, 20_190_226.0, 0.0];
+    let reboot = command7(MavCmd::MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, forced);
+    assert_eq!(c.command(&reboot).await, MavResult::MAV_RESULT_ACCEPTED);
+    let (batch, next) = c.step(&marker).await;
+    let att = attitudes(&batch);
+    let times: Vec<u32> = att.iter().map(|a| a.0).collect();
+    assert_eq!(times, vec![100, 200, 300, 400, 500], "10 Hz again, from 0");
+    // Lockstep runs on the emulator's own clock, which the reboot does not touch.
+    assert_eq!(next.time_boot_ms, marker.time_boot_ms + 500);
 }

@@ -136,6 +136,12 @@ struct ScenarioFile {
     home: Option<Home>,
     #[serde(default)]
     params: std::collections::BTreeMap<String, f64>,
+    #[serde(default = "yes")]
+    wind_speed_sensor: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 /// A checked scenario with its boat loaded.
@@ -162,6 +168,9 @@ pub struct Scenario {
     /// Parameter settings the scenario is defined with (its `[params]` table), as
     /// `NAME=VALUE`: the paper's experiments fix the paper's guidance and roll reference here.
     pub params: Vec<String>,
+    /// Whether the emulated wind vane has a wind speed sensor (`wind_speed_sensor`, default
+    /// true). Without one ArduPilot's WIND carries speed 0 (`AP_WindVane`).
+    pub wind_speed_sensor: bool,
 }
 
 /// Why a scenario file was refused.
@@ -236,6 +245,7 @@ impl Scenario {
             fixed_input: f.fixed_input,
             home: f.home,
             params,
+            wind_speed_sensor: f.wind_speed_sensor,
         })
     }
 

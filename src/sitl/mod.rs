@@ -7,11 +7,14 @@
 //!   REQUEST_DATA_STREAM).
 //! - [`sensors`]: seeded noise and the local-to-global position conversion.
 //! - [`telemetry`]: the messages themselves, where SI units meet MAVLink's.
-//! - [`params`]: the `SIM_*` parameters (slew limits, noise levels).
+//! - [`outputs`]: SERVOn_FUNCTION rules (DO_SET_SERVO) and the companion's MAV_CMD_USER_1.
+//! - [`params`]: the `SIM_*` parameters (slew limits, noise levels), SERVOn_FUNCTION and
+//!   SYSID_MYGCS.
 //! - [`lockstep`]: the handshake that makes runs deterministic and CPU-bound.
 //! - [`server`]: TCP/UDP sockets and the clock, the only part that does I/O.
 
 pub mod lockstep;
+pub mod outputs;
 pub mod params;
 pub mod sensors;
 pub mod server;

@@ -1,8 +1,12 @@
 //! The emulator's own parameters (ArduPilot SITL's `SIM_` prefix), served over the parameter
-//! protocol and loadable from `.parm` files: servo slew limits and sensor noise levels.
+//! protocol and loadable from `.parm` files: servo slew limits and sensor noise levels; and
+//! the few ArduPilot parameters the emulator obeys as ArduPilot does: the SERVOn_FUNCTION of
+//! its outputs (stock sailboat: SERVO1 GroundSteering, SERVO3 Throttle, SERVO4 MainSail) and
+//! SYSID_MYGCS, the one system RC_CHANNELS_OVERRIDE is taken from.
 
 use crate::protocol::params::{ParamDef, ParamKind, ParamStore};
 
+use super::outputs::function;
 use super::sensors::Noise;
 
 /// Rudder servo slew limit.
@@ -19,6 +23,34 @@ pub const GPS_NOISE: &str = "SIM_GPS_NOISE";
 pub const WSPD_NOISE: &str = "SIM_WSPD_NOISE";
 /// Wind direction noise.
 pub const WDIR_NOISE: &str = "SIM_WDIR_NOISE";
+
+/// SERVO1..SERVO4 output functions (ArduPilot's names; the emulator has four outputs).
+pub const SERVO_FUNCTIONS: [&str; 4] = [
+    "SERVO1_FUNCTION",
+    "SERVO2_FUNCTION",
+    "SERVO3_FUNCTION",
+    "SERVO4_FUNCTION",
+];
+/// The ground station's system id: RC_CHANNELS_OVERRIDE from any other system is dropped.
+pub const SYSID_MYGCS: &str = "SYSID_MYGCS";
+
+const fn int(
+    name: &'static str,
+    default: f32,
+    min: f32,
+    max: f32,
+    description: &'static str,
+) -> ParamDef {
+    ParamDef {
+        name,
+        default,
+        min,
+        max,
+        unit: "",
+        description,
+        kind: ParamKind::Int,
+    }
+}
 
 const fn real(
     name: &'static str,
@@ -89,6 +121,43 @@ pub const PARAMS: &[ParamDef] = &[
         "deg",
         "Wind direction noise, standard deviation",
     ),
+    // ArduPilot's own defaults for a sailboat (Rover's firmware defaults plus the SITL
+    // sailboat.parm): the rudder on SERVO1, the mainsail on SERVO4.
+    int(
+        SERVO_FUNCTIONS[0],
+        function::GROUND_STEERING as f32,
+        -1.0,
+        255.0,
+        "SERVO1 output function (26 GroundSteering = rudder, 0 = free for DO_SET_SERVO)",
+    ),
+    int(
+        SERVO_FUNCTIONS[1],
+        function::NONE as f32,
+        -1.0,
+        255.0,
+        "SERVO2 output function (drives nothing on this boat)",
+    ),
+    int(
+        SERVO_FUNCTIONS[2],
+        function::THROTTLE as f32,
+        -1.0,
+        255.0,
+        "SERVO3 output function (70 Throttle; drives nothing on this boat)",
+    ),
+    int(
+        SERVO_FUNCTIONS[3],
+        function::MAINSAIL as f32,
+        -1.0,
+        255.0,
+        "SERVO4 output function (89 MainSail = sail, 0 = free for DO_SET_SERVO)",
+    ),
+    int(
+        SYSID_MYGCS,
+        255.0,
+        1.0,
+        255.0,
+        "Ground station system id; RC_CHANNELS_OVERRIDE from others is ignored",
+    ),
 ];
 
 /// A store holding the table at its defaults.
@@ -126,6 +195,23 @@ pub fn slew(store: &ParamStore) -> (f64, f64) {
     (get(RUD_SLEW), get(SAIL_SLEW))
 }
 
+/// The function of every output, SERVO1 first; outputs past the table have function 0, as an
+/// unassigned ArduPilot output.
+pub fn servo_functions(store: &ParamStore) -> [i32; super::outputs::NUM_SERVO_CHANNELS as usize] {
+    let mut out = [function::NONE; super::outputs::NUM_SERVO_CHANNELS as usize];
+    for (slot, name) in out.iter_mut().zip(SERVO_FUNCTIONS) {
+        // Int parameters hold whole numbers within -1..255, so the cast is exact.
+        *slot = store.get(name).map_or(function::NONE, |v| v as i32);
+    }
+    out
+}
+
+/// The ground station's system id.
+pub fn sysid_mygcs(store: &ParamStore) -> u8 {
+    // Within 1..255 by the table's range.
+    store.get(SYSID_MYGCS).map_or(255, |v| v as u8)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -137,6 +223,9 @@ mod tests {
         assert_eq!(slew(&s), (0.0, 0.0));
         silence(&mut s);
         assert_eq!(noise(&s), Noise::default());
+        let f = servo_functions(&s);
+        assert_eq!(&f[..5], &[26, 0, 70, 89, 0], "the stock sailboat's outputs");
+        assert_eq!(sysid_mygcs(&s), 255);
     }
 
     #[test]

@@ -8,7 +8,8 @@
 
 use mavlink::dialects::ardupilotmega::MavDataStream;
 
-/// A streamed message (AppWind is the pair of NAMED_VALUE_FLOATs AppWndSpd and AppWndDir).
+/// A streamed message (AppWind is the pair of NAMED_VALUE_FLOATs AppWndSpd and AppWndDir,
+/// which go out with every WIND as `AP_WindVane::send_wind` sends them, never on their own).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Stream {
     /// HEARTBEAT (0).
@@ -29,7 +30,8 @@ pub enum Stream {
     ServoOutputRaw,
     /// WIND (ardupilotmega 168): true wind, direction it comes from.
     Wind,
-    /// NAMED_VALUE_FLOAT (251) AppWndSpd and AppWndDir: apparent wind, as ArduPilot's vane.
+    /// NAMED_VALUE_FLOAT (251) AppWndSpd and AppWndDir: apparent wind, as ArduPilot's vane;
+    /// not scheduled (not in [`Stream::ALL`]): ArduPilot has no interval for message 251.
     AppWind,
 }
 
@@ -45,8 +47,8 @@ pub enum Interval {
 }
 
 impl Stream {
-    /// Every stream, in the order a batch due at one instant is sent.
-    pub const ALL: [Stream; 10] = [
+    /// Every scheduled stream, in the order a batch due at one instant is sent.
+    pub const ALL: [Stream; 9] = [
         Stream::Heartbeat,
         Stream::SysStatus,
         Stream::SystemTime,
@@ -56,7 +58,6 @@ impl Stream {
         Stream::GlobalPositionInt,
         Stream::ServoOutputRaw,
         Stream::Wind,
-        Stream::AppWind,
     ];
 
     /// The MAVLink message id.
@@ -108,7 +109,13 @@ impl Stream {
     }
 
     fn index(self) -> usize {
-        Stream::ALL.iter().position(|&s| s == self).unwrap_or(0)
+        // AppWind rides on WIND's schedule.
+        let s = if self == Stream::AppWind {
+            Stream::Wind
+        } else {
+            self
+        };
+        Stream::ALL.iter().position(|&x| x == s).unwrap_or(0)
     }
 }
 
@@ -128,8 +135,14 @@ impl Default for Streams {
 impl Streams {
     /// Every stream at its default interval, first due one interval after boot.
     pub fn new() -> Self {
+        Self::booted_at(0)
+    }
+
+    /// Every stream at its default interval, first due one interval after a boot at `boot_us`
+    /// (simulated time): what a flight controller restarts with.
+    pub fn booted_at(boot_us: u64) -> Self {
         let interval_us = Stream::ALL.map(|s| Some(s.default_interval_us()));
-        let next_due_us = Stream::ALL.map(|s| s.default_interval_us());
+        let next_due_us = Stream::ALL.map(|s| boot_us + s.default_interval_us());
         Streams {
             interval_us,
             next_due_us,
@@ -222,6 +235,16 @@ mod tests {
         assert_eq!(count(&mut st, Stream::Heartbeat, 10), 10);
         assert_eq!(Stream::from_message_id(168), Some(Stream::Wind));
         assert_eq!(Stream::from_message_id(74), None);
+        assert_eq!(Stream::from_message_id(251), None, "no interval of its own");
+    }
+
+    #[test]
+    fn a_reboot_restores_the_defaults_from_the_boot() {
+        let st = Streams::booted_at(7_000_000);
+        let mut fresh = st.clone();
+        assert!(fresh.due(7_000_000).is_empty());
+        assert!(fresh.due(7_100_000).contains(&Stream::Attitude));
+        assert_eq!(st.interval_us(Stream::Wind), Some(500_000));
     }
 
     #[test]

@@ -202,6 +202,40 @@ pub fn messages(
     vec![one]
 }
 
+/// What `AP_WindVane::send_wind` sends: WIND, then NAMED_VALUE_FLOAT AppWndSpd and AppWndDir.
+/// With a wind speed sensor WIND is the true wind; without one ArduPilot cannot compute the
+/// true wind, so WIND says speed 0 and, as direction, where the apparent wind comes from
+/// (vane angle plus heading), and AppWndSpd is 0.
+pub fn wind_messages(
+    truth: &Truth,
+    origin: &GeoOrigin,
+    sensors: &mut Sensors,
+    speed_sensor: bool,
+) -> Vec<MavMessage> {
+    let mut out = messages(Stream::Wind, truth, origin, sensors);
+    out.extend(messages(Stream::AppWind, truth, origin, sensors));
+    if !speed_sensor {
+        let ms = truth.time_boot_ms();
+        let mut app_dir = 0.0;
+        for m in &mut out {
+            if let MavMessage::NAMED_VALUE_FLOAT(n) = m {
+                if float_name(&n.name) == "AppWndDir" {
+                    app_dir = n.value;
+                } else {
+                    *m = named_float(ms, "AppWndSpd", 0.0);
+                }
+            }
+        }
+        let from = truth.state.heading + f64::from(app_dir).to_radians();
+        out[0] = MavMessage::WIND(WIND_DATA {
+            direction: wrap_2pi(from).to_degrees() as f32,
+            speed: 0.0,
+            speed_z: 0.0,
+        });
+    }
+    out
+}
+
 fn noisy_position(truth: &Truth, origin: &GeoOrigin, sensors: &mut Sensors) -> (f64, f64) {
     let std = sensors.noise.position;
     let north = truth.state.north + sensors.gaussian(std);
@@ -251,12 +285,30 @@ pub fn autopilot_version() -> MavMessage {
 
 /// A STATUSTEXT warning, cut to the 50 bytes the message holds.
 pub fn status_text(text: &str) -> MavMessage {
+    severity_text(
+        mavlink::dialects::ardupilotmega::MavSeverity::MAV_SEVERITY_WARNING,
+        text,
+    )
+}
+
+/// A STATUSTEXT at MAV_SEVERITY_INFO, the severity of ArduPilot's command refusals.
+pub fn info_text(text: &str) -> MavMessage {
+    severity_text(
+        mavlink::dialects::ardupilotmega::MavSeverity::MAV_SEVERITY_INFO,
+        text,
+    )
+}
+
+fn severity_text(
+    severity: mavlink::dialects::ardupilotmega::MavSeverity,
+    text: &str,
+) -> MavMessage {
     let mut end = text.len().min(50);
     while !text.is_char_boundary(end) {
         end -= 1;
     }
     MavMessage::STATUSTEXT(mavlink::dialects::ardupilotmega::STATUSTEXT_DATA {
-        severity: mavlink::dialects::ardupilotmega::MavSeverity::MAV_SEVERITY_WARNING,
+        severity,
         text: text[..end].into(),
         id: 0,
         chunk_seq: 0,

@@ -3,6 +3,11 @@
 //! incoming message, [`Vehicle::advance_to`] integrates the model and returns the telemetry
 //! that fell due; both return [`Outgoing`] messages for the edge to frame. Nothing here reads
 //! a clock, so the same inputs give the same outputs, byte for byte.
+//!
+//! Where it stands in for ArduPilot it refuses what ArduPilot refuses: DO_SET_SERVO on an
+//! output a SERVOn_FUNCTION drives, RC_CHANNELS_OVERRIDE from anyone but SYSID_MYGCS, an
+//! interval for NAMED_VALUE_FLOAT, a reboot while armed. The companion steers through
+//! MAV_CMD_USER_1 ([`super::outputs`]), as a Lua script lets it on the real one.
 
 use mavlink::dialects::ardupilotmega::{
     MavCmd, MavMessage, MavResult, COMMAND_ACK_DATA, MESSAGE_INTERVAL_DATA,
@@ -13,11 +18,12 @@ use crate::protocol::params::{Pacing, ParamServer, ParamStore};
 use crate::protocol::{addressed_to, Address, Outgoing};
 use crate::scenario::{Scenario, WindField};
 
+use super::outputs::{self, function, Holds};
 use super::params;
 use super::sensors::{GeoOrigin, Sensors};
 use super::servo::{Servo, ServoMap, RUDDER_CHANNEL, SAIL_CHANNEL};
 use super::streams::{Interval, Stream, Streams};
-use super::telemetry::{self, Truth};
+use super::telemetry::{self, info_text, Truth};
 
 /// ArduPilot SITL's default home (Canberra Model Aircraft Club), used when nothing else says.
 pub const DEFAULT_HOME: (f64, f64) = (-35.363261, 149.165230);
@@ -29,6 +35,13 @@ pub const DEFAULT_EPOCH_UNIX_US: u64 = 1_735_689_600_000_000;
 const HOME_POSITION_ID: u32 = 242;
 /// AUTOPILOT_VERSION message id (sent on request).
 const AUTOPILOT_VERSION_ID: u32 = 148;
+
+/// Message ids ArduPilot has no `ap_message` for, so no interval can be set: NAMED_VALUE_FLOAT
+/// (sent only inside the wind vane's WIND) and STATUSTEXT (sent as events).
+const NO_AP_MESSAGE: [u32; 2] = [251, 253];
+
+/// MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN's param6 that makes ArduPilot reboot while armed.
+const FORCE_REBOOT_MAGIC: f32 = 20_190_226.0;
 
 /// Fixed settings of an emulated vehicle.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -69,8 +82,20 @@ pub struct Vehicle {
     state: State,
     t_us: u64,
     step_us: u64,
+    /// Simulated time of the last (re)boot of the flight controller, us: time_boot_ms counts
+    /// from here while the boat, and `t_us`, go on.
+    boot_us: u64,
     rudder: Servo,
     sail: Servo,
+    /// The flight controller's own command to the rudder servo (SERVO1), rad: its initial
+    /// setting, DO_SET_SERVO, RC override, trim after a companion hold.
+    rudder_cmd: f64,
+    /// The same for the mainsail servo (SERVO4), rad.
+    sail_cmd: f64,
+    /// The companion's pulses (MAV_CMD_USER_1), which win over the flight controller's own.
+    holds: Holds,
+    /// Whether the wind vane has a speed sensor (the scenario's `wind_speed_sensor`).
+    wind_speed_sensor: bool,
     streams: Streams,
     sensors: Sensors,
     params: ParamServer,
@@ -96,8 +121,13 @@ impl Vehicle {
             state: scenario.initial.state(),
             t_us: 0,
             step_us,
+            boot_us: 0,
             rudder: Servo::new(ServoMap::rudder(), fixed.rudder),
             sail: Servo::new(ServoMap::mainsail(), fixed.sail),
+            rudder_cmd: fixed.rudder,
+            sail_cmd: fixed.sail,
+            holds: Holds::default(),
+            wind_speed_sensor: scenario.wind_speed_sensor,
             streams: Streams::new(),
             sensors: Sensors::new(config.noise_seed, params::noise(&store)),
             params: ParamServer::new(own, store).with_pacing(pacing),
@@ -111,9 +141,15 @@ impl Vehicle {
         (self.config.system_id, self.config.component_id)
     }
 
-    /// Simulated time since boot, us.
+    /// Simulated time since the emulator started, us (the model's and lockstep's clock; a
+    /// reboot of the flight controller does not reset it).
     pub fn time_us(&self) -> u64 {
         self.t_us
+    }
+
+    /// Time since the flight controller last booted, us (what time_boot_ms reports).
+    pub fn since_boot_us(&self) -> u64 {
+        self.t_us - self.boot_us
     }
 
     /// Integration step, us.
@@ -157,21 +193,78 @@ impl Vehicle {
 
     fn truth(&self) -> Truth {
         Truth {
-            t_us: self.t_us,
+            // Telemetry times are since boot; Unix time goes on across a reboot.
+            t_us: self.since_boot_us(),
             state: self.state,
             wind: self.wind.at(self.t_us as f64 * 1e-6),
             rudder_pwm: self.rudder.pwm(),
             sail_pwm: self.sail.pwm(),
-            epoch_unix_us: self.config.epoch_unix_us,
+            epoch_unix_us: self.config.epoch_unix_us + self.boot_us,
         }
     }
 
     fn stream_messages(&mut self, stream: Stream) -> Vec<Outgoing> {
         let truth = self.truth();
-        telemetry::messages(stream, &truth, &self.config.home, &mut self.sensors)
-            .into_iter()
-            .map(Outgoing::broadcast)
-            .collect()
+        let (home, sensors) = (&self.config.home, &mut self.sensors);
+        let msgs = match stream {
+            Stream::Wind | Stream::AppWind => {
+                telemetry::wind_messages(&truth, home, sensors, self.wind_speed_sensor)
+            }
+            _ => telemetry::messages(stream, &truth, home, sensors),
+        };
+        msgs.into_iter().map(Outgoing::broadcast).collect()
+    }
+
+    /// SERVOn_FUNCTION of every output, SERVO1 first.
+    fn functions(&self) -> [i32; outputs::NUM_SERVO_CHANNELS as usize] {
+        params::servo_functions(self.params.store())
+    }
+
+    /// The servo an output drives on this boat, with the flight controller's command to it.
+    fn physical(&mut self, channel: u8) -> Option<(&mut Servo, &mut f64)> {
+        match channel {
+            RUDDER_CHANNEL => Some((&mut self.rudder, &mut self.rudder_cmd)),
+            SAIL_CHANNEL => Some((&mut self.sail, &mut self.sail_cmd)),
+            _ => None,
+        }
+    }
+
+    /// Whether the companion may steer now (MAV_CMD_USER_1). Always, for now: the emulator
+    /// has no modes of its own yet (the companion holds them). When they move here, the mode
+    /// gate goes in this one place.
+    fn companion_may_steer(&self) -> bool {
+        true
+    }
+
+    /// The flight controller takes an output back from the companion: its own output for the
+    /// function there is the rudder at trim and the sail fully eased (ArduPilot's
+    /// `relax_sails`), the safe hand-back while the emulator has no modes.
+    fn hand_back(&mut self, channel: u8) {
+        let f = self.functions()[usize::from(channel - 1)];
+        let pwm = match f {
+            function::GROUND_STEERING => 1500.0,
+            function::MAINSAIL => f64::from(ServoMap::mainsail().pwm_max),
+            // Another function since the hold began: leave the output's command as it was.
+            _ => return,
+        };
+        if let Some((servo, cmd)) = self.physical(channel) {
+            *cmd = servo.map.angle(pwm);
+        }
+    }
+
+    /// Points the servos at what drives them now: a companion hold, else the flight
+    /// controller's own command; hands back outputs whose hold ran out.
+    fn drive_servos(&mut self) {
+        for hold in self.holds.expire(self.t_us) {
+            self.hand_back(hold.channel);
+        }
+        let now = self.t_us;
+        for channel in [RUDDER_CHANNEL, SAIL_CHANNEL] {
+            let held = self.holds.pulse(channel, now);
+            if let Some((servo, cmd)) = self.physical(channel) {
+                servo.target = held.map_or(*cmd, |pwm| servo.map.angle(f64::from(pwm)));
+            }
+        }
     }
 
     /// One message of every enabled stream now, for a peer that just connected; the schedule
@@ -191,6 +284,7 @@ impl Vehicle {
         let dt = self.step_us as f64 * 1e-6;
         while self.t_us + self.step_us <= target_us {
             let wind = self.wind.at(self.t_us as f64 * 1e-6);
+            self.drive_servos();
             self.rudder.step(dt);
             self.sail.step(dt);
             let input = self.input().clamped(&self.boat);
@@ -218,22 +312,32 @@ impl Vehicle {
         let for_us = |system, component| addressed_to(own, system, component);
         match msg {
             MavMessage::COMMAND_LONG(c) if for_us(c.target_system, c.target_component) => {
-                let p = [c.param1, c.param2, c.param3, c.param4];
+                let p = [
+                    c.param1, c.param2, c.param3, c.param4, c.param5, c.param6, c.param7,
+                ];
                 self.command(from, c.command, p)
             }
             MavMessage::COMMAND_INT(c) if for_us(c.target_system, c.target_component) => {
-                let p = [c.param1, c.param2, c.param3, c.param4];
+                // x and y are integers on the wire; as floats they compare as ArduPilot's do.
+                let p = [
+                    c.param1, c.param2, c.param3, c.param4, c.x as f32, c.y as f32, c.z,
+                ];
                 self.command(from, c.command, p)
             }
             MavMessage::RC_CHANNELS_OVERRIDE(m) if for_us(m.target_system, m.target_component) => {
+                // ArduPilot takes overrides from its ground station only
+                // (`msg.sysid != sysid_my_gcs()`: dropped without a word).
+                if from.0 != params::sysid_mygcs(self.params.store()) {
+                    return Vec::new();
+                }
                 // 0 releases a channel and UINT16_MAX leaves it alone; with no RC receiver
                 // behind the override both keep the last command.
                 let live = |pwm: u16| (pwm != 0 && pwm != u16::MAX).then_some(f64::from(pwm));
                 if let Some(pwm) = live(m.chan1_raw) {
-                    self.rudder.command_pwm(pwm);
+                    self.rudder_cmd = self.rudder.map.angle(pwm);
                 }
                 if let Some(pwm) = live(m.chan4_raw) {
-                    self.sail.command_pwm(pwm);
+                    self.sail_cmd = self.sail.map.angle(pwm);
                 }
                 Vec::new()
             }
@@ -259,7 +363,7 @@ impl Vehicle {
 
     // GET_MESSAGE_INTERVAL and REQUEST_AUTOPILOT_CAPABILITIES are deprecated; GCSs send them.
     #[allow(deprecated)]
-    fn command(&mut self, from: Address, command: MavCmd, p: [f32; 4]) -> Vec<Outgoing> {
+    fn command(&mut self, from: Address, command: MavCmd, p: [f32; 7]) -> Vec<Outgoing> {
         use MavResult::*;
         let ack = |result| {
             Outgoing::to(
@@ -274,10 +378,19 @@ impl Vehicle {
                 }),
             )
         };
+        // A refusal's STATUSTEXT goes to every link after the ACK, as ArduPilot's queued text.
+        let with_text = |(result, text): (MavResult, Option<String>)| {
+            std::iter::once(ack(result))
+                .chain(text.map(|t| Outgoing::broadcast(info_text(&t))))
+                .collect::<Vec<_>>()
+        };
         match command {
-            MavCmd::MAV_CMD_DO_SET_SERVO => vec![ack(self.set_servo(p[0], p[1]))],
-            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
-                vec![ack(self.set_interval(p[0], p[1]))]
+            MavCmd::MAV_CMD_DO_SET_SERVO => with_text(self.set_servo(p[0], p[1])),
+            MavCmd::MAV_CMD_USER_1 => with_text(self.servo_contract(p[0], p[1], p[2])),
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => with_text(self.set_interval(p[0], p[1])),
+            MavCmd::MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN => {
+                let result = self.reboot(p[0], p[5]);
+                vec![ack(result)]
             }
             MavCmd::MAV_CMD_GET_MESSAGE_INTERVAL => {
                 let Some(id) = message_id(p[0]) else {
@@ -324,22 +437,97 @@ impl Vehicle {
         }
     }
 
-    fn set_servo(&mut self, channel: f32, pwm: f32) -> MavResult {
-        let servo = match channel {
-            c if c == f32::from(RUDDER_CHANNEL) => &mut self.rudder,
-            c if c == f32::from(SAIL_CHANNEL) => &mut self.sail,
-            // Only SERVO1 and SERVO4 drive anything on this boat.
-            _ => return MavResult::MAV_RESULT_DENIED,
+    /// MAV_CMD_DO_SET_SERVO as `AP_ServoRelayEvents::do_set_servo`: no such output fails;
+    /// an output whose function is not free fails with "already in use"; otherwise accepted,
+    /// and on SERVO1/SERVO4 the servo moves (its pulse clamped to the servo's travel).
+    fn set_servo(&mut self, channel: f32, pwm: f32) -> (MavResult, Option<String>) {
+        use MavResult::*;
+        let Some(channel) = outputs::set_servo_channel(channel) else {
+            return (MAV_RESULT_FAILED, None);
         };
-        let pwm = f64::from(pwm).round();
-        if !servo.map.accepts(pwm) {
-            return MavResult::MAV_RESULT_DENIED;
+        if !outputs::set_servo_allowed(self.functions()[usize::from(channel - 1)]) {
+            return (MAV_RESULT_FAILED, Some(outputs::in_use_text(channel)));
         }
-        servo.command_pwm(pwm);
+        // ArduPilot casts the pulse to uint16_t; what would not fit is undefined there, so
+        // the emulator says no rather than guess.
+        let pwm = f64::from(pwm);
+        if !(pwm.is_finite() && (0.0..=f64::from(u16::MAX)).contains(&pwm)) {
+            return (MAV_RESULT_DENIED, None);
+        }
+        let pwm = pwm.trunc();
+        if let Some((servo, cmd)) = self.physical(channel) {
+            // 0 stops the pulses: the servo stays where it is.
+            if pwm > 0.0 {
+                *cmd = servo.map.angle(pwm);
+            }
+        }
+        (MAV_RESULT_ACCEPTED, None)
+    }
+
+    /// MAV_CMD_USER_1, the companion's servo contract (see [`outputs::parse_request`]): the
+    /// pulses go on the GroundSteering and MainSail outputs for the hold time.
+    fn servo_contract(&mut self, p1: f32, p2: f32, p3: f32) -> (MavResult, Option<String>) {
+        use MavResult::*;
+        let Some(req) = outputs::parse_request(p1, p2, p3) else {
+            return (MAV_RESULT_DENIED, None);
+        };
+        let functions = self.functions();
+        let mut targets = Vec::new();
+        for (pulse, f) in [
+            (req.rudder, function::GROUND_STEERING),
+            (req.sail, function::MAINSAIL),
+        ] {
+            let Some(pwm) = pulse else { continue };
+            let Some(channel) = outputs::find_channel(&functions, f) else {
+                return (MAV_RESULT_FAILED, Some(outputs::missing_function_text(f)));
+            };
+            targets.push((channel, pwm));
+        }
+        if !self.companion_may_steer() {
+            return (MAV_RESULT_TEMPORARILY_REJECTED, None);
+        }
+        let until = self.t_us + req.hold_us;
+        for (channel, pwm) in targets {
+            self.holds.set(channel, pwm, until);
+        }
+        (MAV_RESULT_ACCEPTED, None)
+    }
+
+    /// MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN as `GCS_MAVLINK::handle_preflight_reboot`: refused
+    /// while armed (the emulator always is) unless param6 carries ArduPilot's force value;
+    /// param1 other than 1 or 3 is unsupported. A reboot restarts the flight controller only:
+    /// time_boot_ms from 0, streams at their defaults, companion holds dropped and the
+    /// rudder and sail handed back; the boat sails on, parameters are kept.
+    fn reboot(&mut self, p1: f32, p6: f32) -> MavResult {
+        if p6 != FORCE_REBOOT_MAGIC {
+            return MavResult::MAV_RESULT_FAILED;
+        }
+        if p1 != 1.0 && p1 != 3.0 {
+            return MavResult::MAV_RESULT_UNSUPPORTED;
+        }
+        self.boot_us = self.t_us;
+        self.streams = Streams::booted_at(self.boot_us);
+        self.holds.clear();
+        let functions = self.functions();
+        for f in [function::GROUND_STEERING, function::MAINSAIL] {
+            if let Some(channel) = outputs::find_channel(&functions, f) {
+                self.hand_back(channel);
+            }
+        }
         MavResult::MAV_RESULT_ACCEPTED
     }
 
-    fn set_interval(&mut self, id: f32, interval_us: f32) -> MavResult {
+    fn set_interval(&mut self, id: f32, interval_us: f32) -> (MavResult, Option<String>) {
+        if let Some(id) = message_id(id).filter(|id| NO_AP_MESSAGE.contains(id)) {
+            // ArduPilot: 0 ("default") fails looking up a default, without a text; any other
+            // interval fails in set_mavlink_message_id_interval, which says why.
+            let text = (interval_us != 0.0).then(|| format!("No ap_message for mavlink id ({id})"));
+            return (MavResult::MAV_RESULT_FAILED, text);
+        }
+        (self.set_stream_interval(id, interval_us), None)
+    }
+
+    fn set_stream_interval(&mut self, id: f32, interval_us: f32) -> MavResult {
         let Some(stream) = message_id(id).and_then(Stream::from_message_id) else {
             return MavResult::MAV_RESULT_DENIED;
         };

@@ -98,6 +98,7 @@ pub fn scenario(cell: &Cell, boat: &Boat, time_limit_s: f64) -> Scenario {
         fixed_input: None,
         home: None,
         params: Vec::new(),
+        wind_speed_sensor: true,
     }
 }
 

@@ -43,6 +43,23 @@ pub fn vehicle(scenario: &Scenario, noise_seed: Option<u64>) -> Vehicle {
     Vehicle::new(scenario, config, store)
 }
 
+/// `vehicle` with SERVO1 and SERVO4 given function 0 (instead of ArduPilot's GroundSteering
+/// and MainSail), so DO_SET_SERVO drives the rudder and sail directly.
+pub fn vehicle_with_free_outputs(scenario: &Scenario, noise_seed: Option<u64>) -> Vehicle {
+    let mut store = params::store();
+    if noise_seed.is_none() {
+        params::silence(&mut store);
+    }
+    for name in [params::SERVO_FUNCTIONS[0], params::SERVO_FUNCTIONS[3]] {
+        store.set(name, 0.0).expect("function 0 is in range");
+    }
+    let config = VehicleConfig {
+        noise_seed: noise_seed.unwrap_or(0),
+        ..Default::default()
+    };
+    Vehicle::new(scenario, config, store)
+}
+
 /// Starts an emulator for `vehicle` on a free loopback TCP port.
 pub async fn start_tcp(vehicle: Vehicle, mode: TimeMode) -> SocketAddr {
     let endpoint: Endpoint = "tcpin:127.0.0.1:0".parse().expect("endpoint");
@@ -79,6 +96,11 @@ pub struct Client {
 impl Client {
     /// Connects to the emulator as the companion.
     pub async fn connect(addr: SocketAddr) -> Client {
+        Client::connect_as(addr, COMPANION).await
+    }
+
+    /// Connects to the emulator sending as `ids` (system, component).
+    pub async fn connect_as(addr: SocketAddr, ids: (u8, u8)) -> Client {
         let stream = tokio::time::timeout(WAIT, TcpStream::connect(addr))
             .await
             .expect("connect in time")
@@ -86,7 +108,7 @@ impl Client {
         Client {
             stream,
             decoder: Decoder::new(),
-            framer: Framer::new(COMPANION.0, COMPANION.1),
+            framer: Framer::new(ids.0, ids.1),
         }
     }
 
@@ -131,6 +153,17 @@ impl Client {
         loop {
             if let (_, MavMessage::COMMAND_ACK(a)) = self.recv().await {
                 return a.result;
+            }
+        }
+    }
+
+    /// Sends a command and returns its COMMAND_ACK result and the next STATUSTEXT after it
+    /// (for a refusal that explains itself).
+    pub async fn command_with_text(&mut self, msg: &MavMessage) -> (MavResult, String) {
+        let result = self.command(msg).await;
+        loop {
+            if let (_, MavMessage::STATUSTEXT(t)) = self.recv().await {
+                return (result, t.text.to_str().unwrap_or("").to_string());
             }
         }
     }

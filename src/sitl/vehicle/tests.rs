@@ -40,6 +40,55 @@ fn beam_reach() -> Vehicle {
     quiet_vehicle(&scenario(0.0, 2.0, 90.0))
 }
 
+/// The beam reach with SERVO1 and SERVO4 given function 0, free for DO_SET_SERVO.
+fn free_outputs() -> Vehicle {
+    let mut store = params::store();
+    params::silence(&mut store);
+    for name in [params::SERVO_FUNCTIONS[0], params::SERVO_FUNCTIONS[3]] {
+        store.set(name, 0.0).expect("in range");
+    }
+    Vehicle::new(&scenario(0.0, 2.0, 90.0), VehicleConfig::default(), store)
+}
+
+fn param_set(name: &str, value: f32) -> MavMessage {
+    MavMessage::PARAM_SET(PARAM_SET_DATA {
+        param_value: value,
+        target_system: 1,
+        target_component: 1,
+        param_id: param_id(name),
+        ..Default::default()
+    })
+}
+
+fn user_1(rudder: f32, sail: f32, hold_ms: f32) -> MavMessage {
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: rudder,
+        param2: sail,
+        param3: hold_ms,
+        command: MavCmd::MAV_CMD_USER_1,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    })
+}
+
+fn texts(out: &[Outgoing]) -> Vec<String> {
+    out.iter()
+        .filter_map(|o| match &o.msg {
+            MavMessage::STATUSTEXT(t) => Some(t.text.to_str().unwrap_or("").to_string()),
+            _ => None,
+        })
+        .collect()
+}
+
+/// The last SERVO_OUTPUT_RAW of a batch: (SERVO1, SERVO4).
+fn last_servo(out: &[Outgoing]) -> Option<(u16, u16)> {
+    out.iter().rev().find_map(|o| match &o.msg {
+        MavMessage::SERVO_OUTPUT_RAW(s) => Some((s.servo1_raw, s.servo4_raw)),
+        _ => None,
+    })
+}
+
 fn command(cmd: MavCmd, p1: f32, p2: f32) -> MavMessage {
     MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
         param1: p1,
@@ -98,7 +147,7 @@ fn heartbeat_is_an_ardupilot_boat_on_component_1() {
 
 #[test]
 fn do_set_servo_is_acked_and_moves_both_servos() {
-    let mut v = beam_reach();
+    let mut v = free_outputs();
     let out = v.handle(GCS, &command(MavCmd::MAV_CMD_DO_SET_SERVO, 1.0, 1750.0));
     assert_eq!(out.len(), 1);
     assert_eq!(
@@ -123,26 +172,285 @@ fn do_set_servo_is_acked_and_moves_both_servos() {
 }
 
 #[test]
-fn bad_servo_commands_are_denied_and_change_nothing() {
+fn do_set_servo_is_refused_on_outputs_a_function_drives() {
     let mut v = beam_reach();
     let before = v.input();
-    for (ch, pwm) in [
-        (2.0, 1500.0),
-        (3.0, 1500.0),
-        (17.0, 1500.0),
-        (1.0, 2500.0),
-        (4.0, 999.0),
-        (1.0, f32::NAN),
+    use MavResult::*;
+    // (channel, result, text): SERVO1 GroundSteering, SERVO3 Throttle and SERVO4 MainSail
+    // are in use; SERVO2 and SERVO5..32 are free (and drive nothing); 0 and 33 do not exist.
+    for (ch, result, text) in [
+        (1.0, MAV_RESULT_FAILED, Some(1)),
+        (3.0, MAV_RESULT_FAILED, Some(3)),
+        (4.0, MAV_RESULT_FAILED, Some(4)),
+        (2.0, MAV_RESULT_ACCEPTED, None),
+        (17.0, MAV_RESULT_ACCEPTED, None),
+        (0.0, MAV_RESULT_FAILED, None),
+        (33.0, MAV_RESULT_FAILED, None),
     ] {
-        let out = v.handle(GCS, &command(MavCmd::MAV_CMD_DO_SET_SERVO, ch, pwm));
-        assert_eq!(
-            ack_of(&out).1,
-            MavResult::MAV_RESULT_DENIED,
-            "channel {ch} pwm {pwm}"
-        );
+        let out = v.handle(GCS, &command(MavCmd::MAV_CMD_DO_SET_SERVO, ch, 1900.0));
+        assert_eq!(ack_of(&out).1, result, "channel {ch}");
+        let want: Vec<String> = text
+            .map(|n| format!("ServoRelayEvent: Channel {n} is already in use"))
+            .into_iter()
+            .collect();
+        assert_eq!(texts(&out), want, "channel {ch}");
     }
     v.advance(0.1);
-    assert_eq!(v.input(), before);
+    assert_eq!(v.input(), before, "nothing moved");
+    // Freed, the rudder output takes DO_SET_SERVO and the servo moves.
+    v.handle(GCS, &param_set(params::SERVO_FUNCTIONS[0], 0.0));
+    let out = v.handle(GCS, &command(MavCmd::MAV_CMD_DO_SET_SERVO, 1.0, 1750.0));
+    assert_eq!(ack_of(&out).1, MAV_RESULT_ACCEPTED);
+    v.advance(0.1);
+    assert!((v.input().rudder.to_degrees() - 17.5).abs() < 1e-9);
+}
+
+#[test]
+fn do_set_servo_on_a_free_output_clamps_to_the_travel() {
+    let mut v = free_outputs();
+    for (ch, pwm, result) in [
+        (1.0, 2500.0, MavResult::MAV_RESULT_ACCEPTED),
+        (4.0, 999.0, MavResult::MAV_RESULT_ACCEPTED),
+        (1.0, f32::NAN, MavResult::MAV_RESULT_DENIED),
+        (1.0, -5.0, MavResult::MAV_RESULT_DENIED),
+    ] {
+        let out = v.handle(GCS, &command(MavCmd::MAV_CMD_DO_SET_SERVO, ch, pwm));
+        assert_eq!(ack_of(&out).1, result, "channel {ch} pwm {pwm}");
+    }
+    v.advance(0.1);
+    assert!((v.input().rudder.to_degrees() - 35.0).abs() < 1e-9);
+    assert!(v.input().sail.abs() < 1e-9);
+}
+
+#[test]
+fn user_1_holds_the_pulses_then_hands_back_trim_and_eased() {
+    let mut v = beam_reach();
+    let out = v.handle(GCS, &user_1(1800.0, 1200.0, 0.0));
+    assert_eq!(
+        ack_of(&out),
+        (MavCmd::MAV_CMD_USER_1, MavResult::MAV_RESULT_ACCEPTED, GCS)
+    );
+    assert_eq!(last_servo(&v.advance(0.3)), Some((1800, 1200)));
+    // Renewed every 0.3 s, it holds for as long as the commands come.
+    for _ in 0..5 {
+        assert_eq!(
+            ack_of(&v.handle(GCS, &user_1(1800.0, 1200.0, 0.0))).1,
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        assert_eq!(last_servo(&v.advance(0.3)), Some((1800, 1200)));
+    }
+    // Commands stop: within the 600 ms hold the flight controller has them back.
+    assert_eq!(last_servo(&v.advance(0.4)), Some((1500, 2000)));
+    assert!(v.input().rudder.abs() < 1e-9);
+    assert!(
+        (v.input().sail.to_degrees() - 90.0).abs() < 1e-9,
+        "fully eased"
+    );
+}
+
+#[test]
+fn user_1_pulse_zero_leaves_that_output_and_each_hold_runs_out_alone() {
+    let mut v = beam_reach();
+    let before = v.input().sail;
+    v.handle(GCS, &user_1(1700.0, 0.0, 1000.0));
+    v.advance(0.5);
+    assert!(v.input().rudder > 0.0);
+    assert_eq!(
+        v.input().sail,
+        before,
+        "the sail stays the flight controller's"
+    );
+    v.handle(GCS, &user_1(0.0, 1100.0, 100.0));
+    v.advance(0.2);
+    assert_eq!(
+        v.servo_pwm(),
+        (1700, 2000),
+        "sail hold ran out; rudder's goes on"
+    );
+    v.advance(0.4);
+    assert_eq!(v.servo_pwm(), (1500, 2000));
+}
+
+#[test]
+fn user_1_refuses_bad_pulses_and_missing_functions() {
+    let mut v = beam_reach();
+    for (r, s, h) in [
+        (799.0, 0.0, 0.0),
+        (0.0, 2201.0, 0.0),
+        (f32::NAN, 1500.0, 0.0),
+        (1500.0, 1500.0, f32::INFINITY),
+    ] {
+        let out = v.handle(GCS, &user_1(r, s, h));
+        assert_eq!(ack_of(&out).1, MavResult::MAV_RESULT_DENIED, "{r} {s} {h}");
+    }
+    v.handle(GCS, &param_set(params::SERVO_FUNCTIONS[0], 0.0));
+    let out = v.handle(GCS, &user_1(1600.0, 1500.0, 0.0));
+    assert_eq!(ack_of(&out).1, MavResult::MAV_RESULT_FAILED);
+    assert_eq!(
+        texts(&out),
+        vec!["USER_1: no SERVOn_FUNCTION 26 (GroundSteering)"]
+    );
+    let out = v.handle(GCS, &user_1(0.0, 1500.0, 0.0));
+    assert_eq!(
+        ack_of(&out).1,
+        MavResult::MAV_RESULT_ACCEPTED,
+        "the sail alone is fine"
+    );
+    v.advance(0.1);
+    assert_eq!(v.servo_pwm().1, 1500);
+}
+
+#[test]
+fn user_1_pulses_are_slew_limited() {
+    let mut v = beam_reach();
+    v.handle(GCS, &param_set(params::RUD_SLEW, 10.0));
+    v.handle(GCS, &user_1(2000.0, 0.0, 1000.0));
+    v.advance(0.5);
+    assert!((v.input().rudder.to_degrees() - 5.0).abs() < 1e-6);
+}
+
+#[test]
+fn rc_override_is_taken_from_sysid_mygcs_only() {
+    let mut v = beam_reach();
+    let rc = MavMessage::RC_CHANNELS_OVERRIDE(RC_CHANNELS_OVERRIDE_DATA {
+        chan1_raw: 2000,
+        chan4_raw: 1000,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    });
+    let before = v.input();
+    assert!(v.handle((1, 191), &rc).is_empty());
+    v.advance(0.1);
+    assert_eq!(v.input(), before, "system 1 is not the ground station");
+    v.handle(GCS, &param_set(params::SYSID_MYGCS, 1.0));
+    v.handle((1, 191), &rc);
+    v.advance(0.1);
+    assert_eq!(v.servo_pwm(), (2000, 1000));
+    v.handle(GCS, &rc);
+    assert_eq!(v.servo_pwm(), (2000, 1000));
+}
+
+#[test]
+fn named_value_float_has_no_interval_and_rides_on_wind() {
+    let mut v = beam_reach();
+    for us in [-1.0, 100_000.0] {
+        let out = v.handle(
+            GCS,
+            &command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, 251.0, us),
+        );
+        assert_eq!(ack_of(&out).1, MavResult::MAV_RESULT_FAILED);
+        assert_eq!(texts(&out), vec!["No ap_message for mavlink id (251)"]);
+    }
+    let out = v.handle(
+        GCS,
+        &command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, 251.0, 0.0),
+    );
+    assert_eq!(ack_of(&out).1, MavResult::MAV_RESULT_FAILED);
+    assert!(texts(&out).is_empty(), "no default to look up, and no text");
+    let out = v.handle(
+        GCS,
+        &command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, 168.0, 100_000.0),
+    );
+    assert_eq!(ack_of(&out).1, MavResult::MAV_RESULT_ACCEPTED);
+    let out = v.advance(2.0);
+    let wind = count(&out, |m| matches!(m, MavMessage::WIND(_)));
+    let nvf = count(&out, |m| matches!(m, MavMessage::NAMED_VALUE_FLOAT(_)));
+    assert_eq!(
+        (wind, nvf),
+        (20, 40),
+        "AppWndSpd and AppWndDir with every WIND"
+    );
+}
+
+#[test]
+fn without_a_wind_speed_sensor_wind_says_speed_0_and_the_apparent_direction() {
+    let text = "name = \"t\"\nduration_s = 60.0\nwind_speed_sensor = false\n[initial]\n\
+                heading_deg = 0.0\nsurge_m_s = 2.0\n[wind]\nsegments = [{ start_s = 0.0, \
+                speed = 5.0, from_deg = 90.0 }]\n[course]\nheading_deg = 0.0\n";
+    let s = Scenario::from_toml(text, Path::new("t.toml")).expect("scenario");
+    assert!(!s.wind_speed_sensor);
+    let mut v = quiet_vehicle(&s);
+    let out = v.advance(1.0);
+    let winds: Vec<(f32, f32)> = out
+        .iter()
+        .filter_map(|o| match &o.msg {
+            MavMessage::WIND(w) => Some((w.direction, w.speed)),
+            _ => None,
+        })
+        .collect();
+    let app = |name: &str| {
+        out.iter().rev().find_map(|o| match &o.msg {
+            MavMessage::NAMED_VALUE_FLOAT(n) if float_name(&n.name) == name => Some(n.value),
+            _ => None,
+        })
+    };
+    let app_dir = app("AppWndDir").expect("AppWndDir");
+    assert_eq!(app("AppWndSpd"), Some(0.0));
+    let (dir, speed) = winds[winds.len() - 1];
+    assert_eq!(speed, 0.0);
+    // Heading about north: WIND's direction is the vane's angle off the bow, and forward of
+    // the true wind's 90 deg because the boat's own motion swings the apparent wind ahead.
+    let heading = v.state().heading.to_degrees() as f32;
+    let off = (dir - heading - app_dir).rem_euclid(360.0);
+    assert!(off.min(360.0 - off) < 0.5, "{dir} vs {heading} + {app_dir}");
+    assert!(dir > 10.0 && dir < 90.0, "{dir}");
+    assert!(
+        quiet_vehicle(&scenario(0.0, 2.0, 90.0)).wind_speed_sensor,
+        "default on"
+    );
+}
+
+#[test]
+fn reboot_restarts_the_flight_controller_not_the_boat() {
+    let mut v = beam_reach();
+    v.handle(
+        GCS,
+        &command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, 30.0, 50_000.0),
+    );
+    v.advance(5.0);
+    v.handle(GCS, &user_1(1800.0, 1200.0, 1000.0));
+    v.advance(0.2);
+    let reboot = |p1: f32, p6: f32| {
+        MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: p1,
+            param6: p6,
+            command: MavCmd::MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        })
+    };
+    // Armed, ArduPilot refuses unless forced.
+    assert_eq!(
+        ack_of(&v.handle(GCS, &reboot(1.0, 0.0))).1,
+        MavResult::MAV_RESULT_FAILED
+    );
+    let forced = 20_190_226.0;
+    assert_eq!(
+        ack_of(&v.handle(GCS, &reboot(2.0, forced))).1,
+        MavResult::MAV_RESULT_UNSUPPORTED
+    );
+    let north = v.state().north;
+    let out = v.handle(GCS, &reboot(1.0, forced));
+    assert_eq!(ack_of(&out).1, MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(v.since_boot_us(), 0);
+    assert_eq!(v.streams().interval_us(Stream::Attitude), Some(100_000));
+    let out = v.advance(1.0);
+    let att = attitudes(&out);
+    assert_eq!(att.len(), 10, "ATTITUDE at its default 10 Hz again");
+    assert_eq!((att[0].0, att[9].0), (100, 1000), "time_boot_ms from 0");
+    assert!(v.state().north > north + 1.0, "the boat sailed on");
+    assert_eq!(
+        v.servo_pwm(),
+        (1500, 2000),
+        "hold dropped, outputs handed back"
+    );
+    assert_eq!(
+        v.time_us(),
+        5_200_000 + 1_000_000,
+        "the model's clock goes on"
+    );
 }
 
 #[test]
@@ -183,7 +491,7 @@ fn rc_override_drives_servo1_and_servo4() {
 
 #[test]
 fn slew_limit_is_a_parameter() {
-    let mut v = beam_reach();
+    let mut v = free_outputs();
     let set = MavMessage::PARAM_SET(PARAM_SET_DATA {
         param_value: 10.0,
         target_system: 1,
