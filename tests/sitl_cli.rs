@@ -55,7 +55,12 @@ async fn the_binary_serves_lockstep_with_a_parameter_file() {
     let dir = std::env::temp_dir().join(format!("sailmpc-sitl-cli-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
     let parm = dir.join("slow_rudder.parm");
-    std::fs::write(&parm, "# a slow rudder\nSIM_RUD_SLEW 10\n").expect("write parm");
+    // DO_SET_SERVO drives SERVO1 only once its function is 0, as on ArduPilot.
+    std::fs::write(
+        &parm,
+        "# a slow rudder\nSIM_RUD_SLEW 10\nSERVO1_FUNCTION 0\n",
+    )
+    .expect("write parm");
     let parm = parm.to_string_lossy().into_owned();
     let (_sitl, addr) = start(&["--no-noise", "--param-file", &parm, "--home", "-35.5,149.0"]);
 

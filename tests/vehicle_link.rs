@@ -9,12 +9,13 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use mavlink::dialects::ardupilotmega::{MavAutopilot, MavMessage, MavType};
+use mavlink::dialects::ardupilotmega::{MavAutopilot, MavCmd, MavMessage, MavType};
 
 use common::*;
 use sailmpc::companion::estimator::VehicleView;
 use sailmpc::companion::vehicle_link::{
-    LinkConfig, LinkFrame, Notice, ServoConfig, VehicleLink, VehicleLinkError, VEHICLE_LINK_PARAMS,
+    LinkConfig, LinkFrame, Notice, ServoConfig, ServoPath, VehicleLink, VehicleLinkError,
+    SERVO_HOLD_MS, VEHICLE_LINK_PARAMS,
 };
 use sailmpc::control::ControllerKind;
 use sailmpc::link::{Decoder, Endpoint};
@@ -53,10 +54,14 @@ impl Shadow {
         Shadow { vehicle, states }
     }
 
-    fn command(&mut self, pwm: &[(u8, u16)]) {
-        for &(ch, us) in pwm {
-            self.vehicle.handle(COMPANION, &set_servo(ch, us));
+    /// The companion's servo contract, as the link sends it: both pulses, held 600 ms.
+    fn command(&mut self, rudder: u16, sail: u16) {
+        let hold = f32::from(SERVO_HOLD_MS);
+        let mut msg = command(MavCmd::MAV_CMD_USER_1, f32::from(rudder), f32::from(sail));
+        if let MavMessage::COMMAND_LONG(c) = &mut msg {
+            c.param3 = hold;
         }
+        self.vehicle.handle(COMPANION, &msg);
     }
 
     fn advance_to_ms(&mut self, t_ms: u64) {
@@ -145,7 +150,7 @@ async fn lockstep_ticks_are_one_period_apart_and_the_estimate_is_the_emulators_t
             break;
         }
         link.command(Some(input)).await.expect("command");
-        shadow.command(&[(1, rudder), (4, sail)]);
+        shadow.command(rudder, sail);
         shadow.advance_to_ms(tick.time_ms + PERIOD_MS);
     }
     let want: Vec<u64> = (0..=n).map(|k| k * PERIOD_MS).collect();
@@ -160,7 +165,8 @@ async fn lockstep_ticks_are_one_period_apart_and_the_estimate_is_the_emulators_t
     let pwm = last.view.servo_pwm().expect("SERVO_OUTPUT_RAW").value;
     assert_eq!((pwm[0], pwm[3]), (rudder, sail), "the emulator's servos");
     assert_eq!(link.refused_servo_commands(), 0);
-    assert_eq!(link.servo_commands_sent(), 2 * n);
+    assert_eq!(link.servo_commands_sent(), n, "one MAV_CMD_USER_1 a period");
+    assert_eq!(link.servo_path(), ServoPath::Accepted);
     let hb = last.view.heartbeat().expect("vehicle heartbeat").value;
     assert_eq!(hb.mavtype, MavType::MAV_TYPE_SURFACE_BOAT);
     assert!(hb.armed);
@@ -235,9 +241,10 @@ fn store_with(settings: &[(&str, f32)]) -> ParamStore {
 #[tokio::test]
 async fn refused_servo_commands_are_counted_and_explained() {
     let scenario = sidewind();
+    // As on ArduPilot, DO_SET_SERVO is refused on outputs a function drives (SERVO1 steering,
+    // SERVO4 mainsail); SERVO2 has none, so a sail there is obeyed.
     let addr = start_tcp(vehicle(&scenario, None), LOCKSTEP).await;
-    // The emulator drives only SERVO1 and SERVO4: the sail on SERVO2 is refused.
-    let store = store_with(&[("SERVO_SAIL_CH", 2.0)]);
+    let store = store_with(&[("SERVO_MODE", 0.0), ("SERVO_SAIL_CH", 2.0)]);
     let cfg = LinkConfig::from_params(&store, COMPANION, true).expect("config");
     let mut link = connect(addr, cfg).await;
     let mut notices = Vec::new();
@@ -254,7 +261,7 @@ async fn refused_servo_commands_are_counted_and_explained() {
     assert_eq!(
         link.refused_servo_commands(),
         n,
-        "every sail command, no rudder one"
+        "every rudder command, no sail one"
     );
     let refused: Vec<&Notice> = notices
         .iter()
@@ -263,31 +270,36 @@ async fn refused_servo_commands_are_counted_and_explained() {
     assert_eq!(refused.len(), 1, "explained once: {notices:?}");
     match refused[0] {
         Notice::ServoRefused { channel, text, .. } => {
-            assert_eq!(*channel, Some(2));
-            assert!(text.contains("SERVO2_FUNCTION"), "{text}");
+            assert_eq!(*channel, Some(1));
+            assert!(text.contains("SERVO1_FUNCTION"), "{text}");
         }
         _ => unreachable!(),
     }
 }
 
 #[tokio::test]
-async fn rc_override_drives_the_servos_too() {
+async fn rc_override_is_obeyed_only_from_the_flight_controllers_ground_station() {
     let scenario = sidewind();
-    let addr = start_tcp(vehicle(&scenario, None), LOCKSTEP).await;
+    let input = Input::from_degrees(45.0, -10.0);
     let store = store_with(&[("SERVO_MODE", 1.0)]);
     let cfg = LinkConfig::from_params(&store, COMPANION, true).expect("config");
-    let mut link = connect(addr, cfg).await;
-    let input = Input::from_degrees(45.0, -10.0);
-    let mut last = None;
-    for _ in 0..4 {
-        last = Some(link.next_tick(PERIOD_MS).await.expect("tick"));
-        link.command(Some(input)).await.expect("command");
+    let mut outputs = Vec::new();
+    // The companion is system 1; the emulator, like ArduPilot, takes overrides from SYSID_MYGCS
+    // (255) only, unless that is set to the companion's system.
+    for settings in [&[][..], &[("SYSID_MYGCS", 1.0)][..]] {
+        let addr = start_tcp(vehicle_with(&scenario, None, settings), LOCKSTEP).await;
+        let mut link = connect(addr, cfg).await;
+        for _ in 0..4 {
+            link.next_tick(PERIOD_MS).await.expect("tick");
+            link.command(Some(input)).await.expect("command");
+        }
+        let tick = link.next_tick(PERIOD_MS).await.expect("tick");
+        assert_eq!(tick.time_ms, 4 * PERIOD_MS);
+        let pwm = tick.view.servo_pwm().expect("servo outputs").value;
+        outputs.push((pwm[0], pwm[3]));
     }
-    let tick = link.next_tick(PERIOD_MS).await.expect("tick");
-    assert_eq!(tick.time_ms, 4 * PERIOD_MS);
-    let pwm = tick.view.servo_pwm().expect("servo outputs").value;
-    assert_eq!((pwm[0], pwm[3]), (1357, 1500));
-    assert!(last.is_some());
+    assert_ne!(outputs[0], (1357, 1500), "dropped from system 1");
+    assert_eq!(outputs[1], (1357, 1500), "obeyed with SYSID_MYGCS 1");
 }
 
 #[tokio::test]

@@ -251,7 +251,17 @@ class Run:
             m, _ = g.wait("PARAM_VALUE", 5, lambda m, n=name: m.param_id == n, start=start, fail=False)
             self.summary["fc_params"][name] = None if m is None else round(m.param_value, 4)
         print("FC parameters:", self.summary["fc_params"])
-        fc.set_mode(AUTO)
+        # AUTO needs ArduPilot's position estimate: soon after boot (at speed-up 1 especially) it
+        # answers "Flight mode change failed"; keep asking, bounded.
+        deadline = time.monotonic() + max(60.0, 300.0 / a.speedup)
+        while True:
+            try:
+                fc.set_mode(AUTO)
+                break
+            except AssertionError as e:
+                if time.monotonic() > deadline:
+                    raise
+                print(f"AUTO not taken yet ({str(e)[:60]}...), retrying")
         auto_idx = g.mark()
         t_auto = g.last["GLOBAL_POSITION_INT"].time_boot_ms / 1000.0
         print(f"armed after {arm_s:.1f} s wall; AUTO at FC time {t_auto:.1f} s")

@@ -126,15 +126,21 @@ pub fn find_channel(functions: &[i32], function: i32) -> Option<u8> {
         .and_then(|i| u8::try_from(i + 1).ok())
 }
 
-/// The STATUSTEXT when an output the request drives has no SERVOn_FUNCTION for it.
+/// The STATUSTEXT when an output the request drives has no SERVOn_FUNCTION for it, word for
+/// word the script's (ardupilot/scripts/sailmpc_servo.lua).
 pub fn missing_function_text(function: i32) -> String {
     let name = match function {
-        function::GROUND_STEERING => "GroundSteering",
-        function::MAINSAIL => "MainSail",
+        function::GROUND_STEERING => "rudder",
+        function::MAINSAIL => "mainsail",
         _ => "?",
     };
-    format!("USER_1: no SERVOn_FUNCTION {function} ({name})")
+    format!("sailmpc: no SERVOn_FUNCTION {function} ({name})")
 }
+
+/// The script's STATUSTEXT when the companion takes the outputs.
+pub const STEERING_TEXT: &str = "sailmpc: companion steering";
+/// The script's STATUSTEXT when the companion no longer holds them.
+pub const RELEASED_TEXT: &str = "sailmpc: companion released";
 
 /// A pulse held on one output until a simulated time, as `set_output_pwm_chan_timeout`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -94,6 +94,8 @@ pub struct Vehicle {
     sail_cmd: f64,
     /// The companion's pulses (MAV_CMD_USER_1), which win over the flight controller's own.
     holds: Holds,
+    /// Whether the companion holds an output (for the script's two STATUSTEXTs).
+    companion_steering: bool,
     /// Whether the wind vane has a speed sensor (the scenario's `wind_speed_sensor`).
     wind_speed_sensor: bool,
     streams: Streams,
@@ -127,6 +129,7 @@ impl Vehicle {
             rudder_cmd: fixed.rudder,
             sail_cmd: fixed.sail,
             holds: Holds::default(),
+            companion_steering: false,
             wind_speed_sensor: scenario.wind_speed_sensor,
             streams: Streams::new(),
             sensors: Sensors::new(config.noise_seed, params::noise(&store)),
@@ -254,10 +257,11 @@ impl Vehicle {
 
     /// Points the servos at what drives them now: a companion hold, else the flight
     /// controller's own command; hands back outputs whose hold ran out.
-    fn drive_servos(&mut self) {
+    fn drive_servos(&mut self) -> Option<Outgoing> {
         for hold in self.holds.expire(self.t_us) {
             self.hand_back(hold.channel);
         }
+        let released = self.companion_steering && self.holds.is_empty();
         let now = self.t_us;
         for channel in [RUDDER_CHANNEL, SAIL_CHANNEL] {
             let held = self.holds.pulse(channel, now);
@@ -265,6 +269,13 @@ impl Vehicle {
                 servo.target = held.map_or(*cmd, |pwm| servo.map.angle(f64::from(pwm)));
             }
         }
+        released.then(|| self.release_text())
+    }
+
+    /// The script's word when the companion no longer holds any output.
+    fn release_text(&mut self) -> Outgoing {
+        self.companion_steering = false;
+        Outgoing::broadcast(info_text(outputs::RELEASED_TEXT))
     }
 
     /// One message of every enabled stream now, for a peer that just connected; the schedule
@@ -284,7 +295,7 @@ impl Vehicle {
         let dt = self.step_us as f64 * 1e-6;
         while self.t_us + self.step_us <= target_us {
             let wind = self.wind.at(self.t_us as f64 * 1e-6);
-            self.drive_servos();
+            out.extend(self.drive_servos());
             self.rudder.step(dt);
             self.sail.step(dt);
             let input = self.input().clamped(&self.boat);
@@ -487,10 +498,16 @@ impl Vehicle {
             return (MAV_RESULT_TEMPORARILY_REJECTED, None);
         }
         let until = self.t_us + req.hold_us;
+        let applied = !targets.is_empty();
         for (channel, pwm) in targets {
             self.holds.set(channel, pwm, until);
         }
-        (MAV_RESULT_ACCEPTED, None)
+        // As the script: said when the companion takes the outputs, not at every command.
+        let text = (applied && !self.companion_steering).then(|| {
+            self.companion_steering = true;
+            outputs::STEERING_TEXT.to_string()
+        });
+        (MAV_RESULT_ACCEPTED, text)
     }
 
     /// MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN as `GCS_MAVLINK::handle_preflight_reboot`: refused

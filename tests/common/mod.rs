@@ -32,9 +32,21 @@ pub fn four_point() -> Scenario {
 
 /// A vehicle on `scenario`, noise off unless a seed is given.
 pub fn vehicle(scenario: &Scenario, noise_seed: Option<u64>) -> Vehicle {
+    vehicle_with(scenario, noise_seed, &[])
+}
+
+/// `vehicle` with some of the emulator's parameters set (`SYSID_MYGCS`, `SERVO1_FUNCTION`, ...).
+pub fn vehicle_with(
+    scenario: &Scenario,
+    noise_seed: Option<u64>,
+    settings: &[(&str, f32)],
+) -> Vehicle {
     let mut store = params::store();
     if noise_seed.is_none() {
         params::silence(&mut store);
+    }
+    for (name, value) in settings {
+        store.set(name, *value).expect("a setting in range");
     }
     let config = VehicleConfig {
         noise_seed: noise_seed.unwrap_or(0),
@@ -46,18 +58,14 @@ pub fn vehicle(scenario: &Scenario, noise_seed: Option<u64>) -> Vehicle {
 /// `vehicle` with SERVO1 and SERVO4 given function 0 (instead of ArduPilot's GroundSteering
 /// and MainSail), so DO_SET_SERVO drives the rudder and sail directly.
 pub fn vehicle_with_free_outputs(scenario: &Scenario, noise_seed: Option<u64>) -> Vehicle {
-    let mut store = params::store();
-    if noise_seed.is_none() {
-        params::silence(&mut store);
-    }
-    for name in [params::SERVO_FUNCTIONS[0], params::SERVO_FUNCTIONS[3]] {
-        store.set(name, 0.0).expect("function 0 is in range");
-    }
-    let config = VehicleConfig {
-        noise_seed: noise_seed.unwrap_or(0),
-        ..Default::default()
-    };
-    Vehicle::new(scenario, config, store)
+    vehicle_with(
+        scenario,
+        noise_seed,
+        &[
+            (params::SERVO_FUNCTIONS[0], 0.0),
+            (params::SERVO_FUNCTIONS[3], 0.0),
+        ],
+    )
 }
 
 /// Starts an emulator for `vehicle` on a free loopback TCP port.

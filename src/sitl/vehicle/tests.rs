@@ -286,10 +286,7 @@ fn user_1_refuses_bad_pulses_and_missing_functions() {
     v.handle(GCS, &param_set(params::SERVO_FUNCTIONS[0], 0.0));
     let out = v.handle(GCS, &user_1(1600.0, 1500.0, 0.0));
     assert_eq!(ack_of(&out).1, MavResult::MAV_RESULT_FAILED);
-    assert_eq!(
-        texts(&out),
-        vec!["USER_1: no SERVOn_FUNCTION 26 (GroundSteering)"]
-    );
+    assert_eq!(texts(&out), vec!["sailmpc: no SERVOn_FUNCTION 26 (rudder)"]);
     let out = v.handle(GCS, &user_1(0.0, 1500.0, 0.0));
     assert_eq!(
         ack_of(&out).1,
