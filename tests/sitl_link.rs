@@ -199,6 +199,9 @@ async fn stale_markers_are_ignored_and_early_ones_refused() {
             break;
         }
     }
+    // With the refusal, the time now, so the handshake can go on (after a reboot, say).
+    let (_, now) = c.until_marker().await;
+    assert_eq!(now.time_boot_ms, 500);
     let custom = Marker {
         time_boot_ms: 500,
         value: 2.0,
@@ -473,10 +476,13 @@ async fn a_reboot_restarts_time_boot_ms_and_the_default_intervals() {
     let forced = [1.0, 0.0, 0.0, 0.0, 0.0, 20_190_226.0, 0.0];
     let reboot = command7(MavCmd::MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, forced);
     assert_eq!(c.command(&reboot).await, MavResult::MAV_RESULT_ACCEPTED);
-    let (batch, next) = c.step(&marker).await;
+    // The answer to the marker from before the reboot is ahead of the new clock: the emulator
+    // says the time now, 0, since markers are on the time since boot like all telemetry.
+    let (_, restarted) = c.step(&marker).await;
+    assert_eq!(restarted.time_boot_ms, 0);
+    let (batch, next) = c.step(&restarted).await;
     let att = attitudes(&batch);
     let times: Vec<u32> = att.iter().map(|a| a.0).collect();
     assert_eq!(times, vec![100, 200, 300, 400, 500], "10 Hz again, from 0");
-    // Lockstep runs on the emulator's own clock, which the reboot does not touch.
-    assert_eq!(next.time_boot_ms, marker.time_boot_ms + 500);
+    assert_eq!(next.time_boot_ms, 500);
 }

@@ -495,3 +495,62 @@ async fn the_link_also_runs_over_udp() {
     assert_eq!(times, vec![0, 500, 1000, 1500, 2000, 2500]);
     assert_eq!(link.refused_servo_commands(), 0);
 }
+
+#[tokio::test]
+async fn after_a_flight_controller_reboot_the_streams_are_asked_for_again() {
+    let addr = start_tcp(vehicle(&four_point(), None), LOCKSTEP).await;
+    let cfg = LinkConfig {
+        tap_capacity: 1 << 16,
+        ..LinkConfig::new(COMPANION, 1, true)
+    };
+    let mut link = connect(addr, cfg).await;
+    let mut tap = link.take_tap().expect("tap");
+    // Local positions the companion received in `ticks` periods.
+    async fn local_positions(
+        link: &mut VehicleLink,
+        tap: &mut tokio::sync::mpsc::Receiver<LinkFrame>,
+        ticks: usize,
+        notices: &mut Vec<Notice>,
+    ) -> usize {
+        while tap.try_recv().is_ok() {}
+        for _ in 0..ticks {
+            let tick = link.next_tick(PERIOD_MS).await.expect("tick");
+            notices.extend(tick.notices);
+            link.command(None).await.expect("answer");
+        }
+        let mut d = Decoder::new();
+        let mut n = 0;
+        while let Ok(f) = tap.try_recv() {
+            if f.direction == sailmpc::companion::vehicle_link::Direction::Inbound {
+                d.push(&f.tlog_record()[8..]);
+                while let Some((_, m)) = d.next_message() {
+                    n += usize::from(matches!(m, MavMessage::LOCAL_POSITION_NED(_)));
+                }
+            }
+        }
+        n
+    }
+    let mut notices = Vec::new();
+    // Up longer than a reboot's backward step of the clock needs to be seen (10 s).
+    local_positions(&mut link, &mut tap, 26, &mut notices).await;
+    let before = local_positions(&mut link, &mut tap, 10, &mut notices).await;
+    assert!(before >= 45, "10 Hz asked for: {before} in 5 s");
+    let mut reboot = command(MavCmd::MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1.0, 0.0);
+    if let MavMessage::COMMAND_LONG(c) = &mut reboot {
+        c.param6 = 20_190_226.0; // ArduPilot's force value: the emulator is always armed
+    }
+    link.send(reboot).expect("send");
+    assert!(!notices.iter().any(|n| matches!(n, Notice::Rebooted)));
+    local_positions(&mut link, &mut tap, 4, &mut notices).await;
+    assert_eq!(
+        notices
+            .iter()
+            .filter(|n| matches!(n, Notice::Rebooted))
+            .count(),
+        1,
+        "{notices:?}"
+    );
+    // Without asking again the emulator would be back at its default 5 Hz.
+    let after = local_positions(&mut link, &mut tap, 10, &mut notices).await;
+    assert!(after >= 45, "asked again after the reboot: {after} in 5 s");
+}

@@ -20,6 +20,18 @@ is complete (or a bound on the FC's clock / the wall clock runs out), and write 
   summary.txt   the same, readable
   ardurover.log, companion.log
 
+With --companion the summary also says who sailed (key "companion_control"): the FC's script's
+"sailmpc: companion steering" / "sailmpc: companion released" STATUSTEXTs as intervals (FC
+time since AUTO), the companion's own STATUSTEXTs (source component 191, e.g. its rudder
+guard's "Rudder stop-to-stop: companion hands back to FC") and when the guard tripped, for each
+leg the seconds the companion steered out of the leg's duration, the rudder the companion
+commanded (its NAMED_VALUE_FLOAT SmpcRud, when the FC routes it to the ground station: count,
+largest gap on the FC clock, share at the stops) and the companion's exit line from
+companion.log. --stop-on-handback S ends the run S seconds (FC time) after the companion hands
+back (end "handback"): the rest would be ArduPilot alone, which the baseline already measures.
+The wall time of the AUTO part and its ratio to the FC time are recorded too (does the run keep
+up with --speedup?).
+
 Cross-track of leg k is the signed flat-earth distance (m, positive = right of the track) from
 the straight line mark k-1 -> mark k, where mark 0 is home (the mission's item 0), over the
 samples while MISSION_CURRENT.seq == k.
@@ -124,6 +136,9 @@ def parse_args(argv):
                    help="give up after this much FC time in AUTO, s")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="extra FC default parameter (repeatable), e.g. SAIL_NO_GO_ANGLE=45")
+    p.add_argument("--stop-on-handback", type=float, default=None, metavar="S",
+                   help="with --companion: end the run S s (FC time) after the companion hands back "
+                        "to the FC (its STATUSTEXT '... hands back to FC': the rudder guard)")
     p.add_argument("--companion-wait", type=float, default=5.0,
                    help="wall seconds to give the companion after starting it, before the mission")
     a = p.parse_args(argv)
@@ -178,6 +193,21 @@ class Run:
         time.sleep(self.args.companion_wait)
         self.note_companion()
 
+    def note_exit_line(self):
+        """The companion's exit line (written when it stops, after the analysis) into the summary."""
+        cc = self.summary.get("companion_control")
+        if not cc or not (self.out / "summary.json").exists():
+            return
+        try:
+            for line in (self.out / "companion.log").read_text(errors="replace").splitlines():
+                if line.startswith("companion:"):
+                    cc["companion_exit_line"] = line
+        except OSError:
+            return
+        (self.out / "summary.json").write_text(json.dumps(self.summary, indent=2, default=str) + "\n")
+        with open(self.out / "summary.txt", "a") as f:
+            f.write(f"companion exit (after stop): {cc['companion_exit_line']}\n")
+
     def note_companion(self):
         if self.comp_proc is not None and self.comp_proc.poll() is not None:
             rc = self.comp_proc.returncode
@@ -212,6 +242,7 @@ class Run:
             return self._sail(fc)
         finally:
             self.stop_companion()
+            self.note_exit_line()
             try:
                 (self.out / "ardurover.log").write_text(
                     (fc.dir / "ardurover.log").read_text(errors="replace"))
@@ -263,6 +294,7 @@ class Run:
                     raise
                 print(f"AUTO not taken yet ({str(e)[:60]}...), retrying")
         auto_idx = g.mark()
+        wall_auto = time.monotonic()
         t_auto = g.last["GLOBAL_POSITION_INT"].time_boot_ms / 1000.0
         print(f"armed after {arm_s:.1f} s wall; AUTO at FC time {t_auto:.1f} s")
         # Wait for completion, bounded on the FC's clock and on the wall clock.
@@ -270,17 +302,28 @@ class Run:
         done = "timeout"
         last_seq = len(self.marks)
         i = auto_idx
+        t_now = t_auto
+        t_handback = None
         while True:
             fc.check_alive()
             self.note_companion()
-            m, idx = g.wait(["MISSION_CURRENT", "MISSION_ITEM_REACHED", "GLOBAL_POSITION_INT"], 5.0,
-                            start=i, fail=False)
+            m, idx = g.wait(["MISSION_CURRENT", "MISSION_ITEM_REACHED", "GLOBAL_POSITION_INT",
+                             "STATUSTEXT"], 5.0, start=i, fail=False)
             if m is None:
                 if time.monotonic() > wall_limit:
                     break
                 continue
             i = idx + 1
             t = m.get_type()
+            if t == "GLOBAL_POSITION_INT":
+                t_now = m.time_boot_ms / 1000.0
+            if (t == "STATUSTEXT" and a.companion and a.stop_on_handback is not None
+                    and t_handback is None and "hands back" in m.text):
+                t_handback = t_now
+                print(f"companion handed back at FC {t_now - t_auto:.1f} s since AUTO: {m.text}")
+            if t_handback is not None and t_now - t_handback >= a.stop_on_handback:
+                done = "handback"
+                break
             if t == "MISSION_CURRENT" and getattr(m, "mission_state", 0) == M.MISSION_STATE_COMPLETE:
                 done = "complete"
                 break
@@ -294,6 +337,9 @@ class Run:
             if time.monotonic() > wall_limit:
                 break
         self.summary["end"] = done
+        self.summary["wall_s_in_auto"] = round(time.monotonic() - wall_auto, 1)
+        self.summary["fc_s_in_auto"] = round(t_now - t_auto, 1)
+        self.summary["fc_per_wall"] = round((t_now - t_auto) / max(1e-6, time.monotonic() - wall_auto), 3)
         self.summary["texts"] = fc.gcs.texts(auto_idx)[-30:]
         self.analyse(g.since(0), auto_idx, t_auto)
         return done == "complete"
@@ -308,6 +354,7 @@ class Run:
         seq = None
         rows, events, reached = [], [], {}
         winds = []
+        rud_cmds = []  # (FC s, us) the companion's SmpcRud
         for k, m in enumerate(msgs):
             t = m.get_type()
             if t in ("GLOBAL_POSITION_INT", "ATTITUDE"):
@@ -336,7 +383,10 @@ class Run:
                 events.append((clock, "MISSION_ITEM_REACHED", m.seq, ""))
                 reached.setdefault(m.seq, clock)
             elif t == "STATUSTEXT":
-                events.append((clock, "STATUSTEXT", "", m.text))
+                src = m.get_srcComponent()
+                events.append((clock, "STATUSTEXT", "" if src == FC_COMPID else f"comp{src}", m.text))
+            elif t == "NAMED_VALUE_FLOAT" and m.name.rstrip("\x00") == "SmpcRud":
+                rud_cmds.append((m.time_boot_ms / 1000.0, m.value))
             elif t == "GLOBAL_POSITION_INT":
                 n, e = ne(home[0], home[1], m.lat / 1e7, m.lon / 1e7)
                 xt = None
@@ -418,6 +468,9 @@ class Run:
         s["samples"] = len(rows)
         last_tr = reached.get(len(marks_ne) - 1)
         s["mission_time_s"] = None if last_tr is None else round(last_tr - t_auto, 2)
+        if self.args.companion:
+            s["companion_control"] = self.companion_control(events, reached, rows, rud_cmds, t_auto,
+                                                            len(marks_ne) - 1)
         (self.out / "summary.json").write_text(json.dumps(s, indent=2, default=str) + "\n")
         lines = [f"end: {s['end']}; wind {self.args.wind_speed} m/s from {wind_from} deg; "
                  f"speedup {self.args.speedup}; WP_RADIUS {self.args.wp_radius} m",
@@ -434,8 +487,67 @@ class Run:
                      f"{s['max_speed_m_s']} m/s; WIND msg (from, speed) first/last {s.get('wind_msg_first_last')}")
         if s["companion"]:
             lines.append(f"companion: {s['companion']}")
+        cc = s.get("companion_control")
+        if cc:
+            lines.append(f"companion steered {cc['steering_intervals_since_auto_s']}; guard tripped "
+                         f"{cc['guard_tripped_since_auto_s']}; steered per leg (s of leg s) "
+                         f"{cc['steered_per_leg_s']}; SmpcRud {cc['smpc_rud']}")
+            lines.append(f"companion texts: {cc['companion_texts']}")
+            lines.append(f"companion exit: {cc['companion_exit_line']}")
+        lines.append(f"end {s['end']}; FC {s.get('fc_s_in_auto')} s in AUTO in {s.get('wall_s_in_auto')} s wall "
+                     f"({s.get('fc_per_wall')}x)")
         (self.out / "summary.txt").write_text("\n".join(lines) + "\n")
         print("\n".join(lines))
+
+
+    def companion_control(self, events, reached, rows, rud_cmds, t_auto, n_marks):
+        """Who sailed: the script's steering/released texts as intervals, the companion's texts."""
+        intervals, start = [], None
+        comp_texts, tripped = [], None
+        t_end = rows[-1]["t_s"] if rows else t_auto
+        for tc, ev, src, text in events:
+            if ev != "STATUSTEXT" or tc is None:
+                continue
+            if "sailmpc: companion steering" in text and start is None:
+                start = tc
+            elif "sailmpc: companion released" in text and start is not None:
+                intervals.append((start, tc))
+                start = None
+            if src == f"comp{ardupilot_fc.COMPANION_COMPID}":
+                comp_texts.append((round(tc - t_auto, 1), text))
+                if "stop-to-stop" in text and tripped is None:
+                    tripped = tc
+        if start is not None:
+            intervals.append((start, t_end))
+        # Leg k runs from the arrival at mark k-1 (AUTO for k = 1) to the arrival at mark k.
+        legs, t0 = [], t_auto
+        for k in range(1, n_marks + 1):
+            t1 = reached.get(k, t_end if k == n_marks or reached.get(k) is None else None)
+            if t1 is None or t1 < t0:
+                t1 = t_end
+            steer = sum(max(0.0, min(b, t1) - max(a, t0)) for a, b in intervals)
+            legs.append((round(steer, 1), round(t1 - t0, 1)))
+            t0 = t1
+        rud = None
+        if rud_cmds:
+            ts = [t for t, _ in rud_cmds]
+            gaps = [b - a for a, b in zip(ts, ts[1:])]
+            at_stop = sum(1 for _, v in rud_cmds if abs(v - 1500) >= 450)
+            rud = {"count": len(rud_cmds), "max_gap_fc_s": round(max(gaps), 2) if gaps else None,
+                   "median_gap_fc_s": round(sorted(gaps)[len(gaps) // 2], 3) if gaps else None,
+                   "share_at_stops": round(at_stop / len(rud_cmds), 3)}
+        exit_line = None
+        try:
+            for line in (self.out / "companion.log").read_text(errors="replace").splitlines():
+                if line.startswith("companion:"):
+                    exit_line = line
+        except OSError:
+            pass
+        return {"steering_intervals_since_auto_s": [(round(a - t_auto, 1), round(b - t_auto, 1))
+                                                    for a, b in intervals],
+                "guard_tripped_since_auto_s": None if tripped is None else round(tripped - t_auto, 1),
+                "steered_per_leg_s": legs, "smpc_rud": rud, "companion_texts": comp_texts[-20:],
+                "companion_exit_line": exit_line}
 
 
 def main(argv=None):

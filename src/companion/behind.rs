@@ -69,6 +69,7 @@ pub async fn run(cfg: BehindConfig) -> anyhow::Result<BehindSummary> {
     let params = cfg.params.clone();
     let own = (params.read(&SYSID_THISMAV) as u8, COMPANION_COMPONENT);
     let mut link_cfg = LinkConfig::from_params(&params, own, false)?;
+    link_cfg.mission_stream = true;
     // A flight controller that falls silent pauses control; it does not end the program.
     link_cfg.tick_timeout = Duration::from_secs_f64(params.read(&FS_SENS_TIMEOUT));
     let interrupted = std::sync::Arc::new(tokio::sync::Notify::new());

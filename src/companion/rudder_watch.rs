@@ -101,7 +101,7 @@ mod tests {
             let t = 0.5 * f64::from(k);
             let phase = t % 30.0;
             let rudder = if phase < 3.0 {
-                if (t / 30.0) as u32 % 2 == 0 {
+                if ((t / 30.0) as u32).is_multiple_of(2) {
                     MAX
                 } else {
                     -MAX

@@ -333,6 +333,7 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
             });
         }
     };
+    eprintln!("sailmpc: vehicle link {} connected", cfg.vehicle);
     let control_ms = (params.read(&MPC_T) * 1000.0).round() as u64;
     // Telemetry goes out at tick granularity, so ticks come every 100 ms (or each control
     // period, if shorter) in lockstep too: a 4 Hz ATTITUDE stream must not become 2 Hz.

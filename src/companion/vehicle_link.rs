@@ -203,13 +203,15 @@ pub const STREAM_RATES: &[StreamRate] = &[
         name: "SERVO_OUTPUT_RAW",
         hz: 2.0,
     },
-    // Behind a flight controller, the mission item it is sailing to (and its mission's size).
-    StreamRate {
-        message_id: 42,
-        name: "MISSION_CURRENT",
-        hz: 1.0,
-    },
 ];
+
+/// Behind a flight controller, also the mission item it is sailing to (and its mission's
+/// size); the emulator, which has no mission of its own yet, is not asked for it.
+pub const MISSION_STREAM: StreamRate = StreamRate {
+    message_id: 42,
+    name: "MISSION_CURRENT",
+    hz: 1.0,
+};
 
 /// The REQUEST_DATA_STREAM groups (ArduPilot's) carrying the same, with rates in Hz.
 pub const DATA_STREAM_RATES: &[(MavDataStream, u16)] = &[
@@ -401,6 +403,9 @@ pub struct LinkConfig {
     /// Frames the `.tlog` tap holds (0: no tap); take it with [`VehicleLink::take_tap`]. Set
     /// here, the tap sees every frame from the first HEARTBEAT on.
     pub tap_capacity: usize,
+    /// Ask for MISSION_CURRENT too ([`MISSION_STREAM`]): the companion behind a flight
+    /// controller follows its current item.
+    pub mission_stream: bool,
 }
 
 impl LinkConfig {
@@ -416,6 +421,7 @@ impl LinkConfig {
             connect_timeout: Duration::from_secs(10),
             tick_timeout: Duration::from_secs(10),
             tap_capacity: 0,
+            mission_stream: false,
         }
     }
 
@@ -871,7 +877,8 @@ impl VehicleLink {
         match self.cfg.streams {
             StreamRequest::DataStream => self.request_data_streams(),
             StreamRequest::MessageInterval | StreamRequest::IntervalWithFallback => {
-                for s in STREAM_RATES {
+                let mission = self.cfg.mission_stream.then_some(&MISSION_STREAM);
+                for s in STREAM_RATES.iter().chain(mission) {
                     let interval_us = (1e6 / s.hz).round() as f32;
                     let p = [s.message_id as f32, interval_us, 0.0, 0.0, 0.0, 0.0, 0.0];
                     self.send_command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, p, s.message_id)?;
@@ -1322,6 +1329,7 @@ impl VehicleLink {
                     self.refused_streams.push(cmd.param);
                     let name = STREAM_RATES
                         .iter()
+                        .chain([&MISSION_STREAM])
                         .find(|s| s.message_id == cmd.param)
                         .map_or("?", |s| s.name);
                     self.notices.push(Notice::StreamRefused {

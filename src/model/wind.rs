@@ -115,8 +115,10 @@ mod tests {
             let w = TrueWind::from_degrees(speed, from_deg);
             let back = true_wind(&s, &apparent_wind(&s, &w));
             assert!((back.speed - speed).abs() < 1e-9, "{back:?}");
-            let d = (back.from - w.from).rem_euclid(std::f64::consts::TAU);
-            assert!(d < 1e-9 || d > std::f64::consts::TAU - 1e-9, "{back:?}");
+            assert!(
+                super::super::wrap_pi(back.from - w.from).abs() < 1e-9,
+                "{back:?}"
+            );
         }
         // A boat sailing at 2 m/s in still air sees 2 m/s from dead ahead: no true wind.
         let calm = true_wind(

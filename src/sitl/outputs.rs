@@ -185,6 +185,14 @@ impl Holds {
         gone
     }
 
+    /// Drops the hold on `channel`; whether there was one (a 0 pulse gives the output back
+    /// at once, as the script does with a timeout of 0).
+    pub fn release(&mut self, channel: u8) -> bool {
+        let before = self.holds.len();
+        self.holds.retain(|h| h.channel != channel);
+        self.holds.len() != before
+    }
+
     /// Drops every hold (a reboot).
     pub fn clear(&mut self) {
         self.holds.clear();

@@ -342,7 +342,7 @@ async fn simulate(mut vehicle: Vehicle, mode: TimeMode, mut events: mpsc::Receiv
                         router.peers.insert(peer, Peer { tx, heard: Vec::new() });
                         let mut hello = vehicle.snapshot();
                         if lockstep.is_some() {
-                            let marker = emulator_marker(vehicle.time_us()).message();
+                            let marker = emulator_marker(vehicle.since_boot_us()).message();
                             hello.push(Outgoing::broadcast(marker));
                         }
                         router.send_to(peer, hello);
@@ -374,11 +374,14 @@ async fn simulate(mut vehicle: Vehicle, mode: TimeMode, mut events: mpsc::Receiv
     }
 }
 
+/// Markers carry the flight controller's time since boot, as all its telemetry does, so that
+/// a companion reads one clock (a reboot sets both back to 0).
 fn on_marker(vehicle: &mut Vehicle, router: &Router, ls: &Lockstep, peer: PeerId, m: &Marker) {
-    match ls.decide(m, vehicle.time_us()) {
+    let since_boot = vehicle.since_boot_us();
+    match ls.decide(m, since_boot) {
         Decision::AdvanceTo(t) => {
-            router.route(vehicle.advance_to(t));
-            let marker = emulator_marker(vehicle.time_us()).message();
+            router.route(vehicle.advance_to(vehicle.time_us() + (t - since_boot)));
+            let marker = emulator_marker(vehicle.since_boot_us()).message();
             router.route([Outgoing::broadcast(marker)]);
         }
         Decision::Stale => {}
@@ -386,9 +389,18 @@ fn on_marker(vehicle: &mut Vehicle, router: &Router, ls: &Lockstep, peer: PeerId
             let text = format!(
                 "LOCKSTEP {} ms is ahead of the clock ({} ms)",
                 m.time_boot_ms,
-                vehicle.time_us() / 1000
+                since_boot / 1000
             );
-            router.send_to(peer, [Outgoing::broadcast(status_text(&text))]);
+            // An answer from before a reboot: tell the companion the time now, so that the
+            // handshake goes on from it instead of waiting for an answer that never matches.
+            let marker = emulator_marker(since_boot).message();
+            router.send_to(
+                peer,
+                [
+                    Outgoing::broadcast(status_text(&text)),
+                    Outgoing::broadcast(marker),
+                ],
+            );
         }
     }
 }

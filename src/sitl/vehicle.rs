@@ -484,11 +484,16 @@ impl Vehicle {
         };
         let functions = self.functions();
         let mut targets = Vec::new();
+        let mut released = Vec::new();
         for (pulse, f) in [
             (req.rudder, function::GROUND_STEERING),
             (req.sail, function::MAINSAIL),
         ] {
-            let Some(pwm) = pulse else { continue };
+            let Some(pwm) = pulse else {
+                // 0: that output is the flight controller's again, at once.
+                released.extend(outputs::find_channel(&functions, f));
+                continue;
+            };
             let Some(channel) = outputs::find_channel(&functions, f) else {
                 return (MAV_RESULT_FAILED, Some(outputs::missing_function_text(f)));
             };
@@ -496,6 +501,11 @@ impl Vehicle {
         }
         if !self.companion_may_steer() {
             return (MAV_RESULT_TEMPORARILY_REJECTED, None);
+        }
+        for channel in released {
+            if self.holds.release(channel) {
+                self.hand_back(channel);
+            }
         }
         let until = self.t_us + req.hold_us;
         let applied = !targets.is_empty();

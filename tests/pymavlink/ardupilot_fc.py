@@ -47,6 +47,9 @@ HOME = (36.0664, 120.37, 0, 0)
 # Rover/mode.h
 MANUAL, HOLD, AUTO = 0, 4, 10
 
+# A reach east then a run south from HOME, for engage() (AUTO needs a mission).
+MISSION = [(36.0700, 120.3700), (36.0700, 120.3760), (36.0664, 120.3760)]
+
 FC_SYSID, FC_COMPID = 1, 1
 GCS_SYSID, GCS_COMPID = 255, 190
 COMPANION_SYSID, COMPANION_COMPID = 1, 191
@@ -390,6 +393,54 @@ class FC:
         """One MAV_CMD_USER_1 from the companion (no wait)."""
         self.companion.send("command_long_send", FC_SYSID, FC_COMPID, 31010, 0,
                             float(rudder), float(sail), float(hold_ms), 0, 0, 0, 0)
+
+    # -- flight controller states, as the conformance tests name them (test_fc_conformance.py;
+    #    emulator_fc.EmulatorFC has the same) ----------------------------------------------------
+
+    kind = "ardupilot"
+
+    def variant(self, wind_speed_sensor=True):
+        """A second, fresh FC like this one but for the wind speed sensor (WNDVN_SPEED_TYPE 0
+        when False: WIND's speed is then 0)."""
+        extra = []
+        if not wind_speed_sensor:
+            extra.append(self.dir / "no_wind_speed_sensor.parm")
+            extra[0].write_text("WNDVN_SPEED_TYPE 0\n")
+        return FC(speedup=self.speedup, extra_defaults=extra)
+
+    def arm_if_disarmed(self):
+        if not self.armed():
+            took = self.wait_armable_and_arm()
+            print(f"armed after {took:.1f} s wall of retries")
+
+    def engage(self, mission=MISSION):
+        """Where the companion may steer: armed in AUTO with a mission (uploaded once)."""
+        self.arm_if_disarmed()
+        if self.mode() != AUTO:
+            if not getattr(self, "_mission_uploaded", False):
+                result = self.upload_mission(mission)
+                assert result == M.MAV_MISSION_ACCEPTED, f"mission upload: MISSION_ACK type {result}"
+                self._mission_uploaded = True
+            self.set_mode(AUTO)
+
+    def disengage(self, state):
+        """Where the companion may not steer: "disarmed" or "armed in HOLD"."""
+        if state == "disarmed":
+            if self.armed():
+                self.disarm()
+        elif state == "armed in HOLD":
+            self.arm_if_disarmed()
+            if self.mode() != HOLD:
+                self.set_mode(HOLD)
+        else:
+            raise ValueError(f"unknown state {state!r}")
+
+    def pilot_steers(self):
+        """Where RC input (RC_CHANNELS_OVERRIDE from SYSID_MYGCS) moves the outputs: armed in
+        MANUAL (in the other modes RC input is the pilot's, not the outputs')."""
+        self.arm_if_disarmed()
+        if self.mode() != MANUAL:
+            self.set_mode(MANUAL)
 
 
 @pytest.fixture(scope="module")

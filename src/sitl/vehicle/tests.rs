@@ -249,7 +249,7 @@ fn user_1_holds_the_pulses_then_hands_back_trim_and_eased() {
 }
 
 #[test]
-fn user_1_pulse_zero_leaves_that_output_and_each_hold_runs_out_alone() {
+fn user_1_pulse_zero_gives_that_output_back_at_once() {
     let mut v = beam_reach();
     let before = v.input().sail;
     v.handle(GCS, &user_1(1700.0, 0.0, 1000.0));
@@ -260,15 +260,16 @@ fn user_1_pulse_zero_leaves_that_output_and_each_hold_runs_out_alone() {
         before,
         "the sail stays the flight controller's"
     );
-    v.handle(GCS, &user_1(0.0, 1100.0, 100.0));
-    v.advance(0.2);
+    v.handle(GCS, &user_1(1700.0, 1100.0, 1000.0));
+    v.handle(GCS, &user_1(1700.0, 0.0, 1000.0));
+    v.advance(0.3);
     assert_eq!(
         v.servo_pwm(),
         (1700, 2000),
-        "sail hold ran out; rudder's goes on"
+        "a 0 sail gives the sail back at once (as the script); the rudder's hold goes on"
     );
-    v.advance(0.4);
-    assert_eq!(v.servo_pwm(), (1500, 2000));
+    v.advance(1.2);
+    assert_eq!(v.servo_pwm(), (1500, 2000), "the rudder's hold ran out");
 }
 
 #[test]
