@@ -216,3 +216,32 @@ fn parameters_can_be_listed_saved_loaded_and_set() {
         "{err}"
     );
 }
+
+#[test]
+fn an_installed_binary_sails_its_main_job_from_any_folder() {
+    // No sitl/ or params/ here: the four-point scenario and the Fujin boat are built in.
+    let dir = temp_dir("anywhere");
+    let gcs = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
+    let port = gcs.local_addr().expect("addr").port();
+    let o = sailmpc()
+        .current_dir(&dir)
+        .args(["sim", "--auto", "--lockstep", "--no-noise", "--quiet"])
+        .args(["--gcs", &format!("udpout:127.0.0.1:{port}")])
+        .output()
+        .expect("run sim");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("mission complete"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    assert!(dir.join("out/sim/summary.md").exists());
+    // A file that is really missing is still named.
+    let o = sailmpc()
+        .current_dir(&dir)
+        .args(["sim", "--scenario", "nowhere.toml"])
+        .output()
+        .expect("run sim");
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("nowhere.toml"));
+}

@@ -430,7 +430,7 @@ async fn no_interval_can_be_set_for_named_value_float() {
     c.until_marker().await;
     let off = command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, 251.0, -1.0);
     let (result, text) = c.command_with_text(&off).await;
-    assert_eq!(result, MavResult::MAV_RESULT_FAILED);
+    assert_eq!(result, MavResult::MAV_RESULT_DENIED);
     assert_eq!(text, "No ap_message for mavlink id (251)");
 }
 

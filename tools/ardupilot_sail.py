@@ -368,6 +368,11 @@ class Run:
                     servo = m
                 elif t == "MISSION_CURRENT":
                     seq = m.seq
+                elif t == "STATUSTEXT" and k >= auto_idx - 200:
+                    # Texts just before AUTO (the companion engages on the mode change, which
+                    # may be seen before the mode's ACK): kept, with t_auto_s < 0.
+                    src = m.get_srcComponent()
+                    events.append((clock, "STATUSTEXT", "" if src == FC_COMPID else f"comp{src}", m.text))
                 continue
             if t == "ATTITUDE":
                 att = m
@@ -509,9 +514,9 @@ class Run:
             if ev != "STATUSTEXT" or tc is None:
                 continue
             if "sailmpc: companion steering" in text and start is None:
-                start = tc
+                start = max(tc, t_auto)
             elif "sailmpc: companion released" in text and start is not None:
-                intervals.append((start, tc))
+                intervals.append((start, max(tc, t_auto)))
                 start = None
             if src == f"comp{ardupilot_fc.COMPANION_COMPID}":
                 comp_texts.append((round(tc - t_auto, 1), text))

@@ -59,7 +59,7 @@ pub struct CompanionArgs {
 impl CompanionArgs {
     /// Runs the companion until Ctrl-C (or `--duration`).
     pub fn run(self) -> anyhow::Result<()> {
-        let boat = Boat::from_file(&self.boat)?;
+        let boat = Boat::load(&self.boat)?;
         let runtime = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(2)
             .enable_all()

@@ -64,7 +64,7 @@ impl ExperimentArgs {
         let started = Instant::now();
         let (mut sidewind, mut four_point) = (Vec::new(), Vec::new());
         if matches!(self.which, Which::Sidewind | Which::All) {
-            let scenario = Scenario::from_file(&self.sidewind)?;
+            let scenario = Scenario::load(&self.sidewind)?;
             params = self.params.store_for(&scenario)?;
             let bar = progress::bar("side wind");
             sidewind = experiment::sidewind(&scenario, &kinds, &params, &|f| {
@@ -84,7 +84,7 @@ impl ExperimentArgs {
             )?;
         }
         if matches!(self.which, Which::FourPoint | Which::All) {
-            let scenario = Scenario::from_file(&self.four_point)?;
+            let scenario = Scenario::load(&self.four_point)?;
             params = self.params.store_for(&scenario)?;
             let bar = progress::bar("four point");
             four_point = experiment::four_point(&scenario, &kinds, &params, &|f| {
@@ -106,7 +106,7 @@ impl ExperimentArgs {
         // Beyond the paper: the four-point legs again with integral LOS.
         let mut leeway = String::new();
         if matches!(self.which, Which::FourPoint | Which::All) {
-            let scenario = Scenario::from_file(&self.four_point)?;
+            let scenario = Scenario::load(&self.four_point)?;
             let pairs =
                 experiment::integral_los_study(&scenario, &kinds, &params, INTEGRAL_LOS_GAIN)
                     .map_err(|e| anyhow::anyhow!("integral LOS study: {e}"))?;

@@ -46,7 +46,7 @@ impl ScenarioCommand {
 }
 
 fn run(args: RunArgs) -> anyhow::Result<()> {
-    let scenario = Scenario::from_file(&args.file)?;
+    let scenario = Scenario::load(&args.file)?;
     let fixed = scenario.fixed().unwrap_or_default();
     let input = Input {
         sail: args.sail_deg.map(f64::to_radians).unwrap_or(fixed.sail),

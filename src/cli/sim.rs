@@ -116,7 +116,7 @@ impl SimArgs {
                 "--duration {d}: must be a time > 0 s"
             );
         }
-        let scenario = Scenario::from_file(&self.scenario)?;
+        let scenario = Scenario::load(&self.scenario)?;
         // The program's defaults, not the scenario's [params]: a sim is a boat to sail any
         // mission in (sailing guidance on); the paper's settings belong to the experiments.
         let params = self.params.store()?;

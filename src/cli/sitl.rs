@@ -74,7 +74,7 @@ impl SitlArgs {
             "--period {}: must be 0 < period <= 3600 s",
             self.period
         );
-        let scenario = Scenario::from_file(&self.scenario)?;
+        let scenario = Scenario::load(&self.scenario)?;
         let mut store = params::store();
         if let Some(path) = &self.param_file {
             let entries = parm_file::load(path)?;

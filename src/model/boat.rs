@@ -239,6 +239,9 @@ pub enum BoatError {
     },
 }
 
+/// Where the reference boat's file is in the source tree (and the default of `--boat`).
+pub const FUJIN_PATH: &str = "params/fujin.toml";
+
 impl Boat {
     /// Reads and checks a boat file.
     pub fn from_file(path: &Path) -> Result<Self, BoatError> {
@@ -247,6 +250,15 @@ impl Boat {
             error,
         })?;
         Self::from_toml(&text, path)
+    }
+
+    /// Reads the boat file at `path`; when there is no such file and `path` is the reference
+    /// boat's (`params/fujin.toml`), the copy compiled into the binary. A file on disk wins.
+    pub fn load(path: &Path) -> Result<Self, BoatError> {
+        if !path.exists() && path == Path::new(FUJIN_PATH) {
+            return Ok(Self::fujin());
+        }
+        Self::from_file(path)
     }
 
     /// Parses and checks a boat description; `path` only labels errors.
@@ -284,7 +296,7 @@ impl Boat {
     /// The project's reference boat, `params/fujin.toml`, compiled in.
     pub fn fujin() -> Self {
         const FUJIN: &str = include_str!("../../params/fujin.toml");
-        match Self::from_toml(FUJIN, Path::new("params/fujin.toml")) {
+        match Self::from_toml(FUJIN, Path::new(FUJIN_PATH)) {
             Ok(boat) => boat,
             // The file is part of the source tree and covered by tests; failing here is a build bug.
             Err(e) => panic!("the built-in Fujin boat file is invalid: {e}"),

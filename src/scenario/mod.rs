@@ -202,7 +202,33 @@ pub enum ScenarioError {
     },
 }
 
+/// The scenarios compiled into the binary, by the path they have in the source tree: an
+/// installed `sailmpc` (`cargo install --path .`) run from any folder still has its main job.
+const BUILT_IN: &[(&str, &str)] = &[
+    (
+        "sitl/four_point.toml",
+        include_str!("../../sitl/four_point.toml"),
+    ),
+    (
+        "sitl/sidewind.toml",
+        include_str!("../../sitl/sidewind.toml"),
+    ),
+    ("sitl/upwind.toml", include_str!("../../sitl/upwind.toml")),
+];
+
 impl Scenario {
+    /// Reads the scenario file at `path`; when there is no such file and `path` names one of
+    /// the scenarios the binary carries (`sitl/four_point.toml`, ...), that one. A file on
+    /// disk always wins.
+    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
+        if !path.exists() {
+            if let Some((_, text)) = BUILT_IN.iter().find(|(name, _)| Path::new(name) == path) {
+                return Self::from_toml(text, path);
+            }
+        }
+        Self::from_file(path)
+    }
+
     /// Reads a scenario file; a `boat` path in it is relative to the file's folder.
     pub fn from_file(path: &Path) -> Result<Self, ScenarioError> {
         let text = std::fs::read_to_string(path).map_err(|error| ScenarioError::Read {

@@ -546,10 +546,10 @@ impl Vehicle {
 
     fn set_interval(&mut self, id: f32, interval_us: f32) -> (MavResult, Option<String>) {
         if let Some(id) = message_id(id).filter(|id| NO_AP_MESSAGE.contains(id)) {
-            // ArduPilot: 0 ("default") fails looking up a default, without a text; any other
-            // interval fails in set_mavlink_message_id_interval, which says why.
-            let text = (interval_us != 0.0).then(|| format!("No ap_message for mavlink id ({id})"));
-            return (MavResult::MAV_RESULT_FAILED, text);
+            // As measured on ArduPilot's SITL (tests/pymavlink/test_fc_conformance.py): DENIED,
+            // and the text, for every interval (0 and -1 included).
+            let text = format!("No ap_message for mavlink id ({id})");
+            return (MavResult::MAV_RESULT_DENIED, Some(text));
         }
         (self.set_stream_interval(id, interval_us), None)
     }

@@ -37,11 +37,6 @@ RUDDER, SAIL = 1234, 1777
 ACCEPTED, TEMPORARILY_REJECTED, DENIED, FAILED = 0, 1, 2, 4
 RESULT_NAMES = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED",
                 5: "IN_PROGRESS", 6: "CANCELLED"}
-# Emulator bugs found by this file (src/sitl/vehicle.rs, set_interval / NO_AP_MESSAGE).
-EMULATOR_251_RESULT = ("emulator bug: SET_MESSAGE_INTERVAL 251 gets COMMAND_ACK result FAILED (4), ArduPilot "
-                       "answers DENIED (2); both say 'No ap_message for mavlink id (251)'")
-EMULATOR_251_DEFAULT = ("emulator bug: SET_MESSAGE_INTERVAL 251 with interval 0 gets FAILED (4) and no STATUSTEXT; "
-                        "ArduPilot answers DENIED (2) with 'No ap_message for mavlink id (251)', as for any interval")
 NO_MODES = "the emulator has no modes yet: issue 11, the flight controller's role moves into the emulator"
 
 
@@ -179,24 +174,18 @@ def test_out_of_range_or_not_finite_pulse_is_denied(flight_controller):
 
 
 @pytest.mark.parametrize("interval_us", [500000, 0, -1])
-def test_no_message_interval_for_named_value_float(flight_controller, request, interval_us):
+def test_no_message_interval_for_named_value_float(flight_controller, interval_us):
     """SET_MESSAGE_INTERVAL for NAMED_VALUE_FLOAT (251), at 2 Hz, "default" (0) or "disabled"
     (-1): ArduPilot has no ap_message for it and answers DENIED with a STATUSTEXT saying so,
     whatever the interval (measured on the SITL firmware); the emulator must answer the same."""
     fc = flight_controller
-    emulator = fc.kind == "emulator"
     start = fc.gcs.mark()
     ack = fc.command(fc.gcs, M.MAV_CMD_SET_MESSAGE_INTERVAL, 251, interval_us)
     want = "No ap_message for mavlink id (251)"
     m, _ = fc.gcs.wait("STATUSTEXT", 2, lambda t: t.text == want, start=start, fail=False)
     print(f"{fc.kind}: SET_MESSAGE_INTERVAL 251 {interval_us} us: {name(ack.result)}; "
           f"STATUSTEXTs {fc.gcs.texts(start)}")
-    if emulator and interval_us == 0:
-        request.applymarker(pytest.mark.xfail(strict=True, reason=EMULATOR_251_DEFAULT))
     assert m is not None, f"{fc.kind}: no STATUSTEXT {want!r} (interval {interval_us}); saw {fc.gcs.texts(start)}"
-    if emulator and interval_us != 0:
-        # Marked only here, after the STATUSTEXT check, so that check still fails the test.
-        request.applymarker(pytest.mark.xfail(strict=True, reason=EMULATOR_251_RESULT))
     assert ack.result == DENIED, (
         f"{fc.kind}: SET_MESSAGE_INTERVAL 251 {interval_us} us: result {name(ack.result)}, want DENIED")
 
@@ -316,23 +305,40 @@ def wind_sample(fc, timeout=10.0):
     return w, got
 
 
+# ArduPilot's WIND speed with a speed sensor starts at 0 after boot and passes 1 m/s about 7 s
+# (its clock) later, 2.4 m/s after 10 s (measured): "0 without a sensor" is only told apart from
+# "not yet" after that.
+WIND_SETTLED_S = 15.0
+
+
 def test_wind_speed_is_0_without_a_wind_speed_sensor(flight_controller):
     """With a wind speed sensor WIND says the wind's speed (3 m/s on both); without one
     (ArduPilot: WNDVN_SPEED_TYPE 0, the emulator: `wind_speed_sensor = false`, each a second FC)
-    WIND's speed is 0, and NAMED_VALUE_FLOAT AppWndSpd and AppWndDir still come beside it."""
+    WIND's speed is 0 on every WIND up to WIND_SETTLED_S of its clock after boot, and
+    NAMED_VALUE_FLOAT AppWndSpd and AppWndDir still come beside it."""
     fc = flight_controller
     fc.set_interval(fc.gcs, M.MAVLINK_MSG_ID_WIND, 2)
+    w, _ = fc.gcs.wait("WIND", 20, lambda w: w.speed > 1.0, fail=False)
+    last = fc.gcs.last.get("WIND")
+    assert w is not None, (f"{fc.kind} with a wind speed sensor: WIND speed {last and last.speed} at FC "
+                           f"{fc.fc_time_us() / 1e6:.1f} s, want the wind's (3 m/s)")
     w, app = wind_sample(fc)
     print(f"{fc.kind} with a speed sensor: WIND {w.speed:.2f} m/s from {w.direction:.1f}; {app}")
-    assert w.speed > 1.0, f"{fc.kind} with a wind speed sensor: WIND speed {w.speed}, want the wind's (3 m/s)"
 
     vane_only = fc.variant(wind_speed_sensor=False)
     try:
+        start = vane_only.gcs.mark()
         vane_only.set_interval(vane_only.gcs, M.MAVLINK_MSG_ID_WIND, 2)
-        for _ in range(3):
-            w, app = wind_sample(vane_only)
-            print(f"{fc.kind} without: WIND {w.speed} m/s from {w.direction:.1f}; {app}")
-            assert w.speed == 0, f"{fc.kind} without a wind speed sensor: WIND speed {w.speed}, want 0"
-            assert all(math.isfinite(v) for v in app.values()), f"{fc.kind}: apparent wind {app}"
+        vane_only.servo(30, cond=lambda s: s.time_usec >= WIND_SETTLED_S * 1e6)
+        w, app = wind_sample(vane_only)
+        winds = vane_only.gcs.since(start, "WIND")
+        print(f"{fc.kind} without: {len(winds)} WIND up to FC {vane_only.fc_time_us() / 1e6:.1f} s, "
+              f"speeds {sorted({x.speed for x in winds})}, directions {sorted({round(x.direction, 1) for x in winds})[:5]}...; "
+              f"last beside it {app}")
+        assert len(winds) >= 10, f"{fc.kind} without a wind speed sensor: only {len(winds)} WIND in {WIND_SETTLED_S} s"
+        fast = [x for x in winds if x.speed != 0]
+        assert not fast, (f"{fc.kind} without a wind speed sensor: WIND speed {fast[0].speed} "
+                          f"({len(fast)} of {len(winds)} WIND not 0), want 0")
+        assert all(math.isfinite(v) for v in app.values()), f"{fc.kind}: apparent wind {app}"
     finally:
         vane_only.stop()

@@ -332,20 +332,15 @@ fn rc_override_is_taken_from_sysid_mygcs_only() {
 #[test]
 fn named_value_float_has_no_interval_and_rides_on_wind() {
     let mut v = beam_reach();
-    for us in [-1.0, 100_000.0] {
+    // ArduPilot's SITL: DENIED and the text for any interval, "default" (0) included.
+    for us in [-1.0, 0.0, 100_000.0] {
         let out = v.handle(
             GCS,
             &command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, 251.0, us),
         );
-        assert_eq!(ack_of(&out).1, MavResult::MAV_RESULT_FAILED);
+        assert_eq!(ack_of(&out).1, MavResult::MAV_RESULT_DENIED);
         assert_eq!(texts(&out), vec!["No ap_message for mavlink id (251)"]);
     }
-    let out = v.handle(
-        GCS,
-        &command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, 251.0, 0.0),
-    );
-    assert_eq!(ack_of(&out).1, MavResult::MAV_RESULT_FAILED);
-    assert!(texts(&out).is_empty(), "no default to look up, and no text");
     let out = v.handle(
         GCS,
         &command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, 168.0, 100_000.0),
