@@ -5,14 +5,10 @@
 
 mod common;
 
-use std::io::BufRead;
 use std::process::{Command, Stdio};
-use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use common::gcs::Sim;
-
-type Log = Arc<Mutex<Vec<String>>>;
+use common::gcs::{gather_stderr, Log, Sim};
 
 fn sailmpc() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_sailmpc"));
@@ -49,16 +45,7 @@ fn start_companion(args: &[String], log: &Log) -> Sim {
         .stderr(Stdio::piped())
         .spawn()
         .expect("start companion");
-    let stderr = child.stderr.take().expect("piped stderr");
-    let log = log.clone();
-    std::thread::spawn(move || {
-        for line in std::io::BufReader::new(stderr)
-            .lines()
-            .map_while(Result::ok)
-        {
-            log.lock().unwrap_or_else(|p| p.into_inner()).push(line);
-        }
-    });
+    gather_stderr(&mut child, log);
     Sim(child)
 }
 

@@ -28,9 +28,6 @@ const SPEEDUP: &str = "20";
 const AUTO: u32 = 10;
 const HOLD: u32 = 4;
 
-/// Lines a child process wrote on stderr, gathered by a thread.
-type Log = Arc<Mutex<Vec<String>>>;
-
 fn sailmpc() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_sailmpc"));
     c.current_dir(env!("CARGO_MANIFEST_DIR"));
@@ -82,16 +79,7 @@ fn start_companion(vehicle: &str, gcs_port: u16, state: &Path, log: &Log) -> Sim
         .stderr(Stdio::piped())
         .spawn()
         .expect("start companion");
-    let stderr = child.stderr.take().expect("piped stderr");
-    let log = log.clone();
-    std::thread::spawn(move || {
-        for line in std::io::BufReader::new(stderr)
-            .lines()
-            .map_while(Result::ok)
-        {
-            log.lock().unwrap_or_else(|p| p.into_inner()).push(line);
-        }
-    });
+    gather_stderr(&mut child, log);
     Sim(child)
 }
 

@@ -304,11 +304,21 @@ class Run:
         i = auto_idx
         t_now = t_auto
         t_handback = None
+        # SIGINT / SIGTERM end the recording (end "interrupted") and still write the summary.
+        self.stop_requested = False
+
+        def request_stop(signum, frame):
+            self.stop_requested = True
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, request_stop)
         while True:
+            if self.stop_requested:
+                done = "interrupted"
+                break
             fc.check_alive()
             self.note_companion()
             m, idx = g.wait(["MISSION_CURRENT", "MISSION_ITEM_REACHED", "GLOBAL_POSITION_INT",
-                             "STATUSTEXT"], 5.0, start=i, fail=False)
+                             "STATUSTEXT"], 1.0, start=i, fail=False)
             if m is None:
                 if time.monotonic() > wall_limit:
                     break

@@ -19,6 +19,26 @@ pub const DEADLINE: Duration = Duration::from_secs(90);
 
 pub struct Sim(pub Child);
 
+/// Lines a child process wrote on stderr, gathered by a thread.
+pub type Log = std::sync::Arc<std::sync::Mutex<Vec<String>>>;
+
+/// Starts gathering `child`'s stderr (it must be piped) into `log`.
+pub fn gather_stderr(child: &mut Child, log: &Log) {
+    use std::io::BufRead;
+    let Some(stderr) = child.stderr.take() else {
+        panic!("stderr is not piped");
+    };
+    let log = log.clone();
+    std::thread::spawn(move || {
+        for line in std::io::BufReader::new(stderr)
+            .lines()
+            .map_while(Result::ok)
+        {
+            log.lock().unwrap_or_else(|p| p.into_inner()).push(line);
+        }
+    });
+}
+
 impl Drop for Sim {
     fn drop(&mut self) {
         let _ = self.0.kill();

@@ -187,7 +187,51 @@ class Link:
         self.thread.join(timeout=2)
 
 
-class FC:
+class FcHelpers:
+    """What a test asks of either flight controller (ArduPilot's SITL here, the emulator in
+    emulator_fc.py) over its `gcs` and `companion` links: one implementation for both."""
+
+    def command(self, link, cmd, *params, timeout=5.0):
+        """COMMAND_LONG `cmd` on `link` to the FC; returns the COMMAND_ACK."""
+        p = [float(x) for x in params] + [0.0] * (7 - len(params))
+        start = link.mark()
+        link.send("command_long_send", FC_SYSID, FC_COMPID, cmd, 0, *p)
+        ack, _ = link.wait("COMMAND_ACK", timeout, lambda a: a.command == cmd, start=start,
+                           what=f"COMMAND_ACK for command {cmd}")
+        return ack
+
+    def set_interval(self, link, msgid, hz):
+        ack = self.command(link, M.MAV_CMD_SET_MESSAGE_INTERVAL, msgid, 1e6 / hz)
+        assert ack.result == M.MAV_RESULT_ACCEPTED, f"SET_MESSAGE_INTERVAL {msgid}: result {ack.result}"
+
+    def fc_time_us(self):
+        """The FC's clock as of the latest SERVO_OUTPUT_RAW received (us since boot)."""
+        m = self.gcs.last.get("SERVO_OUTPUT_RAW")
+        assert m is not None, "no SERVO_OUTPUT_RAW received yet"
+        return m.time_usec
+
+    def servo(self, timeout=5.0, start=None, cond=None):
+        """The next SERVO_OUTPUT_RAW on the ground station link."""
+        m, _ = self.gcs.wait("SERVO_OUTPUT_RAW", timeout, cond, start=start)
+        return m
+
+    def heartbeat(self, timeout=5.0):
+        m, _ = self.gcs.wait("HEARTBEAT", timeout, lambda h: h.get_srcComponent() == FC_COMPID)
+        return m
+
+    def mode(self):
+        return self.heartbeat().custom_mode
+
+    def armed(self):
+        return bool(self.heartbeat().base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    def user_1(self, rudder, sail, hold_ms=0):
+        """One MAV_CMD_USER_1 from the companion (no wait)."""
+        self.companion.send("command_long_send", FC_SYSID, FC_COMPID, 31010, 0,
+                            float(rudder), float(sail), float(hold_ms), 0, 0, 0, 0)
+
+
+class FC(FcHelpers):
     """One running ArduPilot Rover SITL sailboat with the sailmpc script installed."""
 
     def __init__(self, speedup=SPEEDUP, extra_defaults=(), connect_companion=True):
@@ -287,42 +331,6 @@ class FC:
         self.log.close()
         shutil.rmtree(self.dir, ignore_errors=True)
 
-    # -- MAVLink helpers --------------------------------------------------------------------
-
-    def command(self, link, cmd, *params, timeout=5.0):
-        """COMMAND_LONG `cmd` on `link` to the FC; returns the COMMAND_ACK."""
-        p = [float(x) for x in params] + [0.0] * (7 - len(params))
-        start = link.mark()
-        link.send("command_long_send", FC_SYSID, FC_COMPID, cmd, 0, *p)
-        ack, _ = link.wait("COMMAND_ACK", timeout, lambda a: a.command == cmd, start=start,
-                           what=f"COMMAND_ACK for command {cmd}")
-        return ack
-
-    def set_interval(self, link, msgid, hz):
-        ack = self.command(link, M.MAV_CMD_SET_MESSAGE_INTERVAL, msgid, 1e6 / hz)
-        assert ack.result == M.MAV_RESULT_ACCEPTED, f"SET_MESSAGE_INTERVAL {msgid}: result {ack.result}"
-
-    def fc_time_us(self):
-        """The FC's clock as of the latest SERVO_OUTPUT_RAW received (us since boot)."""
-        m = self.gcs.last.get("SERVO_OUTPUT_RAW")
-        assert m is not None, "no SERVO_OUTPUT_RAW received yet"
-        return m.time_usec
-
-    def servo(self, timeout=5.0, start=None, cond=None):
-        """The next SERVO_OUTPUT_RAW on the ground station link."""
-        m, _ = self.gcs.wait("SERVO_OUTPUT_RAW", timeout, cond, start=start)
-        return m
-
-    def heartbeat(self, timeout=5.0):
-        m, _ = self.gcs.wait("HEARTBEAT", timeout, lambda h: h.get_srcComponent() == FC_COMPID)
-        return m
-
-    def mode(self):
-        return self.heartbeat().custom_mode
-
-    def armed(self):
-        return bool(self.heartbeat().base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
-
     def set_mode(self, mode, timeout=15.0):
         """MAV_CMD_DO_SET_MODE from the ground station until a HEARTBEAT shows `mode`."""
         deadline = time.monotonic() + timeout
@@ -389,10 +397,6 @@ class FC:
                       M.MAV_MISSION_TYPE_MISSION)
         raise AssertionError(f"mission upload did not finish in {timeout} s")
 
-    def user_1(self, rudder, sail, hold_ms=0):
-        """One MAV_CMD_USER_1 from the companion (no wait)."""
-        self.companion.send("command_long_send", FC_SYSID, FC_COMPID, 31010, 0,
-                            float(rudder), float(sail), float(hold_ms), 0, 0, 0, 0)
 
     # -- flight controller states, as the conformance tests name them (test_fc_conformance.py;
     #    emulator_fc.EmulatorFC has the same) ----------------------------------------------------

@@ -38,7 +38,7 @@ from pymavlink import mavutil  # noqa: E402
 
 from ardupilot_fc import (  # noqa: E402
     COMPANION_COMPID, COMPANION_SYSID, FC_COMPID, FC_SYSID, GCS_COMPID, GCS_SYSID, HOLD, HOME, SPEEDUP,
-    Link, _die_with_parent,
+    FcHelpers, Link, _die_with_parent,
 )
 
 M = mavutil.mavlink
@@ -60,7 +60,7 @@ def scenario_text(wind_speed_sensor=True, home=HOME):
     return text
 
 
-class EmulatorFC:
+class EmulatorFC(FcHelpers):
     """One running `sailmpc sitl` with a ground station and a companion connected."""
 
     kind = "emulator"
@@ -199,44 +199,6 @@ class EmulatorFC:
 
     def pilot_steers(self):
         """Where the ground station's RC_CHANNELS_OVERRIDE moves the outputs: always here."""
-
-    # -- MAVLink helpers (as ardupilot_fc.FC's) -------------------------------------------------
-
-    def command(self, link, cmd, *params, timeout=5.0):
-        """COMMAND_LONG `cmd` on `link` to the FC; returns the COMMAND_ACK."""
-        p = [float(x) for x in params] + [0.0] * (7 - len(params))
-        start = link.mark()
-        link.send("command_long_send", FC_SYSID, FC_COMPID, cmd, 0, *p)
-        ack, _ = link.wait("COMMAND_ACK", timeout, lambda a: a.command == cmd, start=start,
-                           what=f"COMMAND_ACK for command {cmd}")
-        return ack
-
-    def set_interval(self, link, msgid, hz):
-        ack = self.command(link, M.MAV_CMD_SET_MESSAGE_INTERVAL, msgid, 1e6 / hz)
-        assert ack.result == M.MAV_RESULT_ACCEPTED, f"SET_MESSAGE_INTERVAL {msgid}: result {ack.result}"
-
-    def fc_time_us(self):
-        """The FC's clock as of the latest SERVO_OUTPUT_RAW received (us since boot)."""
-        m = self.gcs.last.get("SERVO_OUTPUT_RAW")
-        assert m is not None, "no SERVO_OUTPUT_RAW received yet"
-        return m.time_usec
-
-    def servo(self, timeout=5.0, start=None, cond=None):
-        """The next SERVO_OUTPUT_RAW on the ground station link."""
-        m, _ = self.gcs.wait("SERVO_OUTPUT_RAW", timeout, cond, start=start)
-        return m
-
-    def heartbeat(self, timeout=5.0):
-        m, _ = self.gcs.wait("HEARTBEAT", timeout, lambda h: h.get_srcComponent() == FC_COMPID)
-        return m
-
-    def armed(self):
-        return bool(self.heartbeat().base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
-
-    def user_1(self, rudder, sail, hold_ms=0):
-        """One MAV_CMD_USER_1 from the companion (no wait)."""
-        self.companion.send("command_long_send", FC_SYSID, FC_COMPID, 31010, 0,
-                            float(rudder), float(sail), float(hold_ms), 0, 0, 0, 0)
 
 
 @pytest.fixture(scope="module")
