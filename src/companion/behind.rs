@@ -82,7 +82,7 @@ pub async fn run(cfg: BehindConfig) -> anyhow::Result<BehindSummary> {
     let mut follower = Follower::new(cfg.boat.clone(), params.clone());
     let mut param_server = ParamServer::new(own, params.clone());
     let mut missions = MissionClient::new(own, link_cfg.target_sysid);
-    send_all(&mut link, missions.start(0))?;
+    send_all(&mut link, missions.start(0));
 
     let control_ms = (params.read(&MPC_T) * 1000.0).round() as u64;
     let tick_ms = control_ms.min(100);
@@ -103,13 +103,13 @@ pub async fn run(cfg: BehindConfig) -> anyhow::Result<BehindSummary> {
                 }
                 summary.reconnects += 1;
                 eprintln!("sailmpc: vehicle link {} back", cfg.vehicle);
-                send_all(&mut link, missions.start(now))?;
+                send_all(&mut link, missions.start(now));
                 continue;
             }
             Err(VehicleLinkError::NoTick { .. }) => {
                 // Nothing from the flight controller: command nothing (its own sailing, or its
                 // failsafe, has the boat) and keep listening.
-                link.command(None).await?;
+                let _ = link.command(None).await;
                 continue;
             }
             Err(e) => break Err(e.into()),
@@ -170,11 +170,15 @@ pub async fn run(cfg: BehindConfig) -> anyhow::Result<BehindSummary> {
                 eprintln!("sailmpc: {}", t.text.to_str().unwrap_or("?"));
             }
         }
-        send_all(&mut link, out)?;
-        if control {
-            link.command(input).await?;
+        send_all(&mut link, out);
+        let sent = if control {
+            link.command(input).await
         } else {
-            link.keep().await?;
+            link.keep().await
+        };
+        if let Err(e) = sent {
+            // The next read finds the closed link and reconnects.
+            eprintln!("sailmpc: {e}");
         }
         if cfg.duration_s.is_some_and(|d| now as f64 / 1000.0 >= d) {
             break Ok(());
@@ -187,12 +191,14 @@ pub async fn run(cfg: BehindConfig) -> anyhow::Result<BehindSummary> {
     result.map(|()| summary)
 }
 
-/// Sends `out` on the vehicle link; the flight controller routes each by its target.
-fn send_all(link: &mut VehicleLink, out: Vec<Outgoing>) -> Result<(), VehicleLinkError> {
+/// Sends `out` on the vehicle link; the flight controller routes each by its target. A link
+/// that has closed drops them: the next read sees it and reconnects.
+fn send_all(link: &mut VehicleLink, out: Vec<Outgoing>) {
     for o in out {
-        link.send(o.msg)?;
+        if link.send(o.msg).is_err() {
+            return;
+        }
     }
-    Ok(())
 }
 
 /// Hands a finished download to the follower; the STATUSTEXT that says so.

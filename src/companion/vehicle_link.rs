@@ -6,7 +6,14 @@
 //! HEARTBEAT (component 191, MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID; then every
 //! second of wall time from a writer task), asks for the streams of [`STREAM_RATES`] with
 //! MAV_CMD_SET_MESSAGE_INTERVAL (REQUEST_DATA_STREAM with [`DATA_STREAM_RATES`] for firmware
-//! that answers UNSUPPORTED, or on request) and for HOME_POSITION.
+//! that answers UNSUPPORTED, or on request) and for HOME_POSITION. It asks again when the
+//! vehicle's clock goes back (a reboot: ArduPilot forgets the intervals) and, in real time,
+//! every [`STREAM_REFRESH_MS`]. [`VehicleLink::reconnect`] is how a caller gets a lost link back.
+//!
+//! Servo commands go out in one of three forms ([`ServoMode`]): the servo contract of
+//! `ardupilot/scripts/sailmpc_servo.lua` (MAV_CMD_USER_1 with both pulses and a hold time,
+//! renewed every tick by [`VehicleLink::keep`]: the default, which ArduPilot and the emulator
+//! both obey), DO_SET_SERVO per channel, or RC_CHANNELS_OVERRIDE.
 //!
 //! The control loop then alternates [`VehicleLink::next_tick`] and [`VehicleLink::command`]:
 //!
@@ -27,8 +34,10 @@
 //!
 //! Every frame received (and sent) can be tapped for a `.tlog` ([`VehicleLink::tap_frames`],
 //! [`tlog_record`]). STATUSTEXT and COMMAND_ACKs for commands the link did not send itself are
-//! handed to the caller in each [`Tick`] for forwarding; the link's own trouble (a refused
-//! servo or stream request) comes as [`Notice`]s with a text fit for a STATUSTEXT.
+//! handed to the caller in each [`Tick`] for forwarding, and messages addressed to the
+//! companion's component in its inbox; the link's own news (a refused servo or stream
+//! request, the servo contract accepted or refused, a reboot) comes as [`Notice`]s with a text
+//! fit for a STATUSTEXT.
 
 // REQUEST_DATA_STREAM is deprecated but is all that old firmware understands.
 #![allow(deprecated)]
