@@ -152,6 +152,20 @@ pub struct GlobalFix {
     pub v_east: f64,
 }
 
+/// What the vehicle's GPS_RAW_INT says of its receiver (its position is not used: the boat's
+/// position is GLOBAL_POSITION_INT's).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct GpsReceiver {
+    /// GPS_FIX_TYPE value (3 = 3D fix).
+    pub fix_type: u8,
+    /// Satellites visible (255: unknown).
+    pub satellites: u8,
+    /// Horizontal dilution of precision x100 (65535: unknown).
+    pub eph: u16,
+    /// Vertical dilution of precision x100 (65535: unknown).
+    pub epv: u16,
+}
+
 /// A LOCAL_POSITION_NED estimate (horizontal part).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct LocalFix {
@@ -230,6 +244,7 @@ pub struct VehicleView {
     attitude: Option<Stamped<Attitude>>,
     global: Option<Stamped<GlobalFix>>,
     local: Option<Stamped<LocalFix>>,
+    gps: Option<Stamped<GpsReceiver>>,
     home: Option<Home>,
     wind: Option<Stamped<TrueWind>>,
     app_wind_speed: Option<Stamped<f64>>,
@@ -257,6 +272,7 @@ impl VehicleView {
             attitude: None,
             global: None,
             local: None,
+            gps: None,
             home: None,
             wind: None,
             app_wind_speed: None,
@@ -393,6 +409,17 @@ impl VehicleView {
                         false
                     }
                 }
+            }
+            MavMessage::GPS_RAW_INT(g) => {
+                // time_usec may be Unix or boot time (the spec allows both): stamp it with the
+                // vehicle clock as it stands instead of reading it.
+                let value = GpsReceiver {
+                    fix_type: g.fix_type as u8,
+                    satellites: g.satellites_visible,
+                    eph: g.eph,
+                    epv: g.epv,
+                };
+                put(&mut self.gps, value, self.clock.now_ms())
             }
             MavMessage::SYSTEM_TIME(s) => {
                 let t = self.clock.observe(s.time_boot_ms);
@@ -590,6 +617,11 @@ impl VehicleView {
     /// The last GLOBAL_POSITION_INT.
     pub fn global_fix(&self) -> Option<Stamped<GlobalFix>> {
         self.global
+    }
+
+    /// The last GPS_RAW_INT's receiver status.
+    pub fn gps(&self) -> Option<Stamped<GpsReceiver>> {
+        self.gps
     }
 
     /// The last LOCAL_POSITION_NED.

@@ -1,5 +1,6 @@
-//! The ground-station side of the companion as one socket-free state machine: the mission and
-//! parameter microservices, the commands, and the telemetry schedule, wired to the autopilot.
+//! The ground-station side of the companion as one socket-free state machine: the mission,
+//! parameter and (file-less) FTP microservices, the commands, and the telemetry schedule,
+//! wired to the autopilot.
 //! The GCS link hands it each inbound message with the wall time (protocol timeouts are the
 //! GCS's, in wall time); the control loop hands it the vehicle time and the autopilot's events
 //! (telemetry rates are the vehicle's, so they hold in lockstep).
@@ -103,6 +104,9 @@ impl GcsSession {
             }
         }
         fx.out.extend(self.params.handle(wall_ms, from, msg));
+        // MAVLink FTP: NAKed at once, so a GCS falls back to the parameter protocol.
+        fx.out
+            .extend(crate::protocol::ftp::handle(self.own, from, msg));
         if self.params.take_changed() {
             ap.set_params(self.params.store().clone());
             fx.params_changed = true;
@@ -213,11 +217,14 @@ impl GcsSession {
                     _ => (MAV_RESULT_DENIED, vec![]),
                 }
             }
-            Request::DataStream { rate_hz, start, .. } => {
-                // Every legacy group maps onto the whole schedule: a GCS that asks for any
-                // group at some rate wants telemetry at about that rate.
+            Request::DataStream {
+                stream,
+                rate_hz,
+                start,
+            } => {
+                // One group's messages only, as ArduPilot: QGC sends seven groups in a row.
                 self.schedule
-                    .set_all(if start { rate_hz } else { 0 }, snap.time_ms);
+                    .set_group(stream, if start { rate_hz } else { 0 }, snap.time_ms);
                 (MAV_RESULT_ACCEPTED, vec![])
             }
             Request::Unsupported => (MAV_RESULT_UNSUPPORTED, vec![]),
@@ -320,6 +327,14 @@ impl GcsSession {
         for id in self.schedule.due(snap.time_ms) {
             if id == 42 {
                 out.push(self.missions.mission_current());
+            } else if id == 242 {
+                // Streamed once asked for (SET_MESSAGE_INTERVAL), and only once home is set.
+                if let Some(h) = ap.home() {
+                    out.push(Outgoing::broadcast(telemetry::home_position(
+                        &h,
+                        snap.time_ms,
+                    )));
+                }
             } else {
                 out.extend(
                     telemetry::stream(id, snap, ap)
@@ -581,5 +596,195 @@ mod tests {
         assert!(out
             .iter()
             .any(|o| matches!(&o.msg, MavMessage::MISSION_CURRENT(c) if c.seq == 2)));
+    }
+
+    fn count(out: &[Outgoing], id: u32) -> usize {
+        use mavlink::Message;
+        out.iter().filter(|o| o.msg.message_id() == id).count()
+    }
+
+    /// Telemetry from 0 to `ms` (exclusive) of vehicle time in 50 ms steps: messages of `id`.
+    fn sent(gcs: &mut GcsSession, ap: &Autopilot, snap: &mut Snapshot, ms: u64, id: u32) -> usize {
+        let start = snap.time_ms;
+        let mut n = 0;
+        for t in (start..start + ms).step_by(50) {
+            snap.time_ms = t;
+            n += count(&gcs.telemetry(snap, ap, &[]), id);
+        }
+        snap.time_ms = start + ms;
+        n
+    }
+
+    fn interval(id: f32, us: f32) -> MavMessage {
+        command(
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            [id, us, 0.0, 0.0, 0.0, 0.0, 0.0],
+        )
+    }
+
+    fn at_sea(snap: &mut Snapshot) {
+        snap.state = Some(State {
+            surge: 2.0,
+            ..Default::default()
+        });
+        snap.lat_lon = Some((36.0664_f64.to_radians(), 120.37_f64.to_radians()));
+    }
+
+    #[test]
+    fn gps_raw_int_streams_with_the_receivers_fix_and_follows_its_interval() {
+        use mavlink::dialects::ardupilotmega::GpsFixType;
+        let (mut gcs, mut ap, mut snap) = setup();
+        at_sea(&mut snap);
+        snap.gps = Some(crate::companion::estimator::GpsReceiver {
+            fix_type: 3,
+            satellites: 12,
+            eph: 100,
+            epv: 150,
+        });
+        assert_eq!(
+            sent(&mut gcs, &ap, &mut snap, 5000, 24),
+            5,
+            "1 Hz by default"
+        );
+        snap.time_ms = 0;
+        let out = gcs.telemetry(&snap, &ap, &[]);
+        let fx = gcs.handle(0, GCS, &interval(24.0, 200_000.0), &mut ap, &snap);
+        assert_eq!(ack_of(&fx), Some(MavResult::MAV_RESULT_ACCEPTED));
+        assert_eq!(
+            sent(&mut gcs, &ap, &mut snap, 2000, 24),
+            10,
+            "5 Hz once asked"
+        );
+        let gps = out
+            .iter()
+            .chain(gcs.telemetry(&snap, &ap, &[]).iter())
+            .find_map(|o| match &o.msg {
+                MavMessage::GPS_RAW_INT(g) => Some(g.clone()),
+                _ => None,
+            })
+            .expect("a GPS_RAW_INT");
+        assert_eq!(gps.fix_type, GpsFixType::GPS_FIX_TYPE_3D_FIX);
+        assert_eq!((gps.satellites_visible, gps.eph, gps.epv), (12, 100, 150));
+        assert_eq!((gps.lat, gps.lon), (360_664_000, 1_203_700_000));
+        assert_eq!((gps.vel, gps.cog), (200, 0), "2 m/s heading north");
+        // No receiver report yet: a position is a 3D fix, the rest unknown.
+        snap.gps = None;
+        let MavMessage::GPS_RAW_INT(g) = telemetry::stream(24, &snap, &ap).remove(0) else {
+            panic!("not GPS_RAW_INT")
+        };
+        assert_eq!(g.fix_type, GpsFixType::GPS_FIX_TYPE_3D_FIX);
+        assert_eq!((g.satellites_visible, g.eph), (u8::MAX, u16::MAX));
+        snap.lat_lon = None;
+        let MavMessage::GPS_RAW_INT(g) = telemetry::stream(24, &snap, &ap).remove(0) else {
+            panic!("not GPS_RAW_INT")
+        };
+        assert_eq!(
+            (g.fix_type, g.lat, g.lon),
+            (GpsFixType::GPS_FIX_TYPE_NO_FIX, 0, 0)
+        );
+    }
+
+    #[test]
+    fn sys_status_says_what_the_boat_has_and_mavsdks_checks_pass_at_sea() {
+        use mavlink::dialects::ardupilotmega::MavSysStatusSensor as S;
+        let (_, mut ap, mut snap) = setup();
+        let status =
+            |snap: &Snapshot, ap: &Autopilot| match telemetry::stream(1, snap, ap).remove(0) {
+                MavMessage::SYS_STATUS(s) => s,
+                _ => panic!("not SYS_STATUS"),
+            };
+        // What MAVSDK's health_all_ok and is_armable read.
+        let needed = S::MAV_SYS_STATUS_SENSOR_3D_GYRO
+            | S::MAV_SYS_STATUS_SENSOR_3D_ACCEL
+            | S::MAV_SYS_STATUS_SENSOR_3D_MAG
+            | S::MAV_SYS_STATUS_SENSOR_GPS
+            | S::MAV_SYS_STATUS_PREARM_CHECK;
+        let s = status(&snap, &ap);
+        assert!(s
+            .onboard_control_sensors_present
+            .contains(needed | S::MAV_SYS_STATUS_AHRS));
+        assert_eq!(
+            s.onboard_control_sensors_enabled,
+            s.onboard_control_sensors_present
+        );
+        assert!(s.onboard_control_sensors_health.is_empty(), "nothing yet");
+        assert!(!s
+            .onboard_control_sensors_present
+            .intersects(S::MAV_SYS_STATUS_SENSOR_RC_RECEIVER | S::MAV_SYS_STATUS_SENSOR_BATTERY));
+        at_sea(&mut snap);
+        let s = status(&snap, &ap);
+        assert!(!s
+            .onboard_control_sensors_health
+            .contains(S::MAV_SYS_STATUS_PREARM_CHECK));
+        ap.set_home(GeoOrigin::from_degrees(36.0664, 120.37));
+        let s = status(&snap, &ap);
+        assert!(s.onboard_control_sensors_health.contains(needed), "{s:?}");
+        snap.gps = Some(crate::companion::estimator::GpsReceiver {
+            fix_type: 1,
+            ..Default::default()
+        });
+        let s = status(&snap, &ap);
+        assert!(
+            !s.onboard_control_sensors_health
+                .contains(S::MAV_SYS_STATUS_SENSOR_GPS),
+            "no fix"
+        );
+    }
+
+    #[test]
+    fn home_position_streams_once_asked_for() {
+        let (mut gcs, mut ap, mut snap) = setup();
+        ap.set_home(GeoOrigin::from_degrees(36.0664, 120.37));
+        assert_eq!(
+            sent(&mut gcs, &ap, &mut snap, 5000, 242),
+            1,
+            "once when home is set"
+        );
+        let fx = gcs.handle(0, GCS, &interval(242.0, 1_000_000.0), &mut ap, &snap);
+        assert_eq!(ack_of(&fx), Some(MavResult::MAV_RESULT_ACCEPTED));
+        assert_eq!(sent(&mut gcs, &ap, &mut snap, 5000, 242), 5, "then at 1 Hz");
+        let fx = gcs.handle(0, GCS, &interval(242.0, -1.0), &mut ap, &snap);
+        assert_eq!(ack_of(&fx), Some(MavResult::MAV_RESULT_ACCEPTED));
+        assert_eq!(sent(&mut gcs, &ap, &mut snap, 5000, 242), 0, "and stops");
+    }
+
+    #[test]
+    fn request_data_stream_sets_one_groups_rates() {
+        use mavlink::dialects::ardupilotmega::{MavDataStream, REQUEST_DATA_STREAM_DATA};
+        let (mut gcs, mut ap, mut snap) = setup();
+        at_sea(&mut snap);
+        let request = |stream, rate| {
+            MavMessage::REQUEST_DATA_STREAM(REQUEST_DATA_STREAM_DATA {
+                req_message_rate: rate,
+                target_system: 1,
+                target_component: 1,
+                req_stream_id: stream,
+                start_stop: 1,
+            })
+        };
+        gcs.handle(
+            0,
+            GCS,
+            &request(MavDataStream::MAV_DATA_STREAM_EXTRA1, 10),
+            &mut ap,
+            &snap,
+        );
+        gcs.handle(
+            0,
+            GCS,
+            &request(MavDataStream::MAV_DATA_STREAM_EXTRA3, 1),
+            &mut ap,
+            &snap,
+        );
+        assert_eq!(
+            sent(&mut gcs, &ap, &mut snap, 2000, 30),
+            20,
+            "ATTITUDE at EXTRA1's 10 Hz"
+        );
+        assert_eq!(
+            sent(&mut gcs, &ap, &mut snap, 2000, 33),
+            4,
+            "GLOBAL_POSITION_INT untouched"
+        );
     }
 }

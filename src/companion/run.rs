@@ -393,6 +393,7 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
                 .lat_lon()
                 .map(|(a, b)| (a.to_radians(), b.to_radians()));
             c.snap.wind = tick.view.wind();
+            c.snap.gps = tick.view.gps().map(|g| g.value);
             c.snap.rejected = tick.view.rejected();
             let mut events = Vec::new();
             let mut changes = Vec::new();

@@ -1,23 +1,77 @@
 //! Which messages the companion streams to ground stations and how often, on the vehicle's
 //! clock (so rates hold in lockstep too): a default interval per message id, changed by
-//! MAV_CMD_SET_MESSAGE_INTERVAL (-1 disables, 0 restores the default) or REQUEST_DATA_STREAM.
+//! MAV_CMD_SET_MESSAGE_INTERVAL (-1 disables, 0 restores the default) or by REQUEST_DATA_STREAM,
+//! which sets the rate of one legacy group's messages only, grouped as ArduPilot Rover groups
+//! them (`all_stream_entries` in Rover/GCS_Mavlink.cpp), so that QGroundControl's seven requests
+//! in a row each set their own group and the last does not set every rate.
 //! HEARTBEAT is not here: it goes at 1 Hz of wall time, so a GCS sees the vehicle even while
 //! the boat's own data has stopped.
 
+// REQUEST_DATA_STREAM's MAV_DATA_STREAM is deprecated in the spec but still what QGC,
+// Mission Planner and MAVProxy send to ArduPilot.
+#![allow(deprecated)]
+
 use std::collections::BTreeMap;
 
-/// The streamed messages: (message id, name, default interval in ms).
-pub const STREAMS: &[(u32, &str, u64)] = &[
-    (1, "SYS_STATUS", 1000),
-    (30, "ATTITUDE", 250),
-    (33, "GLOBAL_POSITION_INT", 500),
-    (36, "SERVO_OUTPUT_RAW", 1000),
-    (42, "MISSION_CURRENT", 1000),
-    (62, "NAV_CONTROLLER_OUTPUT", 500),
-    (74, "VFR_HUD", 500),
-    (168, "WIND", 1000),
-    (251, "NAMED_VALUE_FLOAT", 1000),
+use mavlink::dialects::ardupilotmega::MavDataStream;
+
+/// One streamed message.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StreamDef {
+    /// Message id.
+    pub id: u32,
+    /// Message name.
+    pub name: &'static str,
+    /// Default interval, ms; None: sent only once asked for.
+    pub default_ms: Option<u64>,
+    /// The REQUEST_DATA_STREAM group it belongs to in ArduPilot Rover (None: no group, only
+    /// SET_MESSAGE_INTERVAL changes it).
+    pub group: Option<MavDataStream>,
+}
+
+const fn def(
+    id: u32,
+    name: &'static str,
+    default_ms: Option<u64>,
+    group: Option<MavDataStream>,
+) -> StreamDef {
+    StreamDef {
+        id,
+        name,
+        default_ms,
+        group,
+    }
+}
+
+use MavDataStream::{
+    MAV_DATA_STREAM_EXTENDED_STATUS as EXT_STAT, MAV_DATA_STREAM_EXTRA1 as EXTRA1,
+    MAV_DATA_STREAM_EXTRA2 as EXTRA2, MAV_DATA_STREAM_EXTRA3 as EXTRA3,
+    MAV_DATA_STREAM_POSITION as POSITION, MAV_DATA_STREAM_RC_CHANNELS as RC_CHAN,
+};
+
+/// The streamed messages, with ArduPilot Rover's group of each.
+pub const STREAMS: &[StreamDef] = &[
+    def(1, "SYS_STATUS", Some(1000), Some(EXT_STAT)),
+    def(24, "GPS_RAW_INT", Some(1000), Some(EXT_STAT)),
+    def(30, "ATTITUDE", Some(250), Some(EXTRA1)),
+    def(33, "GLOBAL_POSITION_INT", Some(500), Some(POSITION)),
+    def(36, "SERVO_OUTPUT_RAW", Some(1000), Some(RC_CHAN)),
+    // MSG_CURRENT_WAYPOINT.
+    def(42, "MISSION_CURRENT", Some(1000), Some(EXT_STAT)),
+    def(62, "NAV_CONTROLLER_OUTPUT", Some(500), Some(EXT_STAT)),
+    def(74, "VFR_HUD", Some(500), Some(EXTRA2)),
+    def(168, "WIND", Some(1000), Some(EXTRA3)),
+    // ArduPilot sends HOME_POSITION when home is set and when asked; MSG_HOME is in no group,
+    // but SET_MESSAGE_INTERVAL streams it (MAVSDK's set_rate_home, QGC's re-requests).
+    def(242, "HOME_POSITION", None, None),
+    // The apparent wind pair goes out with WIND in ArduPilot (AP_WindVane::send_wind), so the
+    // group is WIND's; the MPC values ride along.
+    def(251, "NAMED_VALUE_FLOAT", Some(1000), Some(EXTRA3)),
 ];
+
+fn find(id: u32) -> Option<&'static StreamDef> {
+    STREAMS.iter().find(|s| s.id == id)
+}
 
 /// The interval table and the next due time of each stream.
 #[derive(Debug, Clone)]
@@ -29,10 +83,7 @@ pub struct Schedule {
 impl Default for Schedule {
     fn default() -> Self {
         Schedule {
-            entries: STREAMS
-                .iter()
-                .map(|&(id, _, ms)| (id, (Some(ms), 0)))
-                .collect(),
+            entries: STREAMS.iter().map(|s| (s.id, (s.default_ms, 0))).collect(),
         }
     }
 }
@@ -51,12 +102,12 @@ impl Schedule {
     /// SET_MESSAGE_INTERVAL: -1 disables, 0 restores the default, else microseconds. False when
     /// `id` is not a streamed message or the interval is invalid.
     pub fn set_interval(&mut self, id: u32, interval_us: i64, now_ms: u64) -> bool {
-        let Some(default) = STREAMS.iter().find(|s| s.0 == id).map(|s| s.2) else {
+        let Some(default) = find(id).map(|s| s.default_ms) else {
             return false;
         };
         let interval = match interval_us {
             -1 => None,
-            0 => Some(default),
+            0 => default,
             us if us > 0 => Some((us as u64 / 1000).max(10)),
             _ => return false,
         };
@@ -64,17 +115,21 @@ impl Schedule {
         true
     }
 
-    /// Sets every stream to `rate_hz` (0 disables) — REQUEST_DATA_STREAM with MAV_DATA_STREAM_ALL.
-    pub fn set_all(&mut self, rate_hz: u16, now_ms: u64) {
-        for e in self.entries.values_mut() {
-            *e = (
-                if rate_hz == 0 {
-                    None
-                } else {
-                    Some((1000 / u64::from(rate_hz)).max(10))
-                },
-                now_ms,
-            );
+    /// REQUEST_DATA_STREAM: the messages of `group` (every group's for MAV_DATA_STREAM_ALL)
+    /// at `rate_hz`, 0 disabling them, as ArduPilot's `handle_request_data_stream`. Messages
+    /// in no group keep their interval; a group with none of this vehicle's messages (raw
+    /// sensors, raw controller) or an unknown one changes nothing.
+    pub fn set_group(&mut self, group: MavDataStream, rate_hz: u16, now_ms: u64) {
+        let interval = (rate_hz > 0).then(|| (1000 / u64::from(rate_hz)).max(10));
+        for s in STREAMS {
+            let member = match (group, s.group) {
+                (_, None) => false,
+                (MavDataStream::MAV_DATA_STREAM_ALL, Some(_)) => true,
+                (g, Some(own)) => g == own,
+            };
+            if member {
+                self.entries.insert(s.id, (interval, now_ms));
+            }
         }
     }
 
@@ -127,7 +182,48 @@ mod tests {
         assert_eq!(s.interval_ms(30), Some(250));
         assert!(!s.set_interval(9999, 1000, 0), "not a streamed message");
         assert!(!s.set_interval(30, -7, 0));
-        s.set_all(2, 0);
+        s.set_group(MavDataStream::MAV_DATA_STREAM_ALL, 2, 0);
         assert_eq!(s.interval_ms(33), Some(500));
+        assert_eq!(s.interval_ms(242), None, "HOME_POSITION is in no group");
+    }
+
+    #[test]
+    fn each_data_stream_group_sets_only_its_own_messages() {
+        use MavDataStream::*;
+        let mut s = Schedule::default();
+        // Seven groups in a row, as QGroundControl asks an ArduPilot vehicle on connect; the
+        // last (EXTRA3) must not set the others.
+        for (group, hz) in [
+            (MAV_DATA_STREAM_RAW_SENSORS, 2),
+            (MAV_DATA_STREAM_EXTENDED_STATUS, 2),
+            (MAV_DATA_STREAM_RC_CHANNELS, 2),
+            (MAV_DATA_STREAM_POSITION, 3),
+            (MAV_DATA_STREAM_EXTRA1, 10),
+            (MAV_DATA_STREAM_EXTRA2, 10),
+            (MAV_DATA_STREAM_EXTRA3, 3),
+        ] {
+            s.set_group(group, hz, 0);
+        }
+        let ms = |id| s.interval_ms(id);
+        assert_eq!(
+            (ms(1), ms(24), ms(42), ms(62)),
+            (Some(500), Some(500), Some(500), Some(500))
+        );
+        assert_eq!(ms(36), Some(500), "RC_CHANNELS");
+        assert_eq!(ms(33), Some(333), "POSITION");
+        assert_eq!((ms(30), ms(74)), (Some(100), Some(100)), "EXTRA1, EXTRA2");
+        assert_eq!((ms(168), ms(251)), (Some(333), Some(333)), "EXTRA3");
+        assert_eq!(ms(242), None, "no group");
+        s.set_group(MAV_DATA_STREAM_POSITION, 0, 0);
+        assert_eq!(ms_of(&s, 33), None, "rate 0 stops the group");
+        assert_eq!(ms_of(&s, 30), Some(100), "and only that group");
+        assert!(s.set_interval(242, 2_000_000, 0));
+        assert_eq!(ms_of(&s, 242), Some(2000), "HOME_POSITION set by interval");
+        assert!(s.set_interval(242, 0, 0));
+        assert_eq!(ms_of(&s, 242), None, "its default is not streamed");
+    }
+
+    fn ms_of(s: &Schedule, id: u32) -> Option<u64> {
+        s.interval_ms(id)
     }
 }

@@ -3,10 +3,10 @@
 //! companion is the vehicle here: component 1, MAV_TYPE_SURFACE_BOAT, ArduPilot's conventions.
 
 use mavlink::dialects::ardupilotmega::{
-    MavAutopilot, MavMessage, MavModeFlag, MavProtocolCapability, MavState, MavSysStatusSensor,
-    MavType, ATTITUDE_DATA, AUTOPILOT_VERSION_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA,
-    HOME_POSITION_DATA, NAMED_VALUE_FLOAT_DATA, NAV_CONTROLLER_OUTPUT_DATA, SERVO_OUTPUT_RAW_DATA,
-    SYS_STATUS_DATA, VFR_HUD_DATA, WIND_DATA,
+    GpsFixType, MavAutopilot, MavMessage, MavModeFlag, MavProtocolCapability, MavState,
+    MavSysStatusSensor, MavType, ATTITUDE_DATA, AUTOPILOT_VERSION_DATA, GLOBAL_POSITION_INT_DATA,
+    GPS_RAW_INT_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA, NAMED_VALUE_FLOAT_DATA,
+    NAV_CONTROLLER_OUTPUT_DATA, SERVO_OUTPUT_RAW_DATA, SYS_STATUS_DATA, VFR_HUD_DATA, WIND_DATA,
 };
 
 use crate::guidance::geo::{to_deg_e7, GeoOrigin};
@@ -25,6 +25,8 @@ pub struct Snapshot {
     pub lat_lon: Option<(f64, f64)>,
     /// True wind.
     pub wind: Option<TrueWind>,
+    /// The vehicle's GPS receiver status, from its GPS_RAW_INT.
+    pub gps: Option<super::estimator::GpsReceiver>,
     /// Sail and rudder last commanded.
     pub input: Option<Input>,
     /// What the navigator steers for.
@@ -76,7 +78,8 @@ pub fn stream(id: u32, snap: &Snapshot, ap: &Autopilot) -> Vec<MavMessage> {
     let ms = snap.time_ms as u32;
     let s = snap.state;
     match id {
-        1 => vec![sys_status(snap)],
+        1 => vec![sys_status(snap, ap)],
+        24 => vec![gps_raw_int(snap)],
         30 => s
             .map(|s| {
                 MavMessage::ATTITUDE(ATTITUDE_DATA {
@@ -93,9 +96,7 @@ pub fn stream(id: u32, snap: &Snapshot, ap: &Autopilot) -> Vec<MavMessage> {
             .collect(),
         33 => match (s, snap.lat_lon) {
             (Some(s), Some((lat, lon))) => {
-                let (sin, cos) = s.heading.sin_cos();
-                let sway = s.sway * s.heel.cos();
-                let (vn, ve) = (s.surge * cos - sway * sin, s.surge * sin + sway * cos);
+                let (vn, ve) = ground_velocity(&s);
                 vec![MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
                     time_boot_ms: ms,
                     lat: to_deg_e7(lat),
@@ -186,18 +187,111 @@ pub fn stream(id: u32, snap: &Snapshot, ap: &Autopilot) -> Vec<MavMessage> {
     }
 }
 
-fn sys_status(snap: &Snapshot) -> MavMessage {
-    let sensors = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_GYRO
-        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS
-        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS;
-    let healthy = if snap.state.is_some() {
-        sensors
-    } else {
-        MavSysStatusSensor::empty()
+/// Velocity over ground (north, east), m/s: the body velocity turned by the heading, the sway
+/// seen level (heel tilts it out of the horizontal).
+fn ground_velocity(s: &State) -> (f64, f64) {
+    let (sin, cos) = s.heading.sin_cos();
+    let sway = s.sway * s.heel.cos();
+    (s.surge * cos - sway * sin, s.surge * sin + sway * cos)
+}
+
+/// GPS_RAW_INT as ArduPilot streams it in its EXTENDED_STATUS group: the fix quality the
+/// vehicle's receiver reports (its GPS_RAW_INT); position and velocity from the boat's
+/// estimate. Before any GPS_RAW_INT has come, a position means a 3D fix, with satellites and
+/// dilutions unknown (255, 65535, as the spec writes unknown), and no position means a GPS
+/// without a fix (ArduPilot sends 0, 0 then).
+fn gps_raw_int(snap: &Snapshot) -> MavMessage {
+    let rx = snap.gps;
+    let fix_type = match (rx, snap.lat_lon) {
+        (Some(rx), _) => gps_fix_type(rx.fix_type),
+        (None, Some(_)) => GpsFixType::GPS_FIX_TYPE_3D_FIX,
+        (None, None) => GpsFixType::GPS_FIX_TYPE_NO_FIX,
     };
+    let (lat, lon) = snap
+        .lat_lon
+        .map(|(lat, lon)| (to_deg_e7(lat), to_deg_e7(lon)))
+        .unwrap_or((0, 0));
+    let (vel, cog) = match snap.state {
+        Some(s) => {
+            let (vn, ve) = ground_velocity(&s);
+            (
+                (vn.hypot(ve) * 100.0).round().min(65534.0) as u16,
+                centideg(ve.atan2(vn)),
+            )
+        }
+        // UINT16_MAX: unknown.
+        None => (u16::MAX, u16::MAX),
+    };
+    MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
+        time_usec: snap.time_ms * 1000,
+        lat,
+        lon,
+        // On the water: 0 m above mean sea level.
+        alt: 0,
+        eph: rx.map_or(u16::MAX, |r| r.eph),
+        epv: rx.map_or(u16::MAX, |r| r.epv),
+        vel,
+        cog,
+        fix_type,
+        satellites_visible: rx.map_or(u8::MAX, |r| r.satellites),
+        ..Default::default()
+    })
+}
+
+/// The GPS_FIX_TYPE of a raw value (out of range: no fix, not a guess at a better one).
+fn gps_fix_type(v: u8) -> GpsFixType {
+    use GpsFixType::*;
+    match v {
+        0 => GPS_FIX_TYPE_NO_GPS,
+        2 => GPS_FIX_TYPE_2D_FIX,
+        3 => GPS_FIX_TYPE_3D_FIX,
+        4 => GPS_FIX_TYPE_DGPS,
+        5 => GPS_FIX_TYPE_RTK_FLOAT,
+        6 => GPS_FIX_TYPE_RTK_FIXED,
+        7 => GPS_FIX_TYPE_STATIC,
+        8 => GPS_FIX_TYPE_PPP,
+        _ => GPS_FIX_TYPE_NO_FIX,
+    }
+}
+
+/// SYS_STATUS with the sensor bits of what this boat has, as ArduPilot Rover sets them; the
+/// ones MAVSDK reads: `health_all_ok` needs 3D gyro, accel and mag healthy when present, GPS
+/// present and healthy (global and local position), and a HOME_POSITION; `is_armable` is the
+/// health of PREARM_CHECK. What each bit means here:
+///
+/// - 3D_GYRO, 3D_ACCEL, 3D_MAG: the vehicle's IMU and compass, whose attitude and heading the
+///   companion receives (ATTITUDE); healthy while an attitude is at hand.
+/// - GPS: the vehicle's receiver; healthy with a position and (once reported) a 3D fix.
+/// - AHRS: the attitude and heading estimate; healthy with the attitude.
+/// - MOTOR_OUTPUTS: the rudder and sail servos the companion drives; healthy with the state
+///   the controller needs to drive them.
+/// - PREARM_CHECK: present and enabled always, as ArduPilot; healthy when arming would be
+///   accepted (the autopilot needs a position fix for home).
+///
+/// Not set, because the boat has none: RC_RECEIVER (no radio control input is modelled) and
+/// BATTERY (no battery model: voltage and remaining stay "unknown").
+fn sys_status(snap: &Snapshot, ap: &Autopilot) -> MavMessage {
+    use MavSysStatusSensor as S;
+    let imu = S::MAV_SYS_STATUS_SENSOR_3D_GYRO
+        | S::MAV_SYS_STATUS_SENSOR_3D_ACCEL
+        | S::MAV_SYS_STATUS_SENSOR_3D_MAG
+        | S::MAV_SYS_STATUS_AHRS
+        | S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS;
+    let present = imu | S::MAV_SYS_STATUS_SENSOR_GPS | S::MAV_SYS_STATUS_PREARM_CHECK;
+    let mut healthy = S::empty();
+    if snap.state.is_some() {
+        healthy |= imu;
+    }
+    let fix_ok = snap.gps.is_none_or(|g| g.fix_type >= 3);
+    if snap.lat_lon.is_some() && fix_ok {
+        healthy |= S::MAV_SYS_STATUS_SENSOR_GPS;
+    }
+    if ap.home().is_some() {
+        healthy |= S::MAV_SYS_STATUS_PREARM_CHECK;
+    }
     MavMessage::SYS_STATUS(SYS_STATUS_DATA {
-        onboard_control_sensors_present: sensors,
-        onboard_control_sensors_enabled: sensors,
+        onboard_control_sensors_present: present,
+        onboard_control_sensors_enabled: present,
         onboard_control_sensors_health: healthy,
         load: 10,
         voltage_battery: u16::MAX,

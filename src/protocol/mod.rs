@@ -7,6 +7,7 @@
 use mavlink::dialects::ardupilotmega::{MavMessage, MavSeverity, STATUSTEXT_DATA};
 
 pub mod commands;
+pub mod ftp;
 pub mod mission;
 pub mod mission_client;
 pub mod params;

@@ -1,0 +1,211 @@
+"""What real ground stations expect of the vehicle and now get (issue 14), seen by a client:
+
+- MAVLink FTP is NAKed at once, as ArduPilot's GCS_FTP answers a missing file, so MAVProxy
+  (without `set param_ftp 0`) and QGroundControl fall back to PARAM_REQUEST_LIST at once;
+- GPS_RAW_INT streams (3D fix, satellites) and follows SET_MESSAGE_INTERVAL;
+- SYS_STATUS carries the sensor bits MAVSDK's health checks read;
+- HOME_POSITION streams once SET_MESSAGE_INTERVAL asks for it;
+- REQUEST_DATA_STREAM sets one group's messages only (ArduPilot Rover's groups).
+
+Rates are measured on the vehicle's clock (the messages' own time fields), since the sim runs
+faster than real time."""
+
+import struct
+import time
+
+from pymavlink import mavutil
+
+from conftest import cli_param_names, command, expect, recv
+
+M = mavutil.mavlink
+
+OP_OPEN_FILE_RO, OP_ACK, OP_NAK = 4, 128, 129
+ERR_FILE_NOT_FOUND = 10
+
+
+def ftp_send(conn, seq, session, opcode, data=b"", offset=0):
+    hdr = struct.pack("<HBBBBBBI", seq, session, opcode, len(data), 0, 0, 0, offset)
+    payload = hdr + data
+    conn.mav.file_transfer_protocol_send(0, 1, 1, list(payload + bytes(251 - len(payload))))
+
+
+def ftp_parse(m):
+    seq, session, opcode, size, req_opcode, burst, _, offset = struct.unpack(
+        "<HBBBBBBI", bytes(m.payload[:12])
+    )
+    return dict(seq=seq, session=session, opcode=opcode, size=size, req_opcode=req_opcode,
+                burst_complete=burst, offset=offset, data=bytes(m.payload[12:12 + size]))
+
+
+def test_ftp_open_of_the_parameter_file_is_naked_at_once(sim):
+    _, conn = sim
+    name = b"@PARAM/param.pck"
+    t0 = time.monotonic()
+    ftp_send(conn, 17, 3, OP_OPEN_FILE_RO, name)
+    m = expect(conn, "FILE_TRANSFER_PROTOCOL", 2.0)
+    dt = time.monotonic() - t0
+    r = ftp_parse(m)
+    print(f"FTP NAK after {dt * 1000:.1f} ms: {r}")
+    assert dt < 0.5, dt
+    assert (m.target_system, m.target_component) == (255, 190), "addressed to the asker"
+    assert (r["seq"], r["session"]) == (18, 3)
+    assert (r["opcode"], r["req_opcode"]) == (OP_NAK, OP_OPEN_FILE_RO)
+    assert (r["size"], r["data"]) == (1, bytes([ERR_FILE_NOT_FOUND]))
+
+
+def _mavproxy_fetch(tmp_path, cmd_line=None, timeout=30):
+    """MAVProxy as the README runs it (`sim --gcs udpout:...`, `mavproxy.py --master=udpin:...`
+    and nothing else: MAVProxy fetches the parameters by itself once it detects the vehicle,
+    FTP first), with `--cmd=cmd_line` if given. Returns (output, seconds from the line
+    "Detected vehicle" to "Received N parameters"), each line stamped as it is read."""
+    import os
+    import re
+    import signal
+    import subprocess
+    import threading
+
+    from conftest import BIN, REPO, _die_with_parent, free_udp_port
+    from test_mavproxy import mavproxy_exe
+
+    port = free_udp_port()
+    sim = subprocess.Popen(
+        [str(BIN), "sim", "--quiet", "--no-noise", "--speedup", "10",
+         "--gcs", f"udpout:127.0.0.1:{port}", "--out", str(tmp_path / "out"),
+         "--state-dir", str(tmp_path / "state")],
+        cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, preexec_fn=_die_with_parent)
+    cmd = [mavproxy_exe(), f"--master=udpin:127.0.0.1:{port}", "--non-interactive", "--no-state"]
+    if cmd_line:
+        cmd.append(f"--cmd={cmd_line}")
+    proc = subprocess.Popen(
+        cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        stdin=subprocess.DEVNULL, start_new_session=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    lines = []  # (time read, line)
+    reader = threading.Thread(
+        target=lambda: [lines.append((time.monotonic(), l.rstrip("\n"))) for l in proc.stdout],
+        daemon=True)
+    reader.start()
+    first = lambda pat: next((t for t, l in list(lines) if re.search(pat, l)), None)  # noqa: E731
+    deadline = time.monotonic() + timeout
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            if first(r"Received \d+ parameters") is not None:
+                break
+            time.sleep(0.05)
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=5)
+        reader.join(timeout=5)
+        sim.kill()
+        sim.wait()
+    out = "\n".join(l for _, l in lines)
+    start, end = first("Detected vehicle 1:1"), first(r"Received \d+ parameters")
+    assert start is not None and end is not None, out
+    return out, end - start
+
+
+def test_mavproxy_fetches_parameters_without_param_ftp_0_at_once(tmp_path):
+    """Before the NAK, MAVProxy waited for two FTP timeouts (about 12 s). Now the time is
+    MAVProxy's own: it tries FTP on its next 1 s parameter tick after detecting the vehicle,
+    falls back on the tick after the NAK (1 s), and the list takes 0.5 s at the vehicle's
+    100 values a second. Measured 1.85-2.15 s (0.9-1.0 s with `set param_ftp 0`); the bound
+    leaves room for a loaded machine. Under 2 s every time needs the parameter file served
+    over FTP (one burst instead of the fallback tick)."""
+    out, seconds = _mavproxy_fetch(tmp_path)
+    print(f"MAVProxy parameters (FTP tried first): {seconds:.2f} s after detecting the vehicle")
+    assert "FTP: request timed out" not in out, out
+    assert f"Received {len(cli_param_names())} parameters" in out, out
+    assert seconds < 2.6, seconds
+
+
+def test_gps_raw_int_streams_a_3d_fix_and_follows_set_message_interval(sim):
+    _, conn = sim
+    g = expect(conn, "GPS_RAW_INT", 10, lambda m: m.lat != 0, "GPS_RAW_INT with a position")
+    assert g.fix_type == M.GPS_FIX_TYPE_3D_FIX
+    assert g.satellites_visible == 12, "the emulated receiver's count"
+    assert abs(g.lat - 360_664_000) < 100_000 and abs(g.lon - 1_203_700_000) < 100_000
+    assert command(conn, M.MAV_CMD_SET_MESSAGE_INTERVAL, 24, 200_000) == M.MAV_RESULT_ACCEPTED
+    times = []
+    expect(conn, "GPS_RAW_INT", 5)
+    while len(times) < 11:
+        times.append(expect(conn, "GPS_RAW_INT", 5).time_usec)
+    period = (times[-1] - times[0]) / 10 / 1e6
+    assert abs(period - 0.2) < 0.03, f"{period} s on the vehicle clock"
+
+
+def test_sys_status_has_the_bits_mavsdk_checks(sim):
+    _, conn = sim
+    needed = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+              | M.MAV_SYS_STATUS_SENSOR_3D_MAG | M.MAV_SYS_STATUS_SENSOR_GPS
+              | M.MAV_SYS_STATUS_PREARM_CHECK)
+    s = expect(conn, "SYS_STATUS", 10, lambda m: (m.onboard_control_sensors_health & needed) == needed,
+               "SYS_STATUS healthy for MAVSDK's health_all_ok and is_armable")
+    assert s.onboard_control_sensors_present & (needed | M.MAV_SYS_STATUS_AHRS) == (needed | M.MAV_SYS_STATUS_AHRS)
+    assert s.onboard_control_sensors_enabled == s.onboard_control_sensors_present
+    # No RC receiver and no battery model: not claimed.
+    assert not s.onboard_control_sensors_present & (M.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
+                                                    | M.MAV_SYS_STATUS_SENSOR_BATTERY)
+
+
+def test_home_position_streams_once_asked_for(sim):
+    _, conn = sim
+    # Wait for the fix that sets home, then ask as MAVSDK's set_rate_home does.
+    expect(conn, "GLOBAL_POSITION_INT", 10)
+    assert command(conn, M.MAV_CMD_SET_MESSAGE_INTERVAL, 242, 1_000_000) == M.MAV_RESULT_ACCEPTED
+    times = [expect(conn, "HOME_POSITION", 5).time_usec for _ in range(4)]
+    periods = [(b - a) / 1e6 for a, b in zip(times, times[1:])]
+    assert all(abs(p - 1.0) < 0.1 for p in periods), periods
+    h = expect(conn, "HOME_POSITION", 5)
+    assert abs(h.latitude - 360_664_000) < 100_000
+    assert command(conn, M.MAV_CMD_SET_MESSAGE_INTERVAL, 242, -1) == M.MAV_RESULT_ACCEPTED
+    # One may be in flight; none after that (1 s of vehicle time is 0.1 s of wall time).
+    recv(conn, "HOME_POSITION", 0.3)
+    assert recv(conn, "HOME_POSITION", 1.0) is None
+
+
+def _rates_hz(conn, vehicle_s=4.0, timeout=10.0):
+    """Messages per second of vehicle time by type, over `vehicle_s` s read off ATTITUDE's and
+    GLOBAL_POSITION_INT's time_boot_ms (messages without a time field are counted between)."""
+    counts, first, last = {}, None, None
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        m = conn.recv_match(blocking=True, timeout=0.5)
+        if m is None:
+            continue
+        t = getattr(m, "time_boot_ms", None) if m.get_type() in ("ATTITUDE", "GLOBAL_POSITION_INT") else None
+        if t is not None:
+            first = t if first is None else first
+            last = t
+        if first is not None:
+            counts[m.get_type()] = counts.get(m.get_type(), 0) + 1
+        if first is not None and (last - first) / 1e3 >= vehicle_s:
+            break
+    span = (last - first) / 1e3
+    return {k: v / span for k, v in counts.items()}
+
+
+def test_request_data_stream_sets_each_groups_own_rates(sim):
+    _, conn = sim
+    expect(conn, "ATTITUDE", 10)
+    # Seven groups in a row, as QGroundControl asks an ArduPilot vehicle; EXTRA3 last.
+    for stream, hz in [(M.MAV_DATA_STREAM_RAW_SENSORS, 2), (M.MAV_DATA_STREAM_EXTENDED_STATUS, 2),
+                       (M.MAV_DATA_STREAM_RC_CHANNELS, 2), (M.MAV_DATA_STREAM_POSITION, 4),
+                       (M.MAV_DATA_STREAM_EXTRA1, 10), (M.MAV_DATA_STREAM_EXTRA2, 8),
+                       (M.MAV_DATA_STREAM_EXTRA3, 1)]:
+        conn.mav.request_data_stream_send(1, 1, stream, hz, 1)
+    # Let the requests land (0.3 s of wall time is 3 s of vehicle time), then measure.
+    recv(conn, "NO_SUCH_MESSAGE", 0.3)
+    r = _rates_hz(conn, vehicle_s=10.0)
+    print({k: round(v, 2) for k, v in sorted(r.items())})
+    assert abs(r["ATTITUDE"] - 10) < 1, "EXTRA1 at 10 Hz, not EXTRA3's 1 Hz"
+    assert abs(r["VFR_HUD"] - 8) < 1, "EXTRA2 at 8 Hz"
+    assert abs(r["GLOBAL_POSITION_INT"] - 4) < 0.5, "POSITION at 4 Hz"
+    for m in ("SYS_STATUS", "GPS_RAW_INT", "MISSION_CURRENT"):
+        assert abs(r[m] - 2) < 0.5, f"{m}: EXTENDED_STATUS at 2 Hz"
+    assert abs(r["WIND"] - 1) < 0.3, "EXTRA3 at 1 Hz"
+    # (SERVO_OUTPUT_RAW, RC_CHANNELS, only streams once the controller drives the servos.)
