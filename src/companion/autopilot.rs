@@ -374,6 +374,39 @@ impl Autopilot {
         Ok(())
     }
 
+    /// DO_SET_MISSION_CURRENT and MISSION_SET_CURRENT, after the mission server accepted
+    /// `seq`: as [`Autopilot::set_current`]; with `reset` (param 2 = 1, or seq 0) the mission
+    /// also starts over from `seq`, as ArduPilot's AP_Mission resets its progress there: a paused
+    /// or completed mission becomes not started (AUTO then runs it from `seq`) and a loiter item
+    /// being held is let go. ArduPilot also resets its DO_JUMP counters here; this autopilot
+    /// keeps none (it executes no DO_JUMP).
+    pub fn set_current_item(&mut self, seq: u16, reset: bool) -> Result<(), &'static str> {
+        self.set_current(seq)?;
+        if reset {
+            if matches!(self.progress, Progress::Paused | Progress::Complete) {
+                self.progress = Progress::NotStarted;
+            }
+            if self.mode == Mode::Auto {
+                self.loiter = None;
+            }
+        }
+        Ok(())
+    }
+
+    /// DO_REPOSITION: the GUIDED target, switching to GUIDED only when `change_mode` (param 2's
+    /// MAV_DO_REPOSITION_FLAGS_CHANGE_MODE) allows it, as ArduPilot Rover does.
+    pub fn reposition(
+        &mut self,
+        lat_e7: i32,
+        lon_e7: i32,
+        change_mode: bool,
+    ) -> Result<(), &'static str> {
+        if !change_mode && self.mode != Mode::Guided {
+            return Err("not in GUIDED and param 2 does not allow a mode change");
+        }
+        self.set_guided_target(lat_e7, lon_e7)
+    }
+
     /// Sends the boat to a point in GUIDED (DO_REPOSITION, SET_POSITION_TARGET_GLOBAL_INT).
     pub fn set_guided_target(&mut self, lat_e7: i32, lon_e7: i32) -> Result<(), &'static str> {
         let origin = self.origin.ok_or("home is not set")?;
@@ -908,6 +941,42 @@ mod tests {
         let log = sail(&mut ap, start, TrueWind::from_degrees(4.0, 45.0), 200.0);
         let at = arrival(&log);
         assert!((at.north + 80.0).hypot(at.east - 80.0) <= 10.5, "{at:?}");
+    }
+
+    #[test]
+    fn a_reset_starts_a_paused_mission_over_from_the_item() {
+        let mut ap = autopilot();
+        ap.set_mission(four_point());
+        ap.arm(true, false).expect("home from the mission");
+        ap.set_mode(Mode::Auto).expect("mission loaded");
+        let s = State::default();
+        let (lat, lon) = origin().to_global(0.0, 0.0);
+        ap.step(0.0, &s, lat, lon, &TrueWind::default());
+        assert_eq!(ap.progress(), Progress::Active);
+        ap.set_mode(Mode::Hold).expect("hold");
+        ap.step(0.5, &s, lat, lon, &TrueWind::default());
+        assert_eq!(ap.progress(), Progress::Paused);
+        ap.set_current_item(3, false).expect("exists");
+        assert_eq!((ap.current_item(), ap.progress()), (3, Progress::Paused));
+        ap.set_current_item(2, true).expect("exists");
+        assert_eq!(
+            (ap.current_item(), ap.progress()),
+            (2, Progress::NotStarted)
+        );
+        assert!(ap.set_current_item(9, true).is_err());
+    }
+
+    #[test]
+    fn reposition_switches_to_guided_only_when_allowed() {
+        let mut ap = autopilot();
+        ap.set_home(origin());
+        let (lat, lon) = origin().to_global(50.0, 0.0);
+        let (lat, lon) = (to_deg_e7(lat), to_deg_e7(lon));
+        assert!(ap.reposition(lat, lon, false).is_err());
+        assert_eq!(ap.mode(), Mode::Hold);
+        ap.reposition(lat, lon, true).expect("allowed");
+        assert_eq!(ap.mode(), Mode::Guided);
+        ap.reposition(lat, lon, false).expect("already GUIDED");
     }
 
     #[test]

@@ -91,17 +91,7 @@ impl GcsSession {
     ) -> Effects {
         let mut fx = Effects::default();
         fx.out.extend(self.missions.handle(wall_ms, from, msg));
-        for event in self.missions.take_events() {
-            match event {
-                MissionEvent::Changed => {
-                    ap.set_mission(self.missions.mission().clone());
-                    fx.mission_changed = true;
-                }
-                MissionEvent::CurrentSet { seq, .. } => {
-                    let _ = ap.set_current(seq.max(1));
-                }
-            }
-        }
+        self.mission_events(ap, &mut fx);
         fx.out.extend(self.params.handle(wall_ms, from, msg));
         if self.params.take_changed() {
             ap.set_params(self.params.store().clone());
@@ -113,8 +103,26 @@ impl GcsSession {
                 fx.out.push(commands::ack(from, cmd, result));
             }
             fx.out.append(&mut extra);
+            // DO_SET_MISSION_CURRENT goes through the mission server, which queues the event.
+            self.mission_events(ap, &mut fx);
         }
         fx
+    }
+
+    /// Hands the mission server's events to the autopilot.
+    fn mission_events(&mut self, ap: &mut Autopilot, fx: &mut Effects) {
+        for event in self.missions.take_events() {
+            match event {
+                MissionEvent::Changed => {
+                    ap.set_mission(self.missions.mission().clone());
+                    fx.mission_changed = true;
+                }
+                MissionEvent::CurrentSet { seq, reset } => {
+                    // The server resolved seq (0 is item 1) against the same mission.
+                    let _ = ap.set_current_item(seq.max(1), reset);
+                }
+            }
+        }
     }
 
     /// A valid frame from `from` whose content the dialect does not know: a COMMAND_LONG or
@@ -178,10 +186,32 @@ impl GcsSession {
             Request::MissionStart => mode(ap, Mode::Auto),
             Request::ReturnToLaunch => mode(ap, Mode::Rtl),
             Request::LoiterUnlimited => mode(ap, Mode::Loiter),
-            Request::Reposition { lat_e7, lon_e7 } => match ap.set_guided_target(lat_e7, lon_e7) {
+            Request::Reposition {
+                lat_e7,
+                lon_e7,
+                change_mode,
+            } => match ap.reposition(lat_e7, lon_e7, change_mode) {
                 Ok(()) => (MAV_RESULT_ACCEPTED, vec![]),
                 Err(why) => refused(&format!("Reposition: {why}")),
             },
+            // No ACK goes out for these (SET_POSITION_TARGET_GLOBAL_INT); outside GUIDED
+            // ArduPilot Rover ignores them without a word.
+            Request::GuidedTarget { lat_e7, lon_e7 } if ap.mode() == Mode::Guided => {
+                let _ = ap.set_guided_target(lat_e7, lon_e7);
+                (MAV_RESULT_ACCEPTED, vec![])
+            }
+            // ArduPilot's words ("Ignoring SET_POSITION_TARGET_GLOBAL_INT; set ACC_IGNORE in
+            // mask") need two STATUSTEXT chunks; this says the same in one.
+            Request::SetpointNeedsAccIgnore if ap.mode() == Mode::Guided => (
+                MAV_RESULT_DENIED,
+                vec![status_text(
+                    MavSeverity::MAV_SEVERITY_INFO,
+                    "Setpoint ignored: set ACC_IGNORE in type_mask",
+                )],
+            ),
+            Request::GuidedTarget { .. } | Request::SetpointNeedsAccIgnore => {
+                (MAV_RESULT_DENIED, vec![])
+            }
             Request::MessageInterval { id, interval_us } => {
                 if self.schedule.set_interval(id, interval_us, snap.time_ms) {
                     (MAV_RESULT_ACCEPTED, vec![])
@@ -207,10 +237,10 @@ impl GcsSession {
                 ),
                 None => (MAV_RESULT_FAILED, vec![]),
             },
-            Request::SetMissionCurrent(seq) => {
-                match (self.missions.set_current(seq), ap.set_current(seq.max(1))) {
-                    (Ok(current), Ok(())) => (MAV_RESULT_ACCEPTED, vec![current]),
-                    _ => (MAV_RESULT_DENIED, vec![]),
+            Request::SetMissionCurrent { seq, reset } => {
+                match self.missions.do_set_mission_current(seq, reset) {
+                    Ok(current) => (MAV_RESULT_ACCEPTED, vec![current]),
+                    Err(result) => (result, vec![]),
                 }
             }
             Request::DataStream { rate_hz, start, .. } => {
@@ -220,6 +250,7 @@ impl GcsSession {
                     .set_all(if start { rate_hz } else { 0 }, snap.time_ms);
                 (MAV_RESULT_ACCEPTED, vec![])
             }
+            Request::Denied => (MAV_RESULT_DENIED, vec![]),
             Request::Unsupported => (MAV_RESULT_UNSUPPORTED, vec![]),
         }
     }
@@ -523,6 +554,150 @@ mod tests {
             Some(MavResult::MAV_RESULT_DENIED)
         );
         assert_eq!(ap.mode(), Mode::Auto, "a refused mode changes nothing");
+    }
+
+    fn setpoint(type_mask: u16, lat_int: i32, lon_int: i32) -> MavMessage {
+        use mavlink::dialects::ardupilotmega::{
+            PositionTargetTypemask, SET_POSITION_TARGET_GLOBAL_INT_DATA,
+        };
+        MavMessage::SET_POSITION_TARGET_GLOBAL_INT(SET_POSITION_TARGET_GLOBAL_INT_DATA {
+            type_mask: PositionTargetTypemask::from_bits_retain(type_mask),
+            lat_int,
+            lon_int,
+            target_system: 1,
+            target_component: 1,
+            coordinate_frame: MavFrame::MAV_FRAME_GLOBAL_INT,
+            ..Default::default()
+        })
+    }
+
+    #[test]
+    fn setpoints_and_reposition_follow_ardupilot_rover() {
+        let (mut gcs, mut ap, snap) = setup();
+        ap.set_home(GeoOrigin::from_degrees(36.0664, 120.37));
+        let position = 0b1101_1111_1000;
+        let yaw_only = 0b1001_1111_1111;
+        // Outside GUIDED a setpoint is ignored, with no mode change.
+        gcs.handle(
+            0,
+            GCS,
+            &setpoint(position, 360_700_000, 1_203_700_000),
+            &mut ap,
+            &snap,
+        );
+        assert_eq!((ap.mode(), ap.checkpoint().guided), (Mode::Hold, None));
+        // DO_REPOSITION outside GUIDED needs MAV_DO_REPOSITION_FLAGS_CHANGE_MODE; 0,0 is refused.
+        let repo = |flags: f32, lat: f32, lon: f32| {
+            command(
+                MavCmd::MAV_CMD_DO_REPOSITION,
+                [-1.0, flags, 0.0, 0.0, lat, lon, 0.0],
+            )
+        };
+        let fx = gcs.handle(0, GCS, &repo(0.0, 36.07, 120.37), &mut ap, &snap);
+        assert_eq!(ack_of(&fx), Some(MavResult::MAV_RESULT_DENIED));
+        assert_eq!(ap.mode(), Mode::Hold);
+        let fx = gcs.handle(0, GCS, &repo(1.0, 0.0, 0.0), &mut ap, &snap);
+        assert_eq!(ack_of(&fx), Some(MavResult::MAV_RESULT_DENIED));
+        let fx = gcs.handle(0, GCS, &repo(1.0, 36.07, 120.37), &mut ap, &snap);
+        assert_eq!(ack_of(&fx), Some(MavResult::MAV_RESULT_ACCEPTED));
+        assert_eq!(ap.mode(), Mode::Guided);
+        let target = ap.checkpoint().guided.expect("a GUIDED target");
+        assert!((target.north - 400.3).abs() < 1.0, "{target:?}");
+        // In GUIDED: a yaw-only setpoint with lat/lon 0 leaves the target; a position one moves it.
+        let fx = gcs.handle(0, GCS, &setpoint(yaw_only, 0, 0), &mut ap, &snap);
+        assert!(fx.out.is_empty(), "no ACK, no text: {:?}", fx.out);
+        assert_eq!(ap.checkpoint().guided, Some(target));
+        gcs.handle(
+            0,
+            GCS,
+            &setpoint(position, 360_664_000, 1_203_700_000),
+            &mut ap,
+            &snap,
+        );
+        let moved = ap.checkpoint().guided.expect("a GUIDED target");
+        assert!(moved.north.hypot(moved.east) < 1.0, "{moved:?}");
+        // Acceleration not ignored: ArduPilot's text, target unchanged.
+        let fx = gcs.handle(
+            0,
+            GCS,
+            &setpoint(0b1100_0011_1000, 360_700_000, 1_203_700_000),
+            &mut ap,
+            &snap,
+        );
+        assert!(fx.out.iter().any(|o| matches!(&o.msg, MavMessage::STATUSTEXT(t) if t.text.to_str().unwrap_or("").contains("ACC_IGNORE"))));
+        assert_eq!(ap.checkpoint().guided, Some(moved));
+    }
+
+    #[test]
+    fn set_mode_without_the_custom_mode_flag_is_denied() {
+        let (mut gcs, mut ap, snap) = setup();
+        for base in [0.0, 128.0, 64.0 + 16.0] {
+            let fx = gcs.handle(
+                0,
+                GCS,
+                &command(
+                    MavCmd::MAV_CMD_DO_SET_MODE,
+                    [base, 5.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                ),
+                &mut ap,
+                &snap,
+            );
+            assert_eq!(
+                ack_of(&fx),
+                Some(MavResult::MAV_RESULT_DENIED),
+                "base {base}"
+            );
+            assert_eq!(ap.mode(), Mode::Hold, "LOITER (5) not entered");
+        }
+        let legacy = |base: u8| {
+            MavMessage::SET_MODE(mavlink::dialects::ardupilotmega::SET_MODE_DATA {
+                custom_mode: 0,
+                target_system: 1,
+                base_mode: mavlink::dialects::ardupilotmega::MavModeFlag::from_bits_retain(base),
+            })
+        };
+        let fx = gcs.handle(0, GCS, &legacy(0), &mut ap, &snap);
+        assert!(ack_of(&fx).is_none() && ap.mode() == Mode::Hold);
+        let fx = gcs.handle(0, GCS, &legacy(1), &mut ap, &snap);
+        assert!(ack_of(&fx).is_none(), "ArduPilot acks no SET_MODE");
+        assert_eq!(ap.mode(), Mode::Manual);
+    }
+
+    #[test]
+    fn do_set_mission_current_goes_through_the_mission_server() {
+        let (mut gcs, mut ap, snap) = setup();
+        upload(&mut gcs, &mut ap, &snap, 4);
+        let set = |seq: f32, reset: f32| {
+            command(
+                MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT,
+                [seq, reset, 0.0, 0.0, 0.0, 0.0, 0.0],
+            )
+        };
+        let current = |fx: &Effects| {
+            fx.out.iter().find_map(|o| match &o.msg {
+                MavMessage::MISSION_CURRENT(c) => Some(c.seq),
+                _ => None,
+            })
+        };
+        let fx = gcs.handle(0, GCS, &set(2.0, 0.0), &mut ap, &snap);
+        assert_eq!(
+            (ack_of(&fx), current(&fx)),
+            (Some(MavResult::MAV_RESULT_ACCEPTED), Some(2))
+        );
+        assert_eq!(ap.current_item(), 2);
+        // -1: keep the item (with the reset flag: reset the mission's progress there).
+        let fx = gcs.handle(0, GCS, &set(-1.0, 1.0), &mut ap, &snap);
+        assert_eq!(
+            (ack_of(&fx), current(&fx)),
+            (Some(MavResult::MAV_RESULT_ACCEPTED), Some(2))
+        );
+        assert_eq!(ap.current_item(), 2);
+        // Out of range: FAILED, as the server's rule says; a reset flag of 2: DENIED.
+        let fx = gcs.handle(0, GCS, &set(9.0, 0.0), &mut ap, &snap);
+        assert_eq!(ack_of(&fx), Some(MavResult::MAV_RESULT_FAILED));
+        let fx = gcs.handle(0, GCS, &set(1.0, 2.0), &mut ap, &snap);
+        assert_eq!(ack_of(&fx), Some(MavResult::MAV_RESULT_DENIED));
+        assert_eq!(ap.current_item(), 2);
     }
 
     #[test]

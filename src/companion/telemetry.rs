@@ -220,6 +220,39 @@ pub fn home_position(home: &GeoOrigin, time_ms: u64) -> MavMessage {
     })
 }
 
+/// AUTOPILOT_VERSION.flight_sw_version: sailmpc's own version (Cargo.toml's), packed as
+/// ArduPilot packs its own (major, minor, patch, FIRMWARE_VERSION_TYPE, from the top byte),
+/// with the type FIRMWARE_VERSION_TYPE_DEV (0). Why DEV: QGroundControl decodes these four
+/// bytes as an ArduPilot version. Only for FIRMWARE_VERSION_TYPE_OFFICIAL does it compare the
+/// number with ArduPilot Rover's latest stable release and pop up "Vehicle is not running
+/// latest stable firmware! Running 0.1.0, latest stable is 4.x" (FirmwarePlugin::
+/// _versionFileDownloadFinished); for DEV it shows the number with "dev" and says nothing.
+/// sailmpc's numbers are not ArduPilot's, so it is not an official ArduPilot release, and
+/// DEV says so. The number also picks QGC's ArduPilot Rover parameter metadata (one file per
+/// Rover 4.0 .. 4.6; below 4.0 the oldest it has): sailmpc serves its own parameters, which no
+/// Rover release's file describes, so only a false Rover version would pick a "better" one.
+const FLIGHT_SW_VERSION: u32 = {
+    // Cargo's version parts, parsed at compile time (each below 256, or the build fails).
+    const fn part(s: &str) -> u8 {
+        let b = s.as_bytes();
+        let mut i = 0;
+        let mut n: u32 = 0;
+        while i < b.len() {
+            n = n * 10 + (b[i] - b'0') as u32;
+            i += 1;
+        }
+        assert!(n < 256, "version part above 255");
+        n as u8
+    }
+    const FIRMWARE_VERSION_TYPE_DEV: u8 = 0;
+    u32::from_be_bytes([
+        part(env!("CARGO_PKG_VERSION_MAJOR")),
+        part(env!("CARGO_PKG_VERSION_MINOR")),
+        part(env!("CARGO_PKG_VERSION_PATCH")),
+        FIRMWARE_VERSION_TYPE_DEV,
+    ])
+};
+
 /// AUTOPILOT_VERSION: MAVLink 2, MISSION_INT, COMMAND_INT and C-cast parameters.
 pub fn autopilot_version() -> MavMessage {
     MavMessage::AUTOPILOT_VERSION(AUTOPILOT_VERSION_DATA {
@@ -228,7 +261,7 @@ pub fn autopilot_version() -> MavMessage {
             | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_COMMAND_INT
             | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
             | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT,
-        flight_sw_version: u32::from_be_bytes([0, 1, 0, 255]),
+        flight_sw_version: FLIGHT_SW_VERSION,
         ..Default::default()
     })
 }

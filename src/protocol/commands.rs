@@ -9,8 +9,8 @@
 #![allow(deprecated)]
 
 use mavlink::dialects::ardupilotmega::{
-    MavCmd, MavDataStream, MavFrame, MavMessage, MavResult, COMMAND_ACK_DATA, COMMAND_INT_DATA,
-    COMMAND_LONG_DATA,
+    MavCmd, MavDataStream, MavFrame, MavMessage, MavModeFlag, MavResult, COMMAND_ACK_DATA,
+    COMMAND_INT_DATA, COMMAND_LONG_DATA, SET_POSITION_TARGET_GLOBAL_INT_DATA,
 };
 
 use super::{addressed_to, Address, Outgoing};
@@ -36,13 +36,27 @@ pub enum Request {
     ReturnToLaunch,
     /// Loiter at the present position.
     LoiterUnlimited,
-    /// Sail to a point in GUIDED, degE7.
+    /// DO_REPOSITION: sail to a point in GUIDED, degE7. Outside GUIDED only with
+    /// `change_mode` (param 2 has MAV_DO_REPOSITION_FLAGS_CHANGE_MODE), as in ArduPilot Rover.
     Reposition {
         /// Latitude, degE7.
         lat_e7: i32,
         /// Longitude, degE7.
         lon_e7: i32,
+        /// The command may switch to GUIDED.
+        change_mode: bool,
     },
+    /// SET_POSITION_TARGET_GLOBAL_INT with its position used: the new GUIDED target, degE7.
+    /// ArduPilot Rover ignores the message outside GUIDED (and does not switch mode).
+    GuidedTarget {
+        /// Latitude, degE7.
+        lat_e7: i32,
+        /// Longitude, degE7.
+        lon_e7: i32,
+    },
+    /// SET_POSITION_TARGET_GLOBAL_INT without ACC_IGNORE in its type_mask: ArduPilot Rover
+    /// ignores it and, in GUIDED, says why.
+    SetpointNeedsAccIgnore,
     /// Set how often message `id` streams: microseconds, -1 off, 0 default.
     MessageInterval {
         /// Message id.
@@ -56,8 +70,14 @@ pub enum Request {
     Capabilities,
     /// Send HOME_POSITION.
     HomePosition,
-    /// Make mission item `seq` current.
-    SetMissionCurrent(u16),
+    /// DO_SET_MISSION_CURRENT with its params 1 (seq, -1 = keep the item) and 2 (reset), for
+    /// the mission server's `do_set_mission_current`, which owns the rule.
+    SetMissionCurrent {
+        /// Param 1.
+        seq: f32,
+        /// Param 2.
+        reset: f32,
+    },
     /// REQUEST_DATA_STREAM: a legacy stream group at `rate_hz` (0 or `start` false stops it).
     DataStream {
         /// The legacy stream group (MAV_DATA_STREAM_ALL = every group).
@@ -67,6 +87,9 @@ pub enum Request {
         /// Start (true) or stop.
         start: bool,
     },
+    /// A command this vehicle implements, with parameters ArduPilot refuses (MAV_RESULT_DENIED):
+    /// a DO_SET_MODE without MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, a DO_REPOSITION to 0,0.
+    Denied,
     /// A command this vehicle does not implement.
     Unsupported,
 }
@@ -79,10 +102,6 @@ pub struct Decoded {
     pub request: Request,
     /// The command to acknowledge, when there is one.
     pub ack: Option<MavCmd>,
-}
-
-fn is_finite_all(p: &[f32]) -> bool {
-    p.iter().all(|v| v.is_finite())
 }
 
 /// Decodes `msg` from `from` if it is a command or command-like message for `own`.
@@ -100,9 +119,12 @@ pub fn decode(own: Address, msg: &MavMessage) -> Option<Decoded> {
                 ack: Some(c.command),
             })
         }
+        // ArduPilot's handle_set_mode runs the same rule as DO_SET_MODE but sends no
+        // COMMAND_ACK (the ArduRover 4.7 SITL answers none; 4.0-4.5 acked with command 11,
+        // the message id, which is no MAV_CMD): the client watches HEARTBEAT.
         MavMessage::SET_MODE(m) if m.target_system == own.0 || m.target_system == 0 => {
             Some(Decoded {
-                request: Request::SetMode(m.custom_mode),
+                request: set_mode(m.base_mode.bits(), m.custom_mode),
                 ack: None,
             })
         }
@@ -121,13 +143,7 @@ pub fn decode(own: Address, msg: &MavMessage) -> Option<Decoded> {
         MavMessage::SET_POSITION_TARGET_GLOBAL_INT(p)
             if addressed_to(own, p.target_system, p.target_component) =>
         {
-            Some(Decoded {
-                request: Request::Reposition {
-                    lat_e7: p.lat_int,
-                    lon_e7: p.lon_int,
-                },
-                ack: None,
-            })
+            setpoint(p).map(|request| Decoded { request, ack: None })
         }
         _ => None,
     }
@@ -138,14 +154,20 @@ fn long(c: &COMMAND_LONG_DATA) -> Request {
         c.param1, c.param2, c.param3, c.param4, c.param5, c.param6, c.param7,
     ];
     common(c.command, &p).unwrap_or_else(|| match c.command {
-        // COMMAND_LONG carries the position as float degrees in params 5 and 6.
-        MavCmd::MAV_CMD_DO_REPOSITION
-            if is_finite_all(&p[4..6]) && p[4].abs() <= 90.0 && p[5].abs() <= 180.0 =>
-        {
-            Request::Reposition {
-                lat_e7: (f64::from(p[4]) * 1e7).round() as i32,
-                lon_e7: (f64::from(p[5]) * 1e7).round() as i32,
-            }
+        // COMMAND_LONG carries the position as float degrees in params 5 and 6. ArduPilot
+        // turns a NaN there into 0 (convert_COMMAND_LONG_loc_param), which the 0,0 rule then
+        // refuses; an infinite one is out of range. Either way: DENIED.
+        MavCmd::MAV_CMD_DO_REPOSITION => {
+            let deg_e7 = |v: f32| {
+                let v = f64::from(v) * 1e7;
+                // In range for i32 whenever |v| <= 180e7; the range check refuses the rest.
+                if v.is_finite() {
+                    v.round() as i32
+                } else {
+                    0
+                }
+            };
+            reposition(p[1], deg_e7(p[4]), deg_e7(p[5]), p[6], true)
         }
         _ => Request::Unsupported,
     })
@@ -171,15 +193,92 @@ fn int(c: &COMMAND_INT_DATA) -> Request {
             | MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT_INT
     );
     common(c.command, &p).unwrap_or_else(|| match c.command {
-        MavCmd::MAV_CMD_DO_REPOSITION
-            if global && c.x.abs() <= 900_000_000 && c.y.abs() <= 1_800_000_000 =>
-        {
-            Request::Reposition {
-                lat_e7: c.x,
-                lon_e7: c.y,
-            }
-        }
+        MavCmd::MAV_CMD_DO_REPOSITION => reposition(c.param2, c.x, c.y, c.z, global),
         _ => Request::Unsupported,
+    })
+}
+
+/// ArduPilot Rover's DO_REPOSITION (GCS_MAVLINK_Rover::handle_command_int_do_reposition and
+/// GCS_MAVLINK::location_from_command_t): lat and lon both 0 is no target; the position must
+/// be a valid latitude and longitude in a global frame, the altitude a finite number within
+/// LOCATION_ALT_MAX_M; param 2's MAV_DO_REPOSITION_FLAGS_CHANGE_MODE lets the command switch
+/// to GUIDED. Anything else is DENIED. Param 1 (ground speed) is not used: a sailboat's speed
+/// is the wind's.
+fn reposition(flags: f32, lat_e7: i32, lon_e7: i32, alt: f32, global: bool) -> Request {
+    // Location's altitude limit, m (AP_Common/Location.h: LOCATION_ALT_MAX_M).
+    const LOCATION_ALT_MAX_M: f32 = 83_000.0;
+    let valid = global
+        && !(lat_e7 == 0 && lon_e7 == 0)
+        && lat_e7.unsigned_abs() <= 900_000_000
+        && lon_e7.unsigned_abs() <= 1_800_000_000
+        && alt.is_finite()
+        && alt.abs() <= LOCATION_ALT_MAX_M;
+    if !valid {
+        return Request::Denied;
+    }
+    // ArduPilot casts param 2 to an integer and tests bit 0 (MAV_DO_REPOSITION_FLAGS_CHANGE_MODE).
+    let change_mode = flags.is_finite() && (flags as i32) & 1 == 1;
+    Request::Reposition {
+        lat_e7,
+        lon_e7,
+        change_mode,
+    }
+}
+
+/// ArduPilot's _set_mode_common, for DO_SET_MODE and SET_MODE: with
+/// MAV_MODE_FLAG_CUSTOM_MODE_ENABLED in the base mode the custom mode is the Rover mode to
+/// change to; a base mode of exactly MAV_MODE_FLAG_DECODE_POSITION_SAFETY with custom mode 0 or 1
+/// works the safety switch, which this vehicle does not have (UNSUPPORTED); any other base mode
+/// is DENIED: the base mode's other bits (armed, guided, auto, ...) are never acted on.
+fn set_mode(base: u8, custom: u32) -> Request {
+    // MAV_MODE_FLAG_DECODE_POSITION_SAFETY, the SAFETY_ARMED bit on its own.
+    const DECODE_POSITION_SAFETY: u8 = 128;
+    if base & MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits() != 0 {
+        Request::SetMode(custom)
+    } else if base == DECODE_POSITION_SAFETY && custom <= 1 {
+        Request::Unsupported
+    } else {
+        Request::Denied
+    }
+}
+
+/// ArduPilot Rover's SET_POSITION_TARGET_GLOBAL_INT (GCS_MAVLINK_Rover::
+/// handle_set_position_target_global_int), for a vehicle that steers to points: a frame that is
+/// not global, or a used position that is not a valid latitude and longitude, is ignored (None);
+/// any of the X/Y/Z IGNORE bits means the position is not used, so lat/lon are never read then
+/// (a yaw-only or velocity-only setpoint does not send the boat to 0,0); a setpoint without every
+/// ACC_IGNORE bit is refused. Rover turns a position-less setpoint into a heading or turn rate
+/// at a speed; a sailboat cannot hold a heading or a speed of its own choosing against the wind,
+/// so such a setpoint leaves the target as it is (None).
+fn setpoint(p: &SET_POSITION_TARGET_GLOBAL_INT_DATA) -> Option<Request> {
+    // POSITION_TARGET_TYPEMASK bits: X, Y, Z ignore are 1, 2, 4; AX, AY, AZ ignore 64, 128, 256.
+    const POS_IGNORE: u16 = 0b111;
+    const ACC_IGNORE: u16 = 0b111 << 6;
+    let global = matches!(
+        p.coordinate_frame,
+        MavFrame::MAV_FRAME_GLOBAL
+            | MavFrame::MAV_FRAME_GLOBAL_INT
+            | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT
+            | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+            | MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT
+            | MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT_INT
+    );
+    if !global {
+        return None;
+    }
+    let mask = p.type_mask.bits();
+    let use_position = mask & POS_IGNORE == 0;
+    if use_position
+        && (p.lat_int.unsigned_abs() > 900_000_000 || p.lon_int.unsigned_abs() > 1_800_000_000)
+    {
+        return None;
+    }
+    if mask & ACC_IGNORE != ACC_IGNORE {
+        return Some(Request::SetpointNeedsAccIgnore);
+    }
+    use_position.then_some(Request::GuidedTarget {
+        lat_e7: p.lat_int,
+        lon_e7: p.lon_int,
     })
 }
 
@@ -192,7 +291,15 @@ fn common(command: MavCmd, p: &[f32; 7]) -> Option<Request> {
             arm: p[0] == 1.0,
             force: p[1] == FORCE_MAGIC,
         },
-        MAV_CMD_DO_SET_MODE => Request::SetMode(whole(p[1])?),
+        MAV_CMD_DO_SET_MODE => {
+            // ArduPilot casts param 1 to the uint8 base mode and param 2 to the custom mode;
+            // here a base mode must be a whole number in 0..=255 (DENIED otherwise) and a
+            // custom mode a whole number (UNSUPPORTED otherwise, as before).
+            let Some(base) = whole(p[0]).and_then(|b| u8::try_from(b).ok()) else {
+                return Some(Request::Denied);
+            };
+            set_mode(base, whole(p[1])?)
+        }
         MAV_CMD_MISSION_START => Request::MissionStart,
         MAV_CMD_NAV_RETURN_TO_LAUNCH => Request::ReturnToLaunch,
         MAV_CMD_NAV_LOITER_UNLIM => Request::LoiterUnlimited,
@@ -203,9 +310,10 @@ fn common(command: MavCmd, p: &[f32; 7]) -> Option<Request> {
         MAV_CMD_REQUEST_MESSAGE => Request::RequestMessage(whole(p[0])?),
         MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => Request::Capabilities,
         MAV_CMD_GET_HOME_POSITION => Request::HomePosition,
-        MAV_CMD_DO_SET_MISSION_CURRENT => {
-            Request::SetMissionCurrent(u16::try_from(whole(p[0])?).ok()?)
-        }
+        MAV_CMD_DO_SET_MISSION_CURRENT => Request::SetMissionCurrent {
+            seq: p[0],
+            reset: p[1],
+        },
         _ => return None,
     })
 }
@@ -338,7 +446,8 @@ mod tests {
                 MavCmd::MAV_CMD_DO_REPOSITION,
                 [0.0, 0.0, 0.0, 0.0, 95.0, 10.0, 0.0]
             )),
-            Request::Unsupported
+            Request::Denied,
+            "ArduPilot: an invalid location is DENIED"
         );
         let d = decode(
             OWN,
@@ -371,7 +480,8 @@ mod tests {
             req(&l),
             Request::Reposition {
                 lat_e7: 365_000_000,
-                lon_e7: 1_202_500_000
+                lon_e7: 1_202_500_000,
+                change_mode: false
             }
         );
         let i = MavMessage::COMMAND_INT(COMMAND_INT_DATA {
@@ -393,7 +503,220 @@ mod tests {
             req(&i),
             Request::Reposition {
                 lat_e7: 365_000_000,
-                lon_e7: 1_202_500_000
+                lon_e7: 1_202_500_000,
+                change_mode: false
+            }
+        );
+    }
+
+    fn reposition_int(param2: f32, x: i32, y: i32, z: f32, frame: MavFrame) -> MavMessage {
+        MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+            param1: -1.0,
+            param2,
+            param3: 0.0,
+            param4: f32::NAN,
+            x,
+            y,
+            z,
+            command: MavCmd::MAV_CMD_DO_REPOSITION,
+            target_system: 1,
+            target_component: 1,
+            frame,
+            current: 0,
+            autocontinue: 0,
+        })
+    }
+
+    #[test]
+    fn reposition_follows_ardupilot_rover() {
+        use MavFrame::*;
+        // QGC's "go to here": MAV_DO_REPOSITION_FLAGS_CHANGE_MODE in param 2, z the altitude.
+        assert_eq!(
+            req(&reposition_int(
+                1.0,
+                365_000_000,
+                1_202_500_000,
+                12.0,
+                MAV_FRAME_GLOBAL
+            )),
+            Request::Reposition {
+                lat_e7: 365_000_000,
+                lon_e7: 1_202_500_000,
+                change_mode: true
+            }
+        );
+        // 0,0 is no target, in either encoding (a NaN lat/lon in COMMAND_LONG becomes 0).
+        assert_eq!(
+            req(&reposition_int(1.0, 0, 0, 0.0, MAV_FRAME_GLOBAL)),
+            Request::Denied
+        );
+        for (lat, lon) in [(0.0, 0.0), (f32::NAN, f32::NAN)] {
+            assert_eq!(
+                req(&long_cmd(
+                    MavCmd::MAV_CMD_DO_REPOSITION,
+                    [-1.0, 1.0, 0.0, 0.0, lat, lon, 0.0]
+                )),
+                Request::Denied,
+                "{lat},{lon}"
+            );
+        }
+        // A NaN altitude, a local frame, a latitude past the pole: DENIED, as ArduPilot.
+        assert_eq!(
+            req(&reposition_int(
+                1.0,
+                365_000_000,
+                1_202_500_000,
+                f32::NAN,
+                MAV_FRAME_GLOBAL
+            )),
+            Request::Denied
+        );
+        assert_eq!(
+            req(&reposition_int(
+                1.0,
+                365_000_000,
+                1_202_500_000,
+                0.0,
+                MAV_FRAME_LOCAL_NED
+            )),
+            Request::Denied
+        );
+        assert_eq!(
+            req(&reposition_int(
+                1.0,
+                900_000_001,
+                1_202_500_000,
+                0.0,
+                MAV_FRAME_GLOBAL
+            )),
+            Request::Denied
+        );
+    }
+
+    fn setpoint_msg(type_mask: u16, lat: i32, lon: i32, frame: MavFrame) -> MavMessage {
+        use mavlink::dialects::ardupilotmega::PositionTargetTypemask;
+        MavMessage::SET_POSITION_TARGET_GLOBAL_INT(SET_POSITION_TARGET_GLOBAL_INT_DATA {
+            type_mask: PositionTargetTypemask::from_bits_retain(type_mask),
+            lat_int: lat,
+            lon_int: lon,
+            yaw: 1.0,
+            target_system: 1,
+            target_component: 1,
+            coordinate_frame: frame,
+            ..Default::default()
+        })
+    }
+
+    #[test]
+    fn setpoints_honour_the_type_mask() {
+        use MavFrame::*;
+        // Velocity, acceleration and yaw rate ignored: a position setpoint.
+        let position = 0b1101_1111_1000;
+        assert_eq!(
+            decode(
+                OWN,
+                &setpoint_msg(position, 365_000_000, 1_202_500_000, MAV_FRAME_GLOBAL_INT)
+            )
+            .map(|d| (d.request, d.ack)),
+            Some((
+                Request::GuidedTarget {
+                    lat_e7: 365_000_000,
+                    lon_e7: 1_202_500_000
+                },
+                None
+            ))
+        );
+        // Yaw only (position, velocity, acceleration and yaw rate ignored), lat/lon left 0: no
+        // target at 0,0 - the setpoint changes nothing here.
+        let yaw_only = 0b1001_1111_1111;
+        assert_eq!(
+            decode(OWN, &setpoint_msg(yaw_only, 0, 0, MAV_FRAME_GLOBAL_INT)),
+            None
+        );
+        // ArduPilot reads the position as ignored when any of X, Y, Z is.
+        assert_eq!(
+            decode(
+                OWN,
+                &setpoint_msg(
+                    position | 0b100,
+                    365_000_000,
+                    1_202_500_000,
+                    MAV_FRAME_GLOBAL
+                )
+            ),
+            None
+        );
+        // Without ACC_IGNORE: refused (in GUIDED with ArduPilot's text).
+        assert_eq!(
+            req(&setpoint_msg(
+                0b1100_0011_1000,
+                365_000_000,
+                1_202_500_000,
+                MAV_FRAME_GLOBAL
+            )),
+            Request::SetpointNeedsAccIgnore
+        );
+        // A local frame, or a used position off the globe: ignored.
+        assert_eq!(
+            decode(
+                OWN,
+                &setpoint_msg(position, 365_000_000, 1_202_500_000, MAV_FRAME_LOCAL_NED)
+            ),
+            None
+        );
+        assert_eq!(
+            decode(
+                OWN,
+                &setpoint_msg(position, 950_000_000, 1_202_500_000, MAV_FRAME_GLOBAL)
+            ),
+            None
+        );
+    }
+
+    #[test]
+    fn set_mode_needs_the_custom_mode_flag() {
+        let do_set_mode = |p1: f32, p2: f32| {
+            req(&long_cmd(
+                MavCmd::MAV_CMD_DO_SET_MODE,
+                [p1, p2, 0.0, 0.0, 0.0, 0.0, 0.0],
+            ))
+        };
+        // The custom-mode flag with others (armed, as MAVProxy and QGC may add): a mode change.
+        assert_eq!(do_set_mode(129.0, 15.0), Request::SetMode(15));
+        // A base mode without the flag is never a mode change, nor arming (ArduPilot: DENIED).
+        assert_eq!(do_set_mode(0.0, 15.0), Request::Denied);
+        assert_eq!(do_set_mode(128.0 + 64.0 + 16.0, 15.0), Request::Denied);
+        assert_eq!(do_set_mode(f32::NAN, 15.0), Request::Denied);
+        assert_eq!(do_set_mode(256.0, 15.0), Request::Denied);
+        // The safety-switch form (base 128, custom 0 or 1): no safety switch here.
+        assert_eq!(do_set_mode(128.0, 0.0), Request::Unsupported);
+        // The legacy message: the same rule, and no COMMAND_ACK (ArduPilot sends none).
+        let legacy = |base: u8| {
+            decode(
+                OWN,
+                &MavMessage::SET_MODE(mavlink::dialects::ardupilotmega::SET_MODE_DATA {
+                    custom_mode: 15,
+                    target_system: 1,
+                    base_mode: MavModeFlag::from_bits_retain(base),
+                }),
+            )
+            .map(|d| (d.request, d.ack))
+        };
+        assert_eq!(legacy(1), Some((Request::SetMode(15), None)));
+        assert_eq!(legacy(0), Some((Request::Denied, None)));
+        assert_eq!(legacy(128 | 16), Some((Request::Denied, None)));
+    }
+
+    #[test]
+    fn set_mission_current_passes_its_params_to_the_mission_server() {
+        assert_eq!(
+            req(&long_cmd(
+                MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT,
+                [-1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+            )),
+            Request::SetMissionCurrent {
+                seq: -1.0,
+                reset: 1.0
             }
         );
     }

@@ -95,3 +95,66 @@ def test_message_interval_is_kept_on_the_vehicle_clock(start_sim):
     assert command(conn, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_BATTERY_STATUS, 100_000) == (
         M.MAV_RESULT_DENIED
     )
+
+
+def cargo_version():
+    """(major, minor, patch) of Cargo.toml's package version."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[2] / "Cargo.toml").read_text()
+    return tuple(int(x) for x in re.search(r'^version = "(\d+)\.(\d+)\.(\d+)', text, re.M).groups())
+
+
+def test_autopilot_version_is_the_project_version_as_dev(sim):
+    # QGC reads flight_sw_version as ArduPilot does (major, minor, patch, type from the top
+    # byte) and, for FIRMWARE_VERSION_TYPE_OFFICIAL only, nags that ArduPilot's latest stable
+    # is newer: sailmpc's own number, typed DEV.
+    _, conn = sim
+    assert command(conn, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == (
+        M.MAV_RESULT_ACCEPTED
+    )
+    v = expect(conn, "AUTOPILOT_VERSION", 5).flight_sw_version
+    assert ((v >> 24) & 0xFF, (v >> 16) & 0xFF, (v >> 8) & 0xFF) == cargo_version()
+    assert v & 0xFF == M.FIRMWARE_VERSION_TYPE_DEV
+
+
+def heartbeat_mode(conn):
+    return expect(conn, "HEARTBEAT", 5, lambda h: h.get_srcComponent() == 1).custom_mode
+
+
+def test_commands_are_decoded_as_ardupilot_rover_does(sim):
+    _, conn = sim
+    HOLD, LOITER, GUIDED = 4, 5, 15
+    # DO_SET_MODE without MAV_MODE_FLAG_CUSTOM_MODE_ENABLED is DENIED and changes nothing.
+    assert command(conn, M.MAV_CMD_DO_SET_MODE, 0, LOITER) == M.MAV_RESULT_DENIED
+    assert heartbeat_mode(conn) == HOLD
+    # DO_REPOSITION (COMMAND_INT, as QGC sends it): 0,0 is DENIED; outside GUIDED the
+    # change-mode flag is needed.
+    def reposition(flags, lat, lon):
+        conn.mav.command_int_send(
+            1, 1, M.MAV_FRAME_GLOBAL, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, flags, 0, 0, lat, lon, 0
+        )
+        return expect(conn, "COMMAND_ACK", 5, lambda a: a.command == M.MAV_CMD_DO_REPOSITION).result
+
+    assert reposition(1, 0, 0) == M.MAV_RESULT_DENIED
+    assert reposition(0, 360700000, 1203700000) == M.MAV_RESULT_DENIED
+    assert heartbeat_mode(conn) == HOLD
+    assert reposition(1, 360700000, 1203700000) == M.MAV_RESULT_ACCEPTED
+    assert heartbeat_mode(conn) == GUIDED
+    target = expect(conn, "NAV_CONTROLLER_OUTPUT", 5)
+    # A yaw-only setpoint (position, velocity, acceleration, yaw rate ignored) with lat/lon 0
+    # does not send the boat to 0,0: the distance to the target stays about 400 m.
+    yaw_only = 0b1001_1111_1111
+    conn.mav.set_position_target_global_int_send(
+        0, 1, 1, M.MAV_FRAME_GLOBAL_INT, yaw_only, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1.0, 0
+    )
+    time.sleep(0.5)
+    while conn.recv_match(blocking=False) is not None:
+        pass
+    after = expect(conn, "NAV_CONTROLLER_OUTPUT", 5)
+    assert abs(after.wp_dist - target.wp_dist) < 50, (target.wp_dist, after.wp_dist)
+    # DO_SET_MISSION_CURRENT -1 ("keep the item") is ACCEPTED by the mission server, and an
+    # item past the end FAILED, as the server's rule says.
+    assert command(conn, M.MAV_CMD_DO_SET_MISSION_CURRENT, -1, 1) == M.MAV_RESULT_ACCEPTED
+    assert command(conn, M.MAV_CMD_DO_SET_MISSION_CURRENT, 999, 0) == M.MAV_RESULT_FAILED
