@@ -31,6 +31,8 @@ companion.log. --stop-on-handback S ends the run S seconds (FC time) after the c
 back (end "handback"): the rest would be ArduPilot alone, which the baseline already measures.
 The wall time of the AUTO part and its ratio to the FC time are recorded too (does the run keep
 up with --speedup?).
+SIGINT / SIGTERM during the mission end the recording (end "interrupted"); the summary is still
+written.
 
 Cross-track of leg k is the signed flat-earth distance (m, positive = right of the track) from
 the straight line mark k-1 -> mark k, where mark 0 is home (the mission's item 0), over the

@@ -73,10 +73,11 @@ impl CompanionArgs {
             };
             let s = runtime.block_on(behind::run(cfg))?;
             println!(
-                "companion: {:.1} s of vehicle time, commanded {} control periods, {} items reached, {} mission downloads, {} reconnects",
+                "companion: {:.1} s of vehicle time, commanded {} control periods, {} items reached, {} fallbacks, {} mission downloads, {} reconnects",
                 s.vehicle_time_s,
                 s.periods_commanded,
                 s.arrivals.len(),
+                s.fallbacks,
                 s.downloads,
                 s.reconnects
             );

@@ -183,6 +183,9 @@ pub struct Autopilot {
     pending: Vec<Event>,
     /// The mission's opaque_id, so that a checkpoint names the mission it belongs to.
     mission_id: u32,
+    /// Behind a flight controller: the last item is reached when the flight controller says
+    /// so (its radius and its finish line), not by this autopilot's own rule.
+    fc_ends_mission: bool,
 }
 
 /// What a restart needs to carry on where the autopilot was: the state directory keeps the
@@ -232,7 +235,22 @@ impl Autopilot {
             position: Point::default(),
             pending: Vec::new(),
             mission_id: Mission::default().opaque_id(),
+            fc_ends_mission: false,
         }
+    }
+
+    /// Behind a flight controller, whose sequencing is the one that counts: on the last item
+    /// the boat sails on along the leg, past the mark, until the flight controller's own rule
+    /// (inside its WP_RADIUS, or past the finish line) ends the mission. Stopping at this
+    /// autopilot's radius would leave the boat short of the flight controller's.
+    pub fn leave_the_last_arrival_to_the_fc(&mut self, on: bool) {
+        self.fc_ends_mission = on;
+    }
+
+    fn last_item_is_the_fcs(&self) -> bool {
+        self.fc_ends_mission
+            && self.mode == Mode::Auto
+            && usize::from(self.current) >= self.mission_items()
     }
 
     /// Replaces the parameters; the controller is rebuilt with them (its memory starts afresh).
@@ -592,7 +610,8 @@ impl Autopilot {
             let Some(target) = self.target else { break };
             let pos = target.leg.locate(&self.position);
             let distance = self.position.distance(&target.leg.to);
-            if distance <= target.radius || pos.along_track >= pos.length {
+            let reached = distance <= target.radius || pos.along_track >= pos.length;
+            if reached && !self.last_item_is_the_fcs() {
                 self.arrive();
                 continue;
             }

@@ -59,6 +59,8 @@ pub struct BehindSummary {
     pub arrivals: Vec<(u16, f64)>,
     /// Mission downloads completed.
     pub downloads: u64,
+    /// Control periods in which the controller fell back to its baseline.
+    pub fallbacks: u64,
     /// Times the link was lost and reconnected.
     pub reconnects: u64,
 }
@@ -145,8 +147,10 @@ pub async fn run(cfg: BehindConfig) -> anyhow::Result<BehindSummary> {
             next_control = now + control_ms;
             let step = follower.step(now, &tick.view);
             for e in &step.events {
-                if let Event::ItemReached(seq) = e {
-                    summary.arrivals.push((*seq, now as f64 / 1000.0));
+                match e {
+                    Event::ItemReached(seq) => summary.arrivals.push((*seq, now as f64 / 1000.0)),
+                    Event::Fallback => summary.fallbacks += 1,
+                    _ => {}
                 }
             }
             out.extend(step.out);

@@ -34,6 +34,9 @@ use super::rudder_watch::RudderWatch;
 /// The flight controller's modes in which the companion sails (its Lua script's `SAIL_MODES`).
 pub const COMPANION_MODES: &[Mode] = &[Mode::Auto];
 
+/// MISSION_CURRENT's mission_state when the mission is done (MISSION_STATE_COMPLETE).
+const MISSION_STATE_COMPLETE: u8 = 5;
+
 /// A flight-controller heartbeat older than this (vehicle time) stops the companion, ms.
 pub const FC_HEARTBEAT_TIMEOUT_MS: u64 = 3_000;
 
@@ -50,6 +53,8 @@ pub enum Standby {
     NoData,
     /// The rudder watch tripped: the controller does not know this boat.
     RudderStopToStop,
+    /// The flight controller says its mission is complete.
+    MissionComplete,
 }
 
 impl Standby {
@@ -61,6 +66,7 @@ impl Standby {
             Standby::NoMission => "Companion standby: FC mission not read yet",
             Standby::NoData => "Companion standby: no fresh state or wind",
             Standby::RudderStopToStop => "Rudder stop-to-stop: companion hands back to FC",
+            Standby::MissionComplete => "Companion standby: FC mission complete",
         }
     }
 }
@@ -98,8 +104,10 @@ impl Follower {
     /// A follower predicting with `boat`, with `params` (CTRL_TYPE, MPC_*, ...).
     pub fn new(boat: Boat, params: ParamStore) -> Self {
         let rudder_max = params.read_deg(&crate::control::RUD_MAX);
+        let mut ap = Autopilot::new(boat, params.clone());
+        ap.leave_the_last_arrival_to_the_fc(true);
         Follower {
-            ap: Autopilot::new(boat, params.clone()),
+            ap,
             failsafe: Failsafe::new(&params),
             watch: RudderWatch::new(rudder_max),
             params,
@@ -195,6 +203,12 @@ impl Follower {
         }
         if !self.has_mission || self.ap.mode() != Mode::Auto {
             return Some(Standby::NoMission);
+        }
+        if view
+            .mission_current()
+            .is_some_and(|m| m.value.state == MISSION_STATE_COMPLETE)
+        {
+            return Some(Standby::MissionComplete);
         }
         if self.failsafe.sensors_stale() {
             return Some(Standby::NoData);
@@ -450,6 +464,46 @@ mod tests {
         view.fold(FC, &mission_current(2));
         f.step(2000, &view);
         assert_eq!(f.autopilot().current_item(), 1);
+    }
+
+    #[test]
+    fn the_last_mark_is_reached_when_the_flight_controller_says_so() {
+        let mut f = follower();
+        let origin = GeoOrigin::from_degrees(HOME.0, HOME.1);
+        let (lat, lon) = origin.to_global(30.0, 30.0);
+        let mut near = MissionItem::waypoint(1, to_deg_e7(lat), to_deg_e7(lon));
+        near.frame = MavFrame::MAV_FRAME_GLOBAL;
+        let (m, _) = mission();
+        // One mark 42 m away; the boat starts 42 m from it, so a 50 m radius is reached at once.
+        f.set_mission(Mission::new(vec![m.items[0].clone(), near]), vec![0, 1]);
+        let mut params = crate::default_params();
+        params.set("WP_RADIUS", 50.0).expect("in range");
+        f.set_params(params);
+        let mut view = VehicleView::new(1);
+        view.fold(FC, &heartbeat(Mode::Auto, true));
+        view.fold(FC, &mission_current(1));
+        telemetry(&mut view, 1000);
+        let s = f.step(1000, &view);
+        assert!(
+            s.input.is_some(),
+            "sails on past its own radius: {:?}",
+            s.standby
+        );
+        assert!(
+            !s.events.contains(&Event::MissionComplete),
+            "{:?}",
+            s.events
+        );
+        let done = MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
+            seq: 1,
+            total: 1,
+            mission_state: MissionState::MISSION_STATE_COMPLETE,
+            ..Default::default()
+        });
+        view.fold(FC, &done);
+        telemetry(&mut view, 1500);
+        let s = f.step(1500, &view);
+        assert_eq!((s.input, s.standby), (None, Some(Standby::MissionComplete)));
     }
 
     #[test]

@@ -211,3 +211,39 @@ def test_without_a_wind_speed_sensor_the_companion_sails_on_the_apparent_wind(tm
         if comp is not None:
             comp.kill()
         fc.stop()
+
+
+def test_the_companion_sails_a_mission_to_the_end_on_ardupilots_boat(tmp_path):
+    """The first two legs of the paper's four-point mission (a broad reach north-east, then a
+    beat north-west 45 deg off the wind) in 3 m/s from the west, SIM_Sailboat's boat: the
+    companion sails both legs itself, its rudder guard never trips, ArduPilot completes the
+    mission. MPC_T 0.1: SIM_Sailboat turns about 127 deg/s at full rudder, and the MPC's
+    forward-Euler prediction of that mode is unstable at longer periods (results/ardupilot)."""
+    parm = tmp_path / "west_wind.parm"
+    parm.write_text("SIM_WIND_DIR 270\nWP_RADIUS 10\n")
+    # Speed-up 2, not 5: the loop's wall-clock latency counts that many times over on the FC's
+    # clock, and at 5 a 0.1 s control period on a boat this quick lost its grip (a hold ran
+    # out, the beat was not finished in 600 s).
+    fc = FC(speedup=2, connect_companion=False, extra_defaults=[parm])
+    comp = None
+    try:
+        comp = Companion(fc, tmp_path, "--set", "MPC_T=0.1")
+        start = fc.gcs.mark()
+        fc.wait_armable_and_arm()
+        legs = [(36.0664 + 100 / 111_195, 120.37 + 100 / (111_195 * 0.80804)),
+                (36.0664 + 200 / 111_195, 120.37)]
+        assert fc.upload_mission(legs) == M.MAV_MISSION_ACCEPTED
+        fc.set_mode(AUTO, timeout=30)
+        wait_text(fc, start, "sailmpc: companion steering", 30, comp)
+        done, _ = fc.gcs.wait("STATUSTEXT", 150, lambda t: "Mission Complete" in t.text
+                              or "Reached waypoint #2" in t.text, start=start, fail=False)
+        texts = texts_since(fc, start)
+        assert done is not None, f"mission not completed; saw {texts[-12:]}\n{comp.text()}"
+        assert not any("stop-to-stop" in t or "companion released" in t for t in texts), (
+            f"the companion let go before the end: {texts}")
+        reached = [t for t in texts if t.startswith("Reached waypoint")]
+        print(f"\n{reached}; companion: {comp.text().splitlines()[-3:]}")
+    finally:
+        if comp is not None:
+            comp.kill()
+        fc.stop()
