@@ -391,6 +391,17 @@ mod tests {
         Follower::new(Boat::fujin(), crate::default_params())
     }
 
+    /// A follower with the mission, the flight controller armed in AUTO, telemetry at 1 s.
+    fn sailing_in_auto() -> (Follower, VehicleView) {
+        let mut f = follower();
+        let (m, seqs) = mission();
+        f.set_mission(m, seqs);
+        let mut view = VehicleView::new(1);
+        view.fold(FC, &heartbeat(Mode::Auto, true));
+        telemetry(&mut view, 1000);
+        (f, view)
+    }
+
     #[test]
     fn sails_only_armed_in_auto_with_the_flight_controllers_mission() {
         let mut f = follower();
@@ -421,12 +432,7 @@ mod tests {
 
     #[test]
     fn a_silent_flight_controller_or_stale_data_stop_the_companion() {
-        let mut f = follower();
-        let (m, seqs) = mission();
-        f.set_mission(m, seqs);
-        let mut view = VehicleView::new(1);
-        view.fold(FC, &heartbeat(Mode::Auto, true));
-        telemetry(&mut view, 1000);
+        let (mut f, mut view) = sailing_in_auto();
         assert!(f.step(1000, &view).input.is_some());
         // Telemetry goes on, the heartbeat stops.
         telemetry(&mut view, 1000 + FC_HEARTBEAT_TIMEOUT_MS + 500);
@@ -443,12 +449,7 @@ mod tests {
 
     #[test]
     fn the_flight_controllers_current_item_wins_when_it_changes() {
-        let mut f = follower();
-        let (m, seqs) = mission();
-        f.set_mission(m, seqs);
-        let mut view = VehicleView::new(1);
-        view.fold(FC, &heartbeat(Mode::Auto, true));
-        telemetry(&mut view, 1000);
+        let (mut f, mut view) = sailing_in_auto();
         view.fold(FC, &mission_current(1));
         f.step(1000, &view);
         assert_eq!(f.autopilot().current_item(), 1);
@@ -508,12 +509,7 @@ mod tests {
 
     #[test]
     fn a_rudder_driven_stop_to_stop_hands_the_boat_back_until_engaged_again() {
-        let mut f = follower();
-        let (m, seqs) = mission();
-        f.set_mission(m, seqs);
-        let mut view = VehicleView::new(1);
-        view.fold(FC, &heartbeat(Mode::Auto, true));
-        telemetry(&mut view, 1000);
+        let (mut f, mut view) = sailing_in_auto();
         assert!(f.step(1000, &view).input.is_some());
         // The controller has been driving the rudder from stop to stop.
         let max = f.params.read_deg(&crate::control::RUD_MAX);

@@ -191,6 +191,22 @@ class FcHelpers:
     """What a test asks of either flight controller (ArduPilot's SITL here, the emulator in
     emulator_fc.py) over its `gcs` and `companion` links: one implementation for both."""
 
+    def _heartbeats(self):
+        while not self._hb_stop.wait(0.5):
+            for link in list(self.links):
+                if link is self.gcs:
+                    typ = M.MAV_TYPE_GCS
+                else:
+                    typ = M.MAV_TYPE_ONBOARD_CONTROLLER
+                try:
+                    link.send("heartbeat_send", typ, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                except Exception:
+                    pass
+
+    def _quiet_streams(self, link):
+        """No periodic streams but what a test asks for (HEARTBEAT always comes)."""
+        link.send("request_data_stream_send", FC_SYSID, FC_COMPID, M.MAV_DATA_STREAM_ALL, 0, 0)
+
     def command(self, link, cmd, *params, timeout=5.0):
         """COMMAND_LONG `cmd` on `link` to the FC; returns the COMMAND_ACK."""
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
@@ -294,22 +310,6 @@ class FC(FcHelpers):
         link = Link(port, sysid, compid)
         self.links.append(link)
         return link
-
-    def _heartbeats(self):
-        while not self._hb_stop.wait(0.5):
-            for link in list(self.links):
-                if link is self.gcs:
-                    typ = M.MAV_TYPE_GCS
-                else:
-                    typ = M.MAV_TYPE_ONBOARD_CONTROLLER
-                try:
-                    link.send("heartbeat_send", typ, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-                except Exception:
-                    pass
-
-    def _quiet_streams(self, link):
-        """No periodic streams but what a test asks for (HEARTBEAT always comes)."""
-        link.send("request_data_stream_send", FC_SYSID, FC_COMPID, M.MAV_DATA_STREAM_ALL, 0, 0)
 
     def check_alive(self):
         if self.proc.poll() is not None:

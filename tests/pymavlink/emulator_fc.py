@@ -139,18 +139,6 @@ class EmulatorFC(FcHelpers):
         self.links.append(link)
         return link
 
-    def _heartbeats(self):
-        while not self._hb_stop.wait(0.5):
-            for link in list(self.links):
-                typ = M.MAV_TYPE_GCS if link is self.gcs else M.MAV_TYPE_ONBOARD_CONTROLLER
-                try:
-                    link.send("heartbeat_send", typ, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-                except Exception:
-                    pass
-
-    def _quiet_streams(self, link):
-        link.send("request_data_stream_send", FC_SYSID, FC_COMPID, M.MAV_DATA_STREAM_ALL, 0, 0)
-
     def check_alive(self):
         if self.proc.poll() is not None:
             raise AssertionError(f"sailmpc sitl exited with {self.proc.returncode}: {self.log_text()}")
