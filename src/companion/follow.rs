@@ -172,9 +172,7 @@ impl Follower {
         }
         if let Some(hb) = view.heartbeat() {
             let _ = self.ap.arm(hb.value.armed, true);
-            // Modes the autopilot does not fly (ACRO, STEERING, SMART_RTL, ...) are MANUAL
-            // to it: the companion does not command.
-            let mode = Mode::from_number(hb.value.custom_mode).unwrap_or(Mode::Manual);
+            let mode = fc_mode(view);
             if self.ap.mode() != mode {
                 // AUTO without a mission is refused until the download lands; retried each step.
                 let _ = self.ap.set_mode(mode);
@@ -198,7 +196,7 @@ impl Follower {
         if !fresh_hb {
             return Some(Standby::NoHeartbeat);
         }
-        if !self.ap.armed() || !COMPANION_MODES.contains(&self.fc_mode(view)) {
+        if !self.ap.armed() || !COMPANION_MODES.contains(&fc_mode(view)) {
             return Some(Standby::NotEngaged);
         }
         if !self.has_mission || self.ap.mode() != Mode::Auto {
@@ -219,12 +217,6 @@ impl Follower {
         None
     }
 
-    fn fc_mode(&self, view: &VehicleView) -> Mode {
-        view.heartbeat()
-            .and_then(|h| Mode::from_number(h.value.custom_mode))
-            .unwrap_or(Mode::Manual)
-    }
-
     /// One control period at vehicle time `now_ms`.
     pub fn step(&mut self, now_ms: u64, view: &VehicleView) -> FollowStep {
         self.mirror(view);
@@ -236,7 +228,7 @@ impl Follower {
         if let Some(ch) = self.failsafe.check_sensors(age) {
             out.push(change_text(ch));
         }
-        let engaged = self.ap.armed() && COMPANION_MODES.contains(&self.fc_mode(view));
+        let engaged = self.ap.armed() && COMPANION_MODES.contains(&fc_mode(view));
         if engaged && !self.engaged {
             // Engaged anew by the pilot or the ground station: the watch starts afresh.
             self.watch.reset();
@@ -287,6 +279,15 @@ impl Follower {
             events,
         }
     }
+}
+
+/// The flight controller's mode as the autopilot knows modes: those it does not fly (ACRO,
+/// STEERING, SMART_RTL, ...), and no heartbeat at all, are MANUAL to it, where the companion
+/// does not command.
+fn fc_mode(view: &VehicleView) -> Mode {
+    view.heartbeat()
+        .and_then(|h| Mode::from_number(h.value.custom_mode))
+        .unwrap_or(Mode::Manual)
 }
 
 fn change_text(ch: Change) -> Outgoing {

@@ -236,7 +236,7 @@ const HOME_POSITION_ID: u32 = 242;
 const HOME_RETRY_MS: u64 = 5_000;
 /// Vehicle time between repeated stream requests in real time, ms. ArduPilot forgets the
 /// intervals at a reboot, and a reboot quicker than [`super::estimator::REBOOT_BACKSTEP_MS`]
-/// does not show on the clock; asking again now and then costs nine small commands.
+/// does not show on the clock; asking again now and then costs six or seven small commands.
 pub const STREAM_REFRESH_MS: u64 = 30_000;
 /// HOME_POSITION requests before giving up (the first fix stays home).
 const HOME_ATTEMPTS: u32 = 10;
@@ -798,7 +798,7 @@ impl VehicleLink {
         &self.view
     }
 
-    /// DO_SET_SERVO commands the vehicle refused.
+    /// Servo commands the vehicle refused (DO_SET_SERVO, or the servo contract's USER_1).
     pub fn refused_servo_commands(&self) -> u64 {
         self.refused_servo
     }

@@ -34,24 +34,6 @@ pub const SERVO_FUNCTIONS: [&str; 4] = [
 /// The ground station's system id: RC_CHANNELS_OVERRIDE from any other system is dropped.
 pub const SYSID_MYGCS: &str = "SYSID_MYGCS";
 
-const fn int(
-    name: &'static str,
-    default: f32,
-    min: f32,
-    max: f32,
-    description: &'static str,
-) -> ParamDef {
-    ParamDef {
-        name,
-        default,
-        min,
-        max,
-        unit: "",
-        description,
-        kind: ParamKind::Int,
-    }
-}
-
 const fn real(
     name: &'static str,
     default: f32,
@@ -123,35 +105,35 @@ pub const PARAMS: &[ParamDef] = &[
     ),
     // ArduPilot's own defaults for a sailboat (Rover's firmware defaults plus the SITL
     // sailboat.parm): the rudder on SERVO1, the mainsail on SERVO4.
-    int(
+    ParamDef::int(
         SERVO_FUNCTIONS[0],
         function::GROUND_STEERING as f32,
         -1.0,
         255.0,
         "SERVO1 output function (26 GroundSteering = rudder, 0 = free for DO_SET_SERVO)",
     ),
-    int(
+    ParamDef::int(
         SERVO_FUNCTIONS[1],
         function::NONE as f32,
         -1.0,
         255.0,
         "SERVO2 output function (drives nothing on this boat)",
     ),
-    int(
+    ParamDef::int(
         SERVO_FUNCTIONS[2],
         function::THROTTLE as f32,
         -1.0,
         255.0,
         "SERVO3 output function (70 Throttle; drives nothing on this boat)",
     ),
-    int(
+    ParamDef::int(
         SERVO_FUNCTIONS[3],
         function::MAINSAIL as f32,
         -1.0,
         255.0,
         "SERVO4 output function (89 MainSail = sail, 0 = free for DO_SET_SERVO)",
     ),
-    int(
+    ParamDef::int(
         SYSID_MYGCS,
         255.0,
         1.0,

@@ -126,7 +126,7 @@ def test_the_companion_steers_through_the_script_and_the_fc_takes_over_when_it_d
     start = fc.gcs.mark()
     sail_in_auto(fc)
     wait_text(fc, start, "Mission read from FC", 30, comp)
-    steering = wait_text(fc, start, "sailmpc: companion steering", 30, comp)
+    wait_text(fc, start, "sailmpc: companion steering", 30, comp)
     # Ten seconds of the FC's clock under the companion's commands.
     t0 = fc.fc_time_us()
     fc.servo(timeout=30, cond=lambda s: s.time_usec > t0 + 10e6)
@@ -155,7 +155,6 @@ def test_the_companion_steers_through_the_script_and_the_fc_takes_over_when_it_d
     print(f"hand-back after SIGKILL: at most {handback_s:.2f} s of the FC's clock "
           f"(last rudder command {last_cmd.value:.0f} us)")
     assert fc.mode() == AUTO and fc.armed(), "the flight controller carries on in AUTO"
-    assert steering is not None
 
 
 def test_hold_from_the_ground_station_stops_the_companion(fc_and_companion):
