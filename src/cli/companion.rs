@@ -70,6 +70,7 @@ impl CompanionArgs {
                 boat,
                 params: self.params.store()?,
                 duration_s: self.duration,
+                lockstep: self.lockstep,
             };
             let s = runtime.block_on(behind::run(cfg))?;
             println!(
@@ -101,6 +102,7 @@ impl CompanionArgs {
             auto_start: self.auto,
             on_complete: None,
             signing: self.signing.options()?,
+            companion_port: None,
         };
         let summary = runtime.block_on(run(cfg))?;
         println!(

@@ -10,7 +10,8 @@ use anyhow::Context;
 use clap::Args;
 use mavlink::dialects::ardupilotmega::{MavCmd, MavFrame};
 
-use sailmpc::companion::run::{run, CompanionConfig, RunSummary, StopWhen};
+use sailmpc::companion::behind::{self, BehindConfig};
+use sailmpc::companion::run::{run, CompanionConfig, CompanionPort, RunSummary, StopWhen};
 use sailmpc::companion::summary;
 use sailmpc::guidance::geo::{to_deg_e7, GeoOrigin};
 use sailmpc::link::Endpoint;
@@ -61,6 +62,10 @@ pub struct SimArgs {
     /// Print no live status line.
     #[arg(long)]
     quiet: bool,
+    /// The emulated flight controller alone, sailing with its own ArduPilot-style
+    /// controller: no companion behind it.
+    #[arg(long)]
+    no_companion: bool,
     #[command(flatten)]
     params: ParamArgs,
     #[command(flatten)]
@@ -120,6 +125,13 @@ impl SimArgs {
         // The program's defaults, not the scenario's [params]: a sim is a boat to sail any
         // mission in (sailing guidance on); the paper's settings belong to the experiments.
         let params = self.params.store()?;
+        // The flight controller sails with ArduPilot's sailing rules whenever the companion
+        // does not (no companion, not in AUTO, a companion gone quiet); the companion sails
+        // with the controller CTRL_TYPE chooses.
+        let mut fc_params = params.clone();
+        fc_params
+            .set(sailmpc::control::CTRL_TYPE.name, 3.0)
+            .map_err(|e| anyhow::anyhow!("CTRL_TYPE 3: {e}"))?;
         let signing = self.signing.options()?;
         let (lat, lon) = scenario
             .home
@@ -175,12 +187,17 @@ impl SimArgs {
                 cfg_gcs,
                 out.display()
             );
+            let (bound_tx, bound_rx) = tokio::sync::oneshot::channel();
+            let companion_port = (!self.no_companion).then(|| CompanionPort {
+                endpoint: sailmpc::link::Endpoint::UdpIn("127.0.0.1:0".into()),
+                bound: Some(bound_tx),
+            });
             let cfg = CompanionConfig {
                 vehicle: vehicle_endpoint,
                 gcs: self.gcs,
                 lockstep: self.lockstep,
                 boat: scenario.boat.clone(),
-                params,
+                params: fc_params,
                 state_dir: Some(self.state_dir.unwrap_or_else(|| out.join("state"))),
                 resume: false,
                 initial_mission: Some(scenario_mission(&scenario, &home)),
@@ -197,8 +214,27 @@ impl SimArgs {
                     }
                 })),
                 signing,
+                companion_port,
             };
-            run(cfg).await
+            let fc = tokio::spawn(run(cfg));
+            // The companion behind the flight controller, as on a boat: it reads the mission
+            // and the mode from the flight controller and steers through its servo contract.
+            let companion = match bound_rx.await {
+                Ok(addr) => Some(tokio::spawn(behind::run(BehindConfig {
+                    vehicle: format!("udpout:{addr}").parse()?,
+                    boat: scenario.boat.clone(),
+                    params,
+                    duration_s: None,
+                    lockstep: self.lockstep,
+                }))),
+                // No companion port (--no-companion), or the flight controller failed first.
+                Err(_) => None,
+            };
+            let summary = fc.await.map_err(|e| anyhow::anyhow!("flight controller: {e}"))?;
+            if let Some(c) = companion {
+                c.abort();
+            }
+            summary
         })?;
         write_outputs(&self.out, &name, &summary)?;
         let arrivals: Vec<String> = summary
@@ -207,7 +243,7 @@ impl SimArgs {
             .map(|(s, t)| format!("#{s} {t:.1} s"))
             .collect();
         println!(
-            "sim: {}; {:.1} s simulated in {:.2} s ({:.0}x); reached {}; max cross-track {:.2} m; heel max {:.1} deg mean {:.1} deg; {}",
+            "sim: {}; {:.1} s simulated in {:.2} s ({:.0}x); reached {}; max cross-track {:.2} m; heel max {:.1} deg mean {:.1} deg; companion sailed {} of {} control periods; {}",
             if summary.completed { "mission complete" } else { "mission not complete" },
             summary.sim_time_s,
             summary.wall_s,
@@ -216,6 +252,8 @@ impl SimArgs {
             summary.max_cross_track(),
             summary.max_heel(),
             summary.mean_heel(),
+            summary.companion_periods,
+            summary.track.len(),
             summary.peak_rss_kb.map(|kb| format!("peak memory {:.1} MB", kb as f64 / 1024.0)).unwrap_or_default()
         );
         std::io::stdout().flush()?;

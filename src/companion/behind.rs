@@ -44,6 +44,9 @@ pub struct BehindConfig {
     pub params: ParamStore,
     /// Stop after this much vehicle time, s.
     pub duration_s: Option<f64>,
+    /// In lockstep with an emulated flight controller (`sailmpc sim --lockstep`): each of its
+    /// markers is answered after this period's commands.
+    pub lockstep: bool,
 }
 
 /// What a run behind a flight controller did.
@@ -70,10 +73,12 @@ pub async fn run(cfg: BehindConfig) -> anyhow::Result<BehindSummary> {
     let started = Instant::now();
     let params = cfg.params.clone();
     let own = (params.read(&SYSID_THISMAV) as u8, COMPANION_COMPONENT);
-    let mut link_cfg = LinkConfig::from_params(&params, own, false)?;
+    let mut link_cfg = LinkConfig::from_params(&params, own, cfg.lockstep)?;
     link_cfg.mission_stream = true;
-    // A flight controller that falls silent pauses control; it does not end the program.
-    link_cfg.tick_timeout = Duration::from_secs_f64(params.read(&FS_SENS_TIMEOUT));
+    if !cfg.lockstep {
+        // A flight controller that falls silent pauses control; it does not end the program.
+        link_cfg.tick_timeout = Duration::from_secs_f64(params.read(&FS_SENS_TIMEOUT));
+    }
     let interrupted = std::sync::Arc::new(tokio::sync::Notify::new());
     listen_for_ctrl_c(interrupted.clone())?;
     let mut summary = BehindSummary::default();

@@ -5,7 +5,7 @@
 //! GCS's, in wall time); the control loop hands it the vehicle time and the autopilot's events
 //! (telemetry rates are the vehicle's, so they hold in lockstep).
 
-use mavlink::dialects::ardupilotmega::{MavMessage, MavResult, MavSeverity, MissionState};
+use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage, MavResult, MavSeverity, MissionState};
 
 use crate::params::ParamStore;
 use crate::protocol::commands::{self, Request};
@@ -14,6 +14,7 @@ use crate::protocol::params::ParamServer;
 use crate::protocol::{status_text, Address, Outgoing};
 
 use super::autopilot::{Autopilot, Event, Mode, Progress};
+use super::servo_gate::{may_steer, ServoGate};
 use super::streams::Schedule;
 use super::telemetry::{self, Snapshot};
 
@@ -57,6 +58,8 @@ pub struct GcsSession {
     schedule: Schedule,
     home_sent: bool,
     fallbacks_reported: u64,
+    /// The companion's holds on the servos (MAV_CMD_USER_1, the script's contract).
+    pub servos: ServoGate,
 }
 
 impl GcsSession {
@@ -73,6 +76,7 @@ impl GcsSession {
             schedule: Schedule::default(),
             home_sent: false,
             fallbacks_reported: 0,
+            servos: ServoGate::default(),
         }
     }
 
@@ -101,6 +105,10 @@ impl GcsSession {
             ap.set_params(self.params.store().clone());
             fx.params_changed = true;
         }
+        if let Some(out) = self.companion_servos(from, msg, ap, snap) {
+            fx.out.extend(out);
+            return fx;
+        }
         if let Some(decoded) = commands::decode(self.own, msg) {
             let (result, mut extra) = self.apply(decoded.request, ap, snap);
             if let Some(cmd) = decoded.ack {
@@ -111,6 +119,32 @@ impl GcsSession {
             self.mission_events(ap, &mut fx);
         }
         fx
+    }
+
+    /// MAV_CMD_USER_1 (COMMAND_LONG, as the script takes it): the companion's servo pulses,
+    /// taken only while it may steer; None for any other message.
+    fn companion_servos(
+        &mut self,
+        from: Address,
+        msg: &MavMessage,
+        ap: &Autopilot,
+        snap: &Snapshot,
+    ) -> Option<Vec<Outgoing>> {
+        let MavMessage::COMMAND_LONG(c) = msg else {
+            return None;
+        };
+        let for_us = crate::protocol::addressed_to(self.own, c.target_system, c.target_component);
+        if !for_us || c.command != MavCmd::MAV_CMD_USER_1 {
+            return None;
+        }
+        let allowed = may_steer(ap.armed(), ap.mode());
+        let now_us = snap.time_ms * 1000;
+        let (result, text) = self
+            .servos
+            .command([c.param1, c.param2, c.param3], allowed, now_us);
+        let mut out = vec![commands::ack(from, c.command, result)];
+        out.extend(text.map(|t| status_text(MavSeverity::MAV_SEVERITY_INFO, t)));
+        Some(out)
     }
 
     /// Hands the mission server's events to the autopilot.

@@ -120,6 +120,43 @@ impl GcsLink {
         self.signing.counters()
     }
 
+    /// Whether a live peer has sent as `id` (system, component).
+    pub fn has_heard(&self, id: Address) -> bool {
+        self.peers.values().any(|p| p.ids.contains(&id))
+    }
+
+    /// Passes on messages from another link with their senders' headers (signed, when
+    /// signing is on): a targeted one to the peers that have its target system (or the fixed
+    /// target when none has), the others to every peer.
+    pub async fn forward(&mut self, msgs: &[(MavHeader, MavMessage)]) -> io::Result<Vec<Vec<u8>>> {
+        let now = Instant::now();
+        self.peers
+            .retain(|_, p| now.duration_since(p.last_heard) < PEER_TIMEOUT);
+        let mut frames = Vec::with_capacity(msgs.len());
+        self.signing.before_send(msgs.len());
+        for (header, msg) in msgs {
+            let mut bytes = Framer::frame_as(*header, msg);
+            self.signing.sign(&mut bytes);
+            let target = super::routing::target_of(msg).map(|(s, _)| s).unwrap_or(0);
+            let mut targets: Vec<SocketAddr> = self
+                .peers
+                .iter()
+                .filter(|(_, p)| target == 0 || p.ids.iter().any(|id| id.0 == target))
+                .map(|(a, _)| *a)
+                .collect();
+            if let Some(f) = self.fixed {
+                if !targets.contains(&f) && (target == 0 || targets.is_empty()) {
+                    targets.push(f);
+                }
+            }
+            for t in targets {
+                let _ = self.socket.send_to(&bytes, t).await;
+            }
+            frames.push(bytes);
+        }
+        Ok(frames)
+    }
+
     /// Number of live peers (not counting a fixed udpout target that has not spoken).
     pub fn peers(&self) -> usize {
         self.peers.len()

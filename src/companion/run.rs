@@ -34,7 +34,9 @@ use super::persist::StateDir;
 use super::resume::{self, Recorder};
 use super::telemetry::{self, Snapshot};
 use super::tlog::Tlog;
-use super::vehicle_link::{LinkConfig, VehicleLink, VehicleLinkError};
+use super::routing::{route, target_of};
+use super::servo_gate::may_steer;
+use super::vehicle_link::{LinkConfig, ServoMode, VehicleLink, VehicleLinkError};
 
 /// SYSID_THISMAV: this vehicle's MAVLink system id.
 pub const SYSID_THISMAV: ParamDef = ParamDef::int(
@@ -99,6 +101,20 @@ pub struct CompanionConfig {
     pub on_complete: Option<OnComplete>,
     /// MAVLink 2 signing on the GCS link (default: off unless the state directory holds a key).
     pub signing: SigningOptions,
+    /// Play the flight controller (`sailmpc sim`): a companion connects to this endpoint as
+    /// component 191, messages are routed between it and the ground stations, its
+    /// MAV_CMD_USER_1 pulses drive the servos while armed in AUTO, and this run's own
+    /// controller sails otherwise; the servos are commanded with the flight controller's
+    /// outputs ([`ServoMode::FcOutputs`]). None: the companion in front of a vehicle.
+    pub companion_port: Option<CompanionPort>,
+}
+
+/// The flight controller's link to its companion (see [`CompanionConfig::companion_port`]).
+pub struct CompanionPort {
+    /// Where the companion connects (udpin; port 0 picks a free one).
+    pub endpoint: Endpoint,
+    /// Told the address bound, once it is.
+    pub bound: Option<tokio::sync::oneshot::Sender<std::net::SocketAddr>>,
 }
 
 /// One control period of the track.
@@ -141,6 +157,9 @@ pub struct RunSummary {
     pub completed: bool,
     /// Periods the controller fell back to its baseline.
     pub fallbacks: u64,
+    /// Control periods in which the companion's pulses were on the outputs (when this run
+    /// plays the flight controller).
+    pub companion_periods: u64,
     /// The track, one point per control period.
     pub track: Vec<TrackPoint>,
     /// Mission waypoints in the local frame (north, east, radius), for plots.
@@ -309,9 +328,25 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
         }
         None => None,
     };
+    let mut port = None;
+    if let Some(cp) = cfg.companion_port.as_mut() {
+        let l = GcsLink::bind(&cp.endpoint, own)
+            .await
+            .with_context(|| format!("companion port {}", cp.endpoint))?;
+        let addr = l.local_addr()?;
+        println!("sailmpc: companion port on {addr}");
+        std::io::Write::flush(&mut std::io::stdout())?;
+        if let Some(tx) = cp.bound.take() {
+            let _ = tx.send(addr);
+        }
+        port = Some(l);
+    }
+    let plays_fc = port.is_some();
+    let (marker_tx, mut markers) = tokio::sync::watch::channel(None::<u32>);
     let (tx, rx) = mpsc::unbounded_channel::<Vec<Outgoing>>();
     let _ = tx.send(boot_texts);
-    let gcs_task = tokio::spawn(gcs_loop(gcs_link, core.clone(), rx, tlog, clock.clone()));
+    let links = Links { gcs: gcs_link, port };
+    let gcs_task = tokio::spawn(gcs_loop(links, core.clone(), rx, tlog, clock.clone(), marker_tx));
 
     let mut link_cfg = LinkConfig::from_params(
         &params,
@@ -322,6 +357,12 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
         // A vehicle that falls silent must trip the data failsafe, not end the program.
         link_cfg.tick_timeout = Duration::from_secs_f64(params.read(&FS_SENS_TIMEOUT));
     }
+    if plays_fc {
+        link_cfg.servos.mode = ServoMode::FcOutputs;
+    }
+    let mut own_input = None;
+    let mut companion = CompanionClock::default();
+    let mut next_companion_heartbeat = 0u64;
     let mut link = tokio::select! {
         link = VehicleLink::connect_with(&cfg.vehicle, link_cfg) => link?,
         _ = interrupted.notified() => {
@@ -478,10 +519,57 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
                     .iter()
                     .map(|n| status_text(n.severity(), &n.text())),
             );
+            if plays_fc && now >= next_companion_heartbeat {
+                // The companion judges the flight controller's HEARTBEAT on the vehicle
+                // clock, as it would ArduPilot's at a speed-up; the ground stations' go at
+                // 1 Hz of wall time from the GCS task.
+                next_companion_heartbeat = now + 1000;
+                out.push(Outgoing::to(
+                    (own.0, super::vehicle_link::COMPANION_COMPONENT),
+                    telemetry::heartbeat(&c.ap),
+                ));
+            }
+            if plays_fc && !may_steer(c.ap.armed(), c.ap.mode()) {
+                // Leaving AUTO or disarming gives the outputs back at once, as the script does.
+                if let Some(text) = c.gcs.servos.release() {
+                    out.push(status_text(MavSeverity::MAV_SEVERITY_INFO, text));
+                }
+            }
             status.show(&c.ap, &c.snap);
             out
         };
         let _ = tx.send(out);
+        if plays_fc {
+            if control_tick {
+                own_input = input;
+            }
+            if cfg.lockstep {
+                // The companion answers each period before time moves on: its commands for
+                // [now, now + tick) are then in before the physics steps.
+                let marker = crate::sitl::lockstep::emulator_marker(now * 1000).message();
+                let _ = tx.send(vec![Outgoing::broadcast(marker)]);
+                if let Some(text) = companion.wait(&mut markers, now).await {
+                    let _ = tx.send(vec![status_text(MavSeverity::MAV_SEVERITY_WARNING, text)]);
+                }
+            }
+            let (out, output) = {
+                let mut c = lock(&core);
+                let (pulses, text) = c.gcs.servos.pulses(now * 1000);
+                let output = fc_output(own_input, pulses, &link_cfg.servos);
+                if control_tick {
+                    c.snap.input = output;
+                    summary.companion_periods +=
+                        u64::from(pulses.rudder.is_some() || pulses.sail.is_some());
+                    if let (Some(p), Some(u)) = (summary.track.last_mut(), output) {
+                        p.sail_deg = u.sail.to_degrees();
+                        p.rudder_deg = u.rudder.to_degrees();
+                    }
+                }
+                (text.map(|t| status_text(MavSeverity::MAV_SEVERITY_INFO, t)), output)
+            };
+            let _ = tx.send(out.into_iter().collect());
+            input = output;
+        }
         if summary.completed && !completion_reported {
             completion_reported = true;
             if let Some(f) = cfg.on_complete.as_mut() {
@@ -499,7 +587,7 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
             .stop
             .duration_s
             .is_some_and(|d| now as f64 / 1000.0 >= d);
-        let sent = if control_tick {
+        let sent = if control_tick || plays_fc {
             link.command(input).await
         } else {
             link.keep().await
@@ -667,70 +755,175 @@ fn waypoints(ap: &Autopilot, mission: &Mission, params: &ParamStore) -> Vec<(f64
         .collect()
 }
 
-/// The GCS task: inbound messages, the outbox from the control loop, HEARTBEAT, polling.
+/// The flight controller's links: the ground stations', and (when it plays the flight
+/// controller) the companion's.
+struct Links {
+    gcs: GcsLink,
+    port: Option<GcsLink>,
+}
+
+impl Links {
+    /// Waits for the next datagram on either link: its messages and whether it came from the
+    /// companion's port.
+    async fn recv(&mut self) -> (std::io::Result<Vec<(mavlink::MavHeader, MavMessage)>>, bool) {
+        match self.port.as_mut() {
+            None => (self.gcs.recv().await, false),
+            Some(port) => tokio::select! {
+                r = self.gcs.recv() => (r, false),
+                r = port.recv() => (r, true),
+            },
+        }
+    }
+
+    /// Sends `out`: lockstep markers and replies to an address heard on the companion's port
+    /// go there only, other replies to the ground stations, broadcasts to both. Returns the
+    /// frames sent on the ground-station link, for the tlog.
+    async fn send(&mut self, out: &[Outgoing]) -> Vec<Vec<u8>> {
+        let Some(port) = self.port.as_mut() else {
+            return self.gcs.send(out).await.unwrap_or_default();
+        };
+        let (mut to_gcs, mut to_port) = (Vec::new(), Vec::new());
+        for o in out {
+            let marker = crate::sitl::lockstep::Marker::parse(&o.msg).is_some();
+            let companion = o.target.1 == super::vehicle_link::COMPANION_COMPONENT;
+            if marker || companion || (o.target != crate::protocol::BROADCAST && port.has_heard(o.target)) {
+                to_port.push(o.clone());
+            } else if o.target != crate::protocol::BROADCAST {
+                to_gcs.push(o.clone());
+            } else {
+                to_gcs.push(o.clone());
+                to_port.push(o.clone());
+            }
+        }
+        let _ = port.send(&to_port).await;
+        self.gcs.send(&to_gcs).await.unwrap_or_default()
+    }
+}
+
+/// Handles the messages of one datagram from a ground station or the companion; the
+/// messages to send, and those to pass to the other link ([`route`]).
+fn inbound(
+    core: &Mutex<Core>,
+    msgs: Vec<(mavlink::MavHeader, MavMessage)>,
+    routed: bool,
+) -> (Vec<Outgoing>, Vec<(mavlink::MavHeader, MavMessage)>) {
+    let mut out = Vec::new();
+    let mut forward = Vec::new();
+    for (header, msg) in msgs {
+        let from = (u8::try_from(header.system_id).unwrap_or(0), header.component_id);
+        let mut guard = lock(core);
+        let c = &mut *guard;
+        if routed {
+            let r = route(c.gcs.own(), target_of(&msg));
+            if r.forward {
+                forward.push((header, msg.clone()));
+            }
+            if !r.handle {
+                continue;
+            }
+        }
+        let wall_ms = c.wall_ms();
+        let mut fx = c.gcs.handle(wall_ms, from, &msg, &mut c.ap, &c.snap);
+        // The companion's HEARTBEAT is not a ground station's.
+        if matches!(msg, MavMessage::HEARTBEAT(_)) && from.0 != c.gcs.own().0 {
+            if let Some(ch) = c.failsafe.gcs_heartbeat(wall_ms) {
+                fx.out.push(status_text(MavSeverity::MAV_SEVERITY_INFO, ch.text()));
+            }
+        }
+        if fx.params_changed {
+            let store = c.gcs.params.store().clone();
+            c.failsafe.set_params(&store);
+        }
+        if let Some(store) = &c.store {
+            if fx.mission_changed {
+                if let Err(e) = store.save_mission(c.gcs.missions.mission()) {
+                    eprintln!("sailmpc: error: saving the mission: {e}");
+                }
+            }
+            if fx.params_changed {
+                if let Err(e) = store.save_params(c.gcs.params.store()) {
+                    eprintln!("sailmpc: error: saving the parameters: {e}");
+                }
+            }
+        }
+        // After the mission: a crash between the two leaves a progress that names the old
+        // mission, which is then not resumed.
+        c.record_progress();
+        out.extend(fx.out);
+    }
+    (out, forward)
+}
+
+/// The GCS task: inbound messages (routed between the two links when there is a companion
+/// port), the outbox from the control loop, HEARTBEAT, polling.
 async fn gcs_loop(
-    mut link: GcsLink,
+    mut links: Links,
     core: Arc<Mutex<Core>>,
     mut rx: mpsc::UnboundedReceiver<Vec<Outgoing>>,
     mut tlog: Option<Tlog>,
     clock: Arc<AtomicU64>,
+    markers: tokio::sync::watch::Sender<Option<u32>>,
 ) {
     let mut heartbeat = tokio::time::interval(Duration::from_secs(1));
     let mut poll = tokio::time::interval(Duration::from_millis(50));
+    let routed = links.port.is_some();
     loop {
         let out: Vec<Outgoing> = tokio::select! {
-            r = link.recv() => {
-                let Ok(msgs) = r else { continue };
-                let mut out = Vec::new();
-                for (header, msg) in msgs {
-                    if let Some(t) = tlog.as_mut() {
-                        let _ = t.message(clock.load(Ordering::Relaxed), header, &msg);
-                    }
-                    let from = (u8::try_from(header.system_id).unwrap_or(0), header.component_id);
-                    let mut guard = lock(&core);
-                    let c = &mut *guard;
-                    let wall_ms = c.wall_ms();
-                    let mut fx = c.gcs.handle(wall_ms, from, &msg, &mut c.ap, &c.snap);
-                    if matches!(msg, MavMessage::HEARTBEAT(_)) {
-                        if let Some(ch) = c.failsafe.gcs_heartbeat(wall_ms) {
-                            fx.out.push(status_text(MavSeverity::MAV_SEVERITY_INFO, ch.text()));
+            (r, from_port) = links.recv() => {
+                let Ok(mut msgs) = r else { continue };
+                if from_port {
+                    // The companion's lockstep answers are for the control loop alone.
+                    msgs.retain(|(_, m)| match crate::sitl::lockstep::Marker::parse(m) {
+                        Some(marker) => {
+                            markers.send_replace(Some(marker.time_boot_ms));
+                            false
                         }
+                        None => true,
+                    });
+                } else if let Some(t) = tlog.as_mut() {
+                    for (header, msg) in &msgs {
+                        let _ = t.message(clock.load(Ordering::Relaxed), *header, msg);
                     }
-                    if fx.params_changed {
-                        let store = c.gcs.params.store().clone();
-                        c.failsafe.set_params(&store);
-                    }
-                    if let Some(store) = &c.store {
-                        if fx.mission_changed {
-                            if let Err(e) = store.save_mission(c.gcs.missions.mission()) {
-                                eprintln!("sailmpc: error: saving the mission: {e}");
-                            }
-                        }
-                        if fx.params_changed {
-                            if let Err(e) = store.save_params(c.gcs.params.store()) {
-                                eprintln!("sailmpc: error: saving the parameters: {e}");
-                            }
-                        }
-                    }
-                    // After the mission: a crash between the two leaves a progress that names
-                    // the old mission, which is then not resumed.
-                    c.record_progress();
-                    out.extend(fx.out);
                 }
-                for frame in link.take_undecoded() {
-                    let from = (u8::try_from(frame.header.system_id).unwrap_or(0), frame.header.component_id);
-                    let what = lock(&core).gcs.undecodable(from, &frame);
-                    match what {
-                        Undecodable::Command { command, result } => {
-                            if let Ok(bytes) = link.send_raw_ack(command, result, from).await {
-                                if let Some(t) = tlog.as_mut() {
-                                    let _ = t.frame(clock.load(Ordering::Relaxed), &bytes);
+                let (mut out, forward) = inbound(&core, msgs, routed);
+                if !forward.is_empty() {
+                    let sent = if from_port {
+                        links.gcs.forward(&forward).await.unwrap_or_default()
+                    } else {
+                        match links.port.as_mut() {
+                            Some(p) => {
+                                let _ = p.forward(&forward).await;
+                            }
+                            None => {}
+                        }
+                        Vec::new()
+                    };
+                    if let Some(t) = tlog.as_mut() {
+                        let now = clock.load(Ordering::Relaxed);
+                        for f in sent {
+                            let _ = t.frame(now, &f);
+                        }
+                    }
+                }
+                if !from_port {
+                    for frame in links.gcs.take_undecoded() {
+                        let from = (u8::try_from(frame.header.system_id).unwrap_or(0), frame.header.component_id);
+                        let what = lock(&core).gcs.undecodable(from, &frame);
+                        match what {
+                            Undecodable::Command { command, result } => {
+                                if let Ok(bytes) = links.gcs.send_raw_ack(command, result, from).await {
+                                    if let Some(t) = tlog.as_mut() {
+                                        let _ = t.frame(clock.load(Ordering::Relaxed), &bytes);
+                                    }
                                 }
                             }
+                            Undecodable::Messages(m) => out.extend(m),
+                            Undecodable::Ignore => {}
                         }
-                        Undecodable::Messages(m) => out.extend(m),
-                        Undecodable::Ignore => {}
                     }
+                } else if let Some(p) = links.port.as_mut() {
+                    // Nothing the companion sends is outside the dialect.
+                    let _ = p.take_undecoded();
                 }
                 out
             }
@@ -748,18 +941,81 @@ async fn gcs_loop(
         if out.is_empty() {
             continue;
         }
-        if let Ok(frames) = link.send(&out).await {
-            if let Some(t) = tlog.as_mut() {
-                let now = clock.load(Ordering::Relaxed);
-                for f in frames {
-                    let _ = t.frame(now, &f);
-                }
+        let frames = links.send(&out).await;
+        if let Some(t) = tlog.as_mut() {
+            let now = clock.load(Ordering::Relaxed);
+            for f in frames {
+                let _ = t.frame(now, &f);
             }
         }
     }
     if let Some(t) = tlog.as_mut() {
         let _ = t.flush();
     }
+}
+
+/// In lockstep, whether the companion answers the flight controller's markers: it is waited
+/// for from its first answer on, and no longer once it misses one (the flight controller's
+/// own sailing carries on, as when a companion dies on a boat).
+#[derive(Debug, Default)]
+struct CompanionClock {
+    answering: bool,
+}
+
+/// How long a lockstep flight controller waits for its companion's answer, wall time.
+const COMPANION_ANSWER_WAIT: Duration = Duration::from_secs(2);
+
+impl CompanionClock {
+    /// Waits until the companion has answered the marker for `now_ms` (bounded); a text to
+    /// send when it stopped answering.
+    async fn wait(
+        &mut self,
+        markers: &mut tokio::sync::watch::Receiver<Option<u32>>,
+        now_ms: u64,
+    ) -> Option<&'static str> {
+        if !self.answering {
+            // Its first answer, or its first since it last missed one.
+            self.answering = markers.has_changed().unwrap_or(false);
+            if !self.answering {
+                return None;
+            }
+        }
+        let deadline = tokio::time::Instant::now() + COMPANION_ANSWER_WAIT;
+        loop {
+            if markers
+                .borrow_and_update()
+                .is_some_and(|t| u64::from(t) >= now_ms)
+            {
+                return None;
+            }
+            match tokio::time::timeout_at(deadline, markers.changed()).await {
+                Ok(Ok(())) => continue,
+                _ => {
+                    // Until it answers again: its next marker makes it count once more.
+                    self.answering = false;
+                    return Some("Companion not answering: flight controller sails");
+                }
+            }
+        }
+    }
+}
+
+/// What the flight controller puts on its outputs: the companion's pulses where it holds
+/// them, its own controller's elsewhere (None: nothing commanded).
+fn fc_output(
+    own: Option<crate::model::Input>,
+    pulses: super::servo_gate::Pulses,
+    servos: &super::vehicle_link::ServoConfig,
+) -> Option<crate::model::Input> {
+    let own = own?;
+    Some(crate::model::Input {
+        rudder: pulses
+            .rudder
+            .map_or(own.rudder, |p| servos.rudder.angle(f64::from(p))),
+        sail: pulses
+            .sail
+            .map_or(own.sail, |p| servos.sail.angle(f64::from(p))),
+    })
 }
 
 /// The live status line: mode, waypoint, speed, heading error, heel, cross-track.

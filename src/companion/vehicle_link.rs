@@ -142,8 +142,8 @@ pub const SERVO_MODE: ParamDef = ParamDef::int(
     "SERVO_MODE",
     2.0,
     0.0,
-    2.0,
-    "Servo commands: 0 MAV_CMD_DO_SET_SERVO, 1 RC_CHANNELS_OVERRIDE, 2 MAV_CMD_USER_1 to the flight controller's sailmpc_servo.lua",
+    3.0,
+    "Servo commands: 0 MAV_CMD_DO_SET_SERVO, 1 RC_CHANNELS_OVERRIDE, 2 MAV_CMD_USER_1 to the flight controller's sailmpc_servo.lua, 3 SERVO_OUTPUT_RAW (the emulated flight controller's own outputs to its physics)",
 );
 /// SYSID_VEHICLE: the flight controller's system id.
 pub const SYSID_VEHICLE: ParamDef = ParamDef::int(
@@ -262,6 +262,10 @@ pub enum ServoMode {
     /// its GroundSteering and MainSail outputs only while it lets the companion sail, and
     /// handed back to its own sailing when the hold runs out.
     Script,
+    /// The emulated flight controller's own outputs to its physics (`sailmpc sim`): one
+    /// SERVO_OUTPUT_RAW with both pulses, as SRV_Channels puts them on the outputs. Only the
+    /// emulator's physics reads it; a companion never uses it.
+    FcOutputs,
 }
 
 /// The servo contract's command: MAV_CMD_USER_1, kept from ArduPilot by the script's
@@ -370,6 +374,7 @@ impl ServoConfig {
         let mode = match params.read(&SERVO_MODE).round() as u8 {
             0 => ServoMode::DoSetServo,
             1 => ServoMode::RcOverride,
+            3 => ServoMode::FcOutputs,
             _ => ServoMode::Script,
         };
         Ok(ServoConfig {
@@ -1074,6 +1079,14 @@ impl VehicleLink {
                     self.held = Some((rudder, sail));
                     self.send_held()?;
                 }
+                ServoMode::FcOutputs => {
+                    let msg = fc_outputs(
+                        self.view.time_ms() as u32,
+                        &[(servos.rudder_channel, rudder), (servos.sail_channel, sail)],
+                    );
+                    self.send(msg)?;
+                    self.servo_commands += 1;
+                }
             }
         }
         self.answer_marker()
@@ -1391,6 +1404,29 @@ pub fn servo_refusal_text(channel: u8, result: MavResult) -> String {
     format!("SERVO{channel} {why}: needs SERVO{channel}_FUNCTION 0 or 1")
 }
 
+/// SERVO_OUTPUT_RAW with `channels` (1-based channel, pulse us) set and the others 0, stamped
+/// `time_boot_ms`: the emulated flight controller's outputs to its physics.
+pub fn fc_outputs(time_boot_ms: u32, channels: &[(u8, u16)]) -> MavMessage {
+    let mut raw = [0u16; 8];
+    for &(ch, pwm) in channels {
+        if let Some(slot) = raw.get_mut(usize::from(ch).wrapping_sub(1)) {
+            *slot = pwm;
+        }
+    }
+    MavMessage::SERVO_OUTPUT_RAW(mavlink::dialects::ardupilotmega::SERVO_OUTPUT_RAW_DATA {
+        time_usec: time_boot_ms.wrapping_mul(1000),
+        servo1_raw: raw[0],
+        servo2_raw: raw[1],
+        servo3_raw: raw[2],
+        servo4_raw: raw[3],
+        servo5_raw: raw[4],
+        servo6_raw: raw[5],
+        servo7_raw: raw[6],
+        servo8_raw: raw[7],
+        ..Default::default()
+    })
+}
+
 /// RC_CHANNELS_OVERRIDE setting `channels` = [(channel 1..18, pwm)], leaving the others alone.
 pub fn rc_override(target: (u8, u8), channels: &[(u8, u16)]) -> MavMessage {
     // Channels 1-8: UINT16_MAX leaves a channel alone (0 would release it); 9-18: 0 does.
@@ -1664,3 +1700,5 @@ mod tests {
         assert!(t.len() <= 50, "{} bytes: {t}", t.len());
     }
 }
+
+

@@ -192,6 +192,16 @@ impl Framer {
         bytes
     }
 
+    /// The frame of a message passed on from another link: its sender's header, unchanged
+    /// (a router forwards, it does not re-address).
+    pub fn frame_as(header: MavHeader, msg: &MavMessage) -> Vec<u8> {
+        let mut out = Vec::with_capacity(64);
+        if let Err(e) = mavlink::write_v2_msg(&mut out, header, msg) {
+            unreachable!("serialising into memory failed: {e}");
+        }
+        out
+    }
+
     /// The frame's bytes; the sequence number goes up by one per frame.
     pub fn frame(&mut self, msg: &MavMessage) -> Vec<u8> {
         let header = MavHeader {

@@ -352,6 +352,13 @@ impl Vehicle {
                 }
                 Vec::new()
             }
+            MavMessage::SERVO_OUTPUT_RAW(m) if from.0 == own.0 => {
+                // The flight controller's own outputs, from its vehicle code on this system
+                // (`sailmpc sim`'s flight controller, whose physics this is): what its
+                // SRV_Channels would put on the outputs. A companion hold still wins.
+                self.set_fc_outputs(m);
+                Vec::new()
+            }
             MavMessage::REQUEST_DATA_STREAM(m) if for_us(m.target_system, m.target_component) => {
                 let start = m.start_stop != 0;
                 let now = self.t_us;
@@ -473,6 +480,33 @@ impl Vehicle {
             }
         }
         (MAV_RESULT_ACCEPTED, None)
+    }
+
+    /// The flight controller's own pulses on the rudder and mainsail outputs (found by their
+    /// SERVOn_FUNCTION, as the script finds them); 0 on an output leaves it as it was.
+    fn set_fc_outputs(&mut self, m: &mavlink::dialects::ardupilotmega::SERVO_OUTPUT_RAW_DATA) {
+        let raw = [
+            m.servo1_raw,
+            m.servo2_raw,
+            m.servo3_raw,
+            m.servo4_raw,
+            m.servo5_raw,
+            m.servo6_raw,
+            m.servo7_raw,
+            m.servo8_raw,
+        ];
+        let functions = self.functions();
+        for f in [function::GROUND_STEERING, function::MAINSAIL] {
+            let Some(channel) = outputs::find_channel(&functions, f) else {
+                continue;
+            };
+            let Some(&pwm) = raw.get(usize::from(channel) - 1).filter(|&&p| p > 0) else {
+                continue;
+            };
+            if let Some((servo, cmd)) = self.physical(channel) {
+                *cmd = servo.map.angle(f64::from(pwm));
+            }
+        }
     }
 
     /// MAV_CMD_USER_1, the companion's servo contract (see [`outputs::parse_request`]): the
