@@ -361,7 +361,12 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
         link_cfg.servos.mode = ServoMode::FcOutputs;
     }
     let mut own_input = None;
-    let mut companion = CompanionClock::default();
+    // In lockstep the companion is waited for from the first period, so that a run is the
+    // same whenever the companion's process gets to connect.
+    let mut companion = CompanionClock {
+        answering: plays_fc,
+        first: true,
+    };
     let mut next_companion_heartbeat = 0u64;
     let mut link = tokio::select! {
         link = VehicleLink::connect_with(&cfg.vehicle, link_cfg) => link?,
@@ -931,7 +936,21 @@ async fn gcs_loop(
                 Some(out) => out,
                 None => break,
             },
-            _ = heartbeat.tick() => vec![Outgoing::broadcast(telemetry::heartbeat(&lock(&core).ap))],
+            _ = heartbeat.tick() => {
+                // The ground stations' HEARTBEAT, on the wall clock; the companion gets its
+                // own on the vehicle clock from the control loop (a wall-clock one would reach
+                // it at a different vehicle time in every lockstep run).
+                let hb = [Outgoing::broadcast(telemetry::heartbeat(&lock(&core).ap))];
+                if let Ok(frames) = links.gcs.send(&hb).await {
+                    if let Some(t) = tlog.as_mut() {
+                        let now = clock.load(Ordering::Relaxed);
+                        for f in frames {
+                            let _ = t.frame(now, &f);
+                        }
+                    }
+                }
+                Vec::new()
+            }
             _ = poll.tick() => {
                 let mut c = lock(&core);
                 let now = c.wall_ms();
@@ -960,10 +979,14 @@ async fn gcs_loop(
 #[derive(Debug, Default)]
 struct CompanionClock {
     answering: bool,
+    /// Nothing heard yet: the companion may still be starting.
+    first: bool,
 }
 
 /// How long a lockstep flight controller waits for its companion's answer, wall time.
 const COMPANION_ANSWER_WAIT: Duration = Duration::from_secs(2);
+/// How long it waits for the companion's first answer (its start, its mission download).
+const COMPANION_START_WAIT: Duration = Duration::from_secs(10);
 
 impl CompanionClock {
     /// Waits until the companion has answered the marker for `now_ms` (bounded); a text to
@@ -980,17 +1003,24 @@ impl CompanionClock {
                 return None;
             }
         }
-        let deadline = tokio::time::Instant::now() + COMPANION_ANSWER_WAIT;
+        let wait = if self.first {
+            COMPANION_START_WAIT
+        } else {
+            COMPANION_ANSWER_WAIT
+        };
+        let deadline = tokio::time::Instant::now() + wait;
         loop {
             if markers
                 .borrow_and_update()
                 .is_some_and(|t| u64::from(t) >= now_ms)
             {
+                self.first = false;
                 return None;
             }
             match tokio::time::timeout_at(deadline, markers.changed()).await {
                 Ok(Ok(())) => continue,
                 _ => {
+                    self.first = false;
                     // Until it answers again: its next marker makes it count once more.
                     self.answering = false;
                     return Some("Companion not answering: flight controller sails");
