@@ -38,6 +38,17 @@ pub fn param_tables() -> Vec<&'static [params::ParamDef]> {
     ]
 }
 
+/// The parameters of `sailmpc sim`'s flight controller: the program's, and the output and
+/// ground-station parameters ArduPilot has (SERVOn_FUNCTION, SYSID_MYGCS), at their defaults.
+pub fn flight_controller_params() -> params::ParamStore {
+    let mut tables = param_tables();
+    tables.push(sitl::params::OUTPUT_PARAMS);
+    match params::ParamStore::new(&tables) {
+        Ok(store) => store,
+        Err(e) => panic!("the parameter tables are inconsistent: {e}"),
+    }
+}
+
 /// A parameter store with every parameter at its default.
 pub fn default_params() -> params::ParamStore {
     match params::ParamStore::new(&param_tables()) {

@@ -106,9 +106,11 @@ fn an_unattended_lockstep_run_matches_the_in_process_experiment() {
     );
     let expected = &runs[0].metrics.arrival_s;
     assert_eq!(times.len(), 4, "{stdout}");
+    // The flight controller's own sailing has the boat until the companion behind it has
+    // read the mission (a few periods): the arrivals may differ by that much.
     for (got, want) in times.iter().zip(expected) {
         assert!(
-            (got - want).abs() <= 0.5,
+            (got - want).abs() <= 1.5,
             "arrivals over MAVLink {times:?}, in process {expected:?}"
         );
     }

@@ -62,8 +62,13 @@ pub struct SimArgs {
     /// Print no live status line.
     #[arg(long)]
     quiet: bool,
-    /// The emulated flight controller alone, sailing with its own ArduPilot-style
-    /// controller: no companion behind it.
+    /// The flight controller's companion port (as ArduPilot's SERIAL2): the built-in
+    /// companion connects here, or, with --no-companion, one you start
+    /// (`sailmpc companion --behind-fc --vehicle udpout:HOST:PORT`).
+    #[arg(long, default_value = "udpin:127.0.0.1:0")]
+    companion_port: Endpoint,
+    /// Start no companion: the flight controller sails with its own ArduPilot-style
+    /// controller until a companion connects to --companion-port.
     #[arg(long)]
     no_companion: bool,
     #[command(flatten)]
@@ -128,7 +133,12 @@ impl SimArgs {
         // The flight controller sails with ArduPilot's sailing rules whenever the companion
         // does not (no companion, not in AUTO, a companion gone quiet); the companion sails
         // with the controller CTRL_TYPE chooses.
-        let mut fc_params = params.clone();
+        let mut fc_params = sailmpc::flight_controller_params();
+        for (def, value) in params.iter() {
+            fc_params
+                .set(def.name, value)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", def.name))?;
+        }
         fc_params
             .set(sailmpc::control::CTRL_TYPE.name, 3.0)
             .map_err(|e| anyhow::anyhow!("CTRL_TYPE 3: {e}"))?;
@@ -188,9 +198,9 @@ impl SimArgs {
                 out.display()
             );
             let (bound_tx, bound_rx) = tokio::sync::oneshot::channel();
-            let companion_port = (!self.no_companion).then(|| CompanionPort {
-                endpoint: sailmpc::link::Endpoint::UdpIn("127.0.0.1:0".into()),
-                bound: Some(bound_tx),
+            let companion_port = Some(CompanionPort {
+                endpoint: self.companion_port.clone(),
+                bound: (!self.no_companion).then_some(bound_tx),
             });
             let cfg = CompanionConfig {
                 vehicle: vehicle_endpoint,
@@ -227,10 +237,12 @@ impl SimArgs {
                     duration_s: None,
                     lockstep: self.lockstep,
                 }))),
-                // No companion port (--no-companion), or the flight controller failed first.
+                // --no-companion, or the flight controller failed first.
                 Err(_) => None,
             };
-            let summary = fc.await.map_err(|e| anyhow::anyhow!("flight controller: {e}"))?;
+            let summary = fc
+                .await
+                .map_err(|e| anyhow::anyhow!("flight controller: {e}"))?;
             if let Some(c) = companion {
                 c.abort();
             }

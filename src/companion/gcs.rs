@@ -60,6 +60,18 @@ pub struct GcsSession {
     fallbacks_reported: u64,
     /// The companion's holds on the servos (MAV_CMD_USER_1, the script's contract).
     pub servos: ServoGate,
+    /// The ground station's RC override of the rudder and mainsail inputs (channels 1 and 4),
+    /// us: what the outputs follow in MANUAL.
+    pub rc_override: RcOverride,
+}
+
+/// The RC inputs a ground station overrides (RC_CHANNELS_OVERRIDE from SYSID_MYGCS).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RcOverride {
+    /// Channel 1, the rudder, us.
+    pub rudder: Option<u16>,
+    /// Channel 4, the mainsail, us.
+    pub sail: Option<u16>,
 }
 
 impl GcsSession {
@@ -77,6 +89,7 @@ impl GcsSession {
             home_sent: false,
             fallbacks_reported: 0,
             servos: ServoGate::default(),
+            rc_override: RcOverride::default(),
         }
     }
 
@@ -105,7 +118,10 @@ impl GcsSession {
             ap.set_params(self.params.store().clone());
             fx.params_changed = true;
         }
-        if let Some(out) = self.companion_servos(from, msg, ap, snap) {
+        if let Some(out) = self
+            .companion_servos(from, msg, ap, snap)
+            .or_else(|| self.ardupilot_rules(from, msg))
+        {
             fx.out.extend(out);
             return fx;
         }
@@ -145,6 +161,64 @@ impl GcsSession {
         let mut out = vec![commands::ack(from, c.command, result)];
         out.extend(text.map(|t| status_text(MavSeverity::MAV_SEVERITY_INFO, t)));
         Some(out)
+    }
+
+    /// What ArduPilot answers from its servo, RC and stream code (the emulated flight
+    /// controller's SERVOn_FUNCTION and SYSID_MYGCS, when its parameters have them):
+    /// DO_SET_SERVO refused on an output a function drives, RC_CHANNELS_OVERRIDE taken from
+    /// the ground station alone, no interval for a message it cannot stream. None: not one of
+    /// these.
+    fn ardupilot_rules(&mut self, from: Address, msg: &MavMessage) -> Option<Vec<Outgoing>> {
+        use crate::sitl::{outputs, params as fc};
+        let store = self.params.store();
+        let for_us = |s, c| crate::protocol::addressed_to(self.own, s, c);
+        match msg {
+            MavMessage::COMMAND_LONG(c) if for_us(c.target_system, c.target_component) => {
+                let result = match c.command {
+                    MavCmd::MAV_CMD_DO_SET_SERVO if store.get(fc::SERVO_FUNCTIONS[0]).is_some() => {
+                        // Accepted on a free output, which drives nothing on this boat (its
+                        // rudder and sail outputs have functions, so they are refused).
+                        outputs::do_set_servo(&fc::servo_functions(store), c.param1, c.param2)
+                            .map_or_else(
+                                |refused| refused,
+                                |_| (MavResult::MAV_RESULT_ACCEPTED, None),
+                            )
+                    }
+                    MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
+                        let id =
+                            (c.param1.is_finite() && c.param1 >= 0.0).then_some(c.param1 as u32);
+                        let text = id.and_then(outputs::no_ap_message_text)?;
+                        (MavResult::MAV_RESULT_DENIED, Some(text))
+                    }
+                    _ => return None,
+                };
+                let mut out = vec![commands::ack(from, c.command, result.0)];
+                out.extend(
+                    result
+                        .1
+                        .map(|t| status_text(MavSeverity::MAV_SEVERITY_INFO, &t)),
+                );
+                Some(out)
+            }
+            MavMessage::RC_CHANNELS_OVERRIDE(m) if for_us(m.target_system, m.target_component) => {
+                // ArduPilot takes overrides from its ground station only (`msg.sysid !=
+                // sysid_my_gcs()`: dropped without a word); 0 releases a channel, UINT16_MAX
+                // leaves it alone.
+                if store.get(fc::SYSID_MYGCS).is_some() && from.0 == fc::sysid_mygcs(store) {
+                    let set = |now: Option<u16>, pwm: u16| match pwm {
+                        0 => None,
+                        u16::MAX => now,
+                        p => Some(p),
+                    };
+                    self.rc_override = RcOverride {
+                        rudder: set(self.rc_override.rudder, m.chan1_raw),
+                        sail: set(self.rc_override.sail, m.chan4_raw),
+                    };
+                }
+                Some(Vec::new())
+            }
+            _ => None,
+        }
     }
 
     /// Hands the mission server's events to the autopilot.

@@ -70,10 +70,26 @@ mod tests {
     fn as_ardupilot_routes_between_its_links() {
         assert_eq!(route(FC, None), r(true, true), "no target: broadcast");
         assert_eq!(route(FC, Some((0, Some(0)))), r(true, true), "system 0");
-        assert_eq!(route(FC, Some((1, Some(1)))), r(true, false), "for the FC alone");
-        assert_eq!(route(FC, Some((1, Some(0)))), r(true, true), "every component of 1");
-        assert_eq!(route(FC, Some((1, Some(191)))), r(false, true), "the companion");
-        assert_eq!(route(FC, Some((255, Some(190)))), r(false, true), "the ground station");
+        assert_eq!(
+            route(FC, Some((1, Some(1)))),
+            r(true, false),
+            "for the FC alone"
+        );
+        assert_eq!(
+            route(FC, Some((1, Some(0)))),
+            r(true, true),
+            "every component of 1"
+        );
+        assert_eq!(
+            route(FC, Some((1, Some(191)))),
+            r(false, true),
+            "the companion"
+        );
+        assert_eq!(
+            route(FC, Some((255, Some(190)))),
+            r(false, true),
+            "the ground station"
+        );
     }
 
     #[test]

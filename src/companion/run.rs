@@ -32,10 +32,10 @@ use super::gcs_link::GcsLink;
 use super::gcs_signing::SigningOptions;
 use super::persist::StateDir;
 use super::resume::{self, Recorder};
-use super::telemetry::{self, Snapshot};
-use super::tlog::Tlog;
 use super::routing::{route, target_of};
 use super::servo_gate::may_steer;
+use super::telemetry::{self, Snapshot};
+use super::tlog::Tlog;
 use super::vehicle_link::{LinkConfig, ServoMode, VehicleLink, VehicleLinkError};
 
 /// SYSID_THISMAV: this vehicle's MAVLink system id.
@@ -345,8 +345,18 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
     let (marker_tx, mut markers) = tokio::sync::watch::channel(None::<u32>);
     let (tx, rx) = mpsc::unbounded_channel::<Vec<Outgoing>>();
     let _ = tx.send(boot_texts);
-    let links = Links { gcs: gcs_link, port };
-    let gcs_task = tokio::spawn(gcs_loop(links, core.clone(), rx, tlog, clock.clone(), marker_tx));
+    let links = Links {
+        gcs: gcs_link,
+        port,
+    };
+    let gcs_task = tokio::spawn(gcs_loop(
+        links,
+        core.clone(),
+        rx,
+        tlog,
+        clock.clone(),
+        marker_tx,
+    ));
 
     let mut link_cfg = LinkConfig::from_params(
         &params,
@@ -439,8 +449,16 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
                 .lat_lon()
                 .map(|(a, b)| (a.to_radians(), b.to_radians()));
             c.snap.wind = tick.view.wind();
+            c.snap.wind_speed_measured = tick
+                .view
+                .wind_with_source()
+                .is_some_and(|w| w.1 == super::estimator::WindSource::Sensor);
             c.snap.gps = tick.view.gps().map(|g| g.value);
             c.snap.rejected = tick.view.rejected();
+            c.snap.unix_us = tick
+                .view
+                .system_time_unix_us()
+                .map(|t| t.value + now.saturating_sub(t.time_ms) * 1000);
             let mut events = Vec::new();
             let mut changes = Vec::new();
             let wall_ms = c.wall_ms();
@@ -498,7 +516,19 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
                 }
             }
             c.record_progress();
+            let mut released = None;
+            if plays_fc {
+                // The companion's pulses are on the outputs from the moment they are taken, as
+                // the script puts them there: SERVO_OUTPUT_RAW says so from this tick on.
+                let (pulses, text) = c.gcs.servos.pulses(now * 1000);
+                released = text;
+                if let Some((rudder, sail)) = c.snap.outputs_pwm.as_mut() {
+                    *rudder = pulses.rudder.unwrap_or(*rudder);
+                    *sail = pulses.sail.unwrap_or(*sail);
+                }
+            }
             let mut out = c.gcs.telemetry(&c.snap, &c.ap, &events);
+            out.extend(released.map(|t| status_text(MavSeverity::MAV_SEVERITY_INFO, t)));
             for ch in &changes {
                 let severity = match ch {
                     Change::SensorsBack | Change::GcsBack | Change::HeelCleared => {
@@ -560,7 +590,36 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
             let (out, output) = {
                 let mut c = lock(&core);
                 let (pulses, text) = c.gcs.servos.pulses(now * 1000);
-                let output = fc_output(own_input, pulses, &link_cfg.servos);
+                let own = if c.ap.armed() && c.ap.mode() == Mode::Manual {
+                    // MANUAL: the outputs follow the pilot's RC input (the ground station's
+                    // override), and stay where they are without one.
+                    let rc = c.gcs.rc_override;
+                    let last = c.snap.outputs_pwm;
+                    let rudder = rc.rudder.or(last.map(|l| l.0));
+                    let sail = rc.sail.or(last.map(|l| l.1));
+                    let servos = link_cfg.servos;
+                    rudder.zip(sail).map(|(r, s)| crate::model::Input {
+                        rudder: servos.rudder.angle(f64::from(r)),
+                        sail: servos.sail.angle(f64::from(s)),
+                    })
+                } else {
+                    own_input
+                };
+                let output = fc_output(own, pulses, &link_cfg.servos);
+                let servos = link_cfg.servos;
+                c.snap.outputs_pwm = match output {
+                    Some(u) => Some((
+                        pulses.rudder.unwrap_or_else(|| servos.rudder_pwm(u.rudder)),
+                        pulses.sail.unwrap_or_else(|| servos.sail_pwm(u.sail)),
+                    )),
+                    // Nothing commanded yet (disarmed since boot): the outputs as they are.
+                    None => c.snap.outputs_pwm.or_else(|| {
+                        tick.view.servo_pwm().map(|p| {
+                            let at = |ch: u8| p.value[usize::from(ch.max(1) - 1)];
+                            (at(servos.rudder_channel), at(servos.sail_channel))
+                        })
+                    }),
+                };
                 if control_tick {
                     c.snap.input = output;
                     summary.companion_periods +=
@@ -570,7 +629,10 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
                         p.rudder_deg = u.rudder.to_degrees();
                     }
                 }
-                (text.map(|t| status_text(MavSeverity::MAV_SEVERITY_INFO, t)), output)
+                (
+                    text.map(|t| status_text(MavSeverity::MAV_SEVERITY_INFO, t)),
+                    output,
+                )
             };
             let _ = tx.send(out.into_iter().collect());
             input = output;
@@ -791,7 +853,10 @@ impl Links {
         for o in out {
             let marker = crate::sitl::lockstep::Marker::parse(&o.msg).is_some();
             let companion = o.target.1 == super::vehicle_link::COMPANION_COMPONENT;
-            if marker || companion || (o.target != crate::protocol::BROADCAST && port.has_heard(o.target)) {
+            if marker
+                || companion
+                || (o.target != crate::protocol::BROADCAST && port.has_heard(o.target))
+            {
                 to_port.push(o.clone());
             } else if o.target != crate::protocol::BROADCAST {
                 to_gcs.push(o.clone());
@@ -815,7 +880,10 @@ fn inbound(
     let mut out = Vec::new();
     let mut forward = Vec::new();
     for (header, msg) in msgs {
-        let from = (u8::try_from(header.system_id).unwrap_or(0), header.component_id);
+        let from = (
+            u8::try_from(header.system_id).unwrap_or(0),
+            header.component_id,
+        );
         let mut guard = lock(core);
         let c = &mut *guard;
         if routed {
@@ -832,7 +900,8 @@ fn inbound(
         // The companion's HEARTBEAT is not a ground station's.
         if matches!(msg, MavMessage::HEARTBEAT(_)) && from.0 != c.gcs.own().0 {
             if let Some(ch) = c.failsafe.gcs_heartbeat(wall_ms) {
-                fx.out.push(status_text(MavSeverity::MAV_SEVERITY_INFO, ch.text()));
+                fx.out
+                    .push(status_text(MavSeverity::MAV_SEVERITY_INFO, ch.text()));
             }
         }
         if fx.params_changed {

@@ -104,7 +104,13 @@ mod tests {
     #[test]
     fn only_armed_auto_lets_the_companion_steer() {
         assert!(may_steer(true, Mode::Auto));
-        for mode in [Mode::Manual, Mode::Hold, Mode::Loiter, Mode::Rtl, Mode::Guided] {
+        for mode in [
+            Mode::Manual,
+            Mode::Hold,
+            Mode::Loiter,
+            Mode::Rtl,
+            Mode::Guided,
+        ] {
             assert!(!may_steer(true, mode), "{mode:?}");
         }
         assert!(!may_steer(false, Mode::Auto));
@@ -114,12 +120,18 @@ mod tests {
     fn pulses_hold_for_their_time_and_the_texts_come_once() {
         let mut g = ServoGate::default();
         let (r, t) = g.command([1600.0, 1800.0, 300.0], true, 0);
-        assert_eq!((r, t), (MavResult::MAV_RESULT_ACCEPTED, Some(outputs::STEERING_TEXT)));
+        assert_eq!(
+            (r, t),
+            (MavResult::MAV_RESULT_ACCEPTED, Some(outputs::STEERING_TEXT))
+        );
         assert_eq!(g.command([1600.0, 1800.0, 300.0], true, 100_000).1, None);
         let (p, t) = g.pulses(399_999);
         assert_eq!((p.rudder, p.sail, t), (Some(1600), Some(1800), None));
         let (p, t) = g.pulses(400_000);
-        assert_eq!((p.rudder, p.sail, t), (None, None, Some(outputs::RELEASED_TEXT)));
+        assert_eq!(
+            (p.rudder, p.sail, t),
+            (None, None, Some(outputs::RELEASED_TEXT))
+        );
         assert_eq!(g.pulses(500_000).1, None);
     }
 
@@ -128,8 +140,17 @@ mod tests {
         let mut g = ServoGate::default();
         let r = g.command([1600.0, 1800.0, 0.0], false, 0).0;
         assert_eq!(r, MavResult::MAV_RESULT_TEMPORARILY_REJECTED);
-        assert_eq!(g.command([700.0, 1800.0, 0.0], true, 0).0, MavResult::MAV_RESULT_DENIED);
-        assert_eq!(g.pulses(1).0, Pulses { rudder: None, sail: None });
+        assert_eq!(
+            g.command([700.0, 1800.0, 0.0], true, 0).0,
+            MavResult::MAV_RESULT_DENIED
+        );
+        assert_eq!(
+            g.pulses(1).0,
+            Pulses {
+                rudder: None,
+                sail: None
+            }
+        );
     }
 
     #[test]
@@ -137,9 +158,21 @@ mod tests {
         let mut g = ServoGate::default();
         g.command([1600.0, 1800.0, 0.0], true, 0);
         g.command([0.0, 1800.0, 0.0], true, 1000);
-        assert_eq!(g.pulses(2000).0, Pulses { rudder: None, sail: Some(1800) });
+        assert_eq!(
+            g.pulses(2000).0,
+            Pulses {
+                rudder: None,
+                sail: Some(1800)
+            }
+        );
         assert_eq!(g.release(), Some(outputs::RELEASED_TEXT));
-        assert_eq!(g.pulses(3000).0, Pulses { rudder: None, sail: None });
+        assert_eq!(
+            g.pulses(3000).0,
+            Pulses {
+                rudder: None,
+                sail: None
+            }
+        );
         assert_eq!(g.release(), None);
     }
 }

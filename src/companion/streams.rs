@@ -52,9 +52,11 @@ use MavDataStream::{
 /// The streamed messages, with ArduPilot Rover's group of each.
 pub const STREAMS: &[StreamDef] = &[
     def(1, "SYS_STATUS", Some(1000), Some(EXT_STAT)),
+    def(2, "SYSTEM_TIME", Some(1000), Some(EXTRA3)),
     def(24, "GPS_RAW_INT", Some(1000), Some(EXT_STAT)),
     def(30, "ATTITUDE", Some(250), Some(EXTRA1)),
     def(33, "GLOBAL_POSITION_INT", Some(500), Some(POSITION)),
+    def(32, "LOCAL_POSITION_NED", Some(500), Some(POSITION)),
     def(36, "SERVO_OUTPUT_RAW", Some(1000), Some(RC_CHAN)),
     // MSG_CURRENT_WAYPOINT.
     def(42, "MISSION_CURRENT", Some(1000), Some(EXT_STAT)),

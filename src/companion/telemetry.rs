@@ -5,8 +5,9 @@
 use mavlink::dialects::ardupilotmega::{
     GpsFixType, MavAutopilot, MavMessage, MavModeFlag, MavProtocolCapability, MavState,
     MavSysStatusSensor, MavType, ATTITUDE_DATA, AUTOPILOT_VERSION_DATA, GLOBAL_POSITION_INT_DATA,
-    GPS_RAW_INT_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA, NAMED_VALUE_FLOAT_DATA,
-    NAV_CONTROLLER_OUTPUT_DATA, SERVO_OUTPUT_RAW_DATA, SYS_STATUS_DATA, VFR_HUD_DATA, WIND_DATA,
+    GPS_RAW_INT_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA,
+    NAMED_VALUE_FLOAT_DATA, NAV_CONTROLLER_OUTPUT_DATA, SERVO_OUTPUT_RAW_DATA, SYSTEM_TIME_DATA,
+    SYS_STATUS_DATA, VFR_HUD_DATA, WIND_DATA,
 };
 
 use crate::guidance::geo::{to_deg_e7, GeoOrigin};
@@ -35,6 +36,14 @@ pub struct Snapshot {
     pub solve_us: Option<f64>,
     /// Inbound messages discarded as invalid so far.
     pub rejected: u64,
+    /// Unix time now, us, when the vehicle has said (its SYSTEM_TIME).
+    pub unix_us: Option<u64>,
+    /// The wind's speed is measured (a wind speed sensor), not derived from the apparent
+    /// wind: WIND then says it, as ArduPilot's `AP_WindVane::send_wind` does.
+    pub wind_speed_measured: bool,
+    /// The pulses on the rudder and mainsail outputs, us, when this vehicle commands them
+    /// (the emulated flight controller): SERVO_OUTPUT_RAW says these, as SRV_Channels does.
+    pub outputs_pwm: Option<(u16, u16)>,
 }
 
 /// HEARTBEAT as an ArduPilot Rover boat: custom mode = Rover's mode number.
@@ -111,6 +120,45 @@ pub fn stream(id: u32, snap: &Snapshot, ap: &Autopilot) -> Vec<MavMessage> {
             }
             _ => vec![],
         },
+        2 => snap
+            .unix_us
+            .map(|us| {
+                MavMessage::SYSTEM_TIME(SYSTEM_TIME_DATA {
+                    time_unix_usec: us,
+                    time_boot_ms: ms,
+                })
+            })
+            .into_iter()
+            .collect(),
+        32 => match (s, snap.lat_lon, ap.home()) {
+            (Some(s), Some((lat, lon)), Some(home)) => {
+                // North-east-down from home, as ArduPilot's EKF origin is set at home.
+                let (north, east) = home.to_local(lat, lon);
+                let (vn, ve) = ground_velocity(&s);
+                vec![MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+                    time_boot_ms: ms,
+                    x: north as f32,
+                    y: east as f32,
+                    z: 0.0,
+                    vx: vn as f32,
+                    vy: ve as f32,
+                    vz: 0.0,
+                })]
+            }
+            _ => vec![],
+        },
+        36 if snap.outputs_pwm.is_some() => snap
+            .outputs_pwm
+            .map(|(rudder, sail)| {
+                MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
+                    time_usec: (snap.time_ms * 1000) as u32,
+                    servo1_raw: rudder,
+                    servo4_raw: sail,
+                    ..Default::default()
+                })
+            })
+            .into_iter()
+            .collect(),
         36 => snap
             .input
             .map(|u| {
@@ -159,24 +207,30 @@ pub fn stream(id: u32, snap: &Snapshot, ap: &Autopilot) -> Vec<MavMessage> {
             })
             .into_iter()
             .collect(),
-        168 => snap
-            .wind
-            .map(|w| {
-                MavMessage::WIND(WIND_DATA {
+        168 => {
+            // As `AP_WindVane::send_wind`: the true wind (its speed only with a speed sensor),
+            // then the apparent wind as NAMED_VALUE_FLOATs, with every WIND.
+            let mut v = Vec::new();
+            if let Some(w) = snap.wind {
+                v.push(MavMessage::WIND(WIND_DATA {
                     direction: wrap_2pi(w.from).to_degrees() as f32,
-                    speed: w.speed as f32,
+                    speed: if snap.wind_speed_measured {
+                        w.speed as f32
+                    } else {
+                        0.0
+                    },
                     speed_z: 0.0,
-                })
-            })
-            .into_iter()
-            .collect(),
+                }));
+                if let Some(s) = s {
+                    let aw = apparent_wind(&s, &w);
+                    v.push(named_float(ms, "AppWndSpd", aw.speed as f32));
+                    v.push(named_float(ms, "AppWndDir", aw.angle.to_degrees() as f32));
+                }
+            }
+            v
+        }
         251 => {
             let mut v = Vec::new();
-            if let (Some(s), Some(w)) = (s, snap.wind) {
-                let aw = apparent_wind(&s, &w);
-                v.push(named_float(ms, "AppWndSpd", aw.speed as f32));
-                v.push(named_float(ms, "AppWndDir", aw.angle.to_degrees() as f32));
-            }
             if let Some(us) = snap.solve_us {
                 v.push(named_float(ms, "MpcSolveUs", us as f32));
             }

@@ -1700,5 +1700,3 @@ mod tests {
         assert!(t.len() <= 50, "{} bytes: {t}", t.len());
     }
 }
-
-

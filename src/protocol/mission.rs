@@ -1027,8 +1027,10 @@ impl MissionServer {
 
     /// Whether a change from `from` would disturb another partner's transfer.
     fn busy_for(&self, from: Address) -> bool {
+        // Only another partner's upload: ArduPilot's `MissionItemProtocol::handle_mission_count`
+        // refuses a second upload while one is `receiving`, and keeps no state for downloads,
+        // so a companion reading the mission never blocks a ground station's upload.
         self.upload.as_ref().is_some_and(|u| u.partner != from)
-            || self.downloads.iter().any(|d| d.partner != from)
     }
 
     /// Asks again for the expected item, or cancels once the retries are spent.
@@ -1664,24 +1666,13 @@ mod tests {
     }
 
     #[test]
-    fn download_blocks_other_uploads_until_done_or_stale() {
+    fn a_download_does_not_block_another_partners_upload() {
+        // ArduPilot keeps no state for a download (MissionItemProtocol answers each request
+        // as it comes): a companion reading the mission must not lock a ground station out.
         let mut server = server_with(plan(2, 0));
         server.handle(0, GCS, &request_list());
-        let out = server.handle(0, OTHER, &count(2));
-        assert_eq!(result_of(&out), Some(MavMissionResult::MAV_MISSION_DENIED));
-        // MAVProxy style: every item fetched, no final ACK; that ends the download.
-        for seq in 0..3 {
-            server.handle(10, GCS, &request_int(seq));
-        }
+        server.handle(10, GCS, &request_int(0));
         assert_eq!(requested(&server.handle(20, OTHER, &count(2))), [0]);
-
-        // A download abandoned half way stops blocking after the idle timeout.
-        let mut server = server_with(plan(2, 0));
-        server.handle(0, GCS, &request_list());
-        server.handle(100, GCS, &request_int(0));
-        let out = server.handle(3099, OTHER, &count(2));
-        assert_eq!(result_of(&out), Some(MavMissionResult::MAV_MISSION_DENIED));
-        assert_eq!(requested(&server.handle(3100, OTHER, &count(2))), [0]);
     }
 
     #[test]

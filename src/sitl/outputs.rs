@@ -4,6 +4,8 @@
 //! MAV_CMD_USER_1: the command a Lua script on the real ArduPilot implements with
 //! `SRV_Channels:set_output_pwm_chan_timeout`. Pure rules; the vehicle applies them.
 
+use mavlink::dialects::ardupilotmega::MavResult;
+
 /// Outputs a SITL build has (`NUM_SERVO_CHANNELS` is 32 on boards with more than 1 MB of
 /// flash, SITL among them); DO_SET_SERVO on a channel beyond it fails without a text.
 pub const NUM_SERVO_CHANNELS: u8 = 32;
@@ -61,6 +63,46 @@ pub fn set_servo_channel(param1: f32) -> Option<u8> {
     (1..=NUM_SERVO_CHANNELS)
         .contains(&channel)
         .then_some(channel)
+}
+
+/// MAV_CMD_DO_SET_SERVO as `AP_ServoRelayEvents::do_set_servo`, given every output's
+/// function: `Ok((channel, pulse))` to apply (pulse 0 stops the pulses: the servo stays), or
+/// the refusal with its STATUSTEXT: no such output fails; an output whose function is not
+/// free fails with "already in use"; a pulse that would not fit ArduPilot's uint16_t is denied
+/// (the cast is undefined there, so the emulator says no rather than guess).
+pub fn do_set_servo(
+    functions: &[i32],
+    channel: f32,
+    pwm: f32,
+) -> Result<(u8, u16), (MavResult, Option<String>)> {
+    let Some(channel) = set_servo_channel(channel) else {
+        return Err((MavResult::MAV_RESULT_FAILED, None));
+    };
+    let f = functions
+        .get(usize::from(channel) - 1)
+        .copied()
+        .unwrap_or(function::NONE);
+    if !set_servo_allowed(f) {
+        return Err((MavResult::MAV_RESULT_FAILED, Some(in_use_text(channel))));
+    }
+    if !(pwm.is_finite() && (0.0..=f32::from(u16::MAX)).contains(&pwm)) {
+        return Err((MavResult::MAV_RESULT_DENIED, None));
+    }
+    // Within 0..=65535 and truncated, so the cast is exact.
+    Ok((channel, pwm.trunc() as u16))
+}
+
+/// Message ids ArduPilot has no `ap_message` for, so that MAV_CMD_SET_MESSAGE_INTERVAL on them
+/// is DENIED with a STATUSTEXT (measured on its SITL: tests/pymavlink/test_fc_conformance.py),
+/// for every interval, 0 and -1 included. NAMED_VALUE_FLOAT (251) is one: the apparent wind
+/// pair rides with WIND instead.
+pub const NO_AP_MESSAGE: [u32; 2] = [251, 253];
+
+/// ArduPilot's text for a SET_MESSAGE_INTERVAL on a message it cannot stream, if `id` is one.
+pub fn no_ap_message_text(id: u32) -> Option<String> {
+    NO_AP_MESSAGE
+        .contains(&id)
+        .then(|| format!("No ap_message for mavlink id ({id})"))
 }
 
 /// Shortest pulse the servo contract accepts, us.

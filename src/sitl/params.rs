@@ -103,8 +103,13 @@ pub const PARAMS: &[ParamDef] = &[
         "deg",
         "Wind direction noise, standard deviation",
     ),
-    // ArduPilot's own defaults for a sailboat (Rover's firmware defaults plus the SITL
-    // sailboat.parm): the rudder on SERVO1, the mainsail on SERVO4.
+];
+
+/// The flight controller's output and ground-station parameters, ArduPilot's own defaults for
+/// a sailboat (Rover's firmware defaults plus the SITL sailboat.parm): the rudder on SERVO1,
+/// the mainsail on SERVO4. Both stand-ins for ArduPilot hold them: the emulator's physics
+/// (`sailmpc sitl`) and `sailmpc sim`'s flight controller.
+pub const OUTPUT_PARAMS: &[ParamDef] = &[
     ParamDef::int(
         SERVO_FUNCTIONS[0],
         function::GROUND_STEERING as f32,
@@ -144,7 +149,7 @@ pub const PARAMS: &[ParamDef] = &[
 
 /// A store holding the table at its defaults.
 pub fn store() -> ParamStore {
-    match ParamStore::new(&[PARAMS]) {
+    match ParamStore::new(&[PARAMS, OUTPUT_PARAMS]) {
         Ok(s) => s,
         // The table is a constant checked by the tests below.
         Err(e) => unreachable!("SIM parameter table is invalid: {e}"),
@@ -200,7 +205,7 @@ mod tests {
 
     #[test]
     fn table_is_valid_and_silence_zeroes_the_noise() {
-        let mut s = ParamStore::new(&[PARAMS]).expect("valid table");
+        let mut s = store();
         assert!(noise(&s).heading > 0.0);
         assert_eq!(slew(&s), (0.0, 0.0));
         silence(&mut s);
@@ -214,10 +219,11 @@ mod tests {
     fn the_shipped_parm_file_holds_the_defaults() {
         let text = include_str!("../../params/sitl.parm");
         let entries = crate::protocol::parm_file::parse(text).expect("parses");
-        assert_eq!(entries.len(), PARAMS.len());
+        assert_eq!(entries.len(), PARAMS.len() + OUTPUT_PARAMS.len());
         for e in entries {
             let def = PARAMS
                 .iter()
+                .chain(OUTPUT_PARAMS)
                 .find(|d| d.name == e.name)
                 .expect("known name");
             assert_eq!(def.default, e.value, "{}", e.name);

@@ -36,10 +36,6 @@ const HOME_POSITION_ID: u32 = 242;
 /// AUTOPILOT_VERSION message id (sent on request).
 const AUTOPILOT_VERSION_ID: u32 = 148;
 
-/// Message ids ArduPilot has no `ap_message` for, so no interval can be set: NAMED_VALUE_FLOAT
-/// (sent only inside the wind vane's WIND) and STATUSTEXT (sent as events).
-const NO_AP_MESSAGE: [u32; 2] = [251, 253];
-
 /// MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN's param6 that makes ArduPilot reboot while armed.
 const FORCE_REBOOT_MAGIC: f32 = 20_190_226.0;
 
@@ -455,31 +451,20 @@ impl Vehicle {
         }
     }
 
-    /// MAV_CMD_DO_SET_SERVO as `AP_ServoRelayEvents::do_set_servo`: no such output fails;
-    /// an output whose function is not free fails with "already in use"; otherwise accepted,
-    /// and on SERVO1/SERVO4 the servo moves (its pulse clamped to the servo's travel).
+    /// MAV_CMD_DO_SET_SERVO ([`outputs::do_set_servo`]); accepted on SERVO1/SERVO4, the servo
+    /// moves (its pulse clamped to the servo's travel).
     fn set_servo(&mut self, channel: f32, pwm: f32) -> (MavResult, Option<String>) {
-        use MavResult::*;
-        let Some(channel) = outputs::set_servo_channel(channel) else {
-            return (MAV_RESULT_FAILED, None);
+        let (channel, pwm) = match outputs::do_set_servo(&self.functions(), channel, pwm) {
+            Ok(ok) => ok,
+            Err(refused) => return refused,
         };
-        if !outputs::set_servo_allowed(self.functions()[usize::from(channel - 1)]) {
-            return (MAV_RESULT_FAILED, Some(outputs::in_use_text(channel)));
-        }
-        // ArduPilot casts the pulse to uint16_t; what would not fit is undefined there, so
-        // the emulator says no rather than guess.
-        let pwm = f64::from(pwm);
-        if !(pwm.is_finite() && (0.0..=f64::from(u16::MAX)).contains(&pwm)) {
-            return (MAV_RESULT_DENIED, None);
-        }
-        let pwm = pwm.trunc();
         if let Some((servo, cmd)) = self.physical(channel) {
             // 0 stops the pulses: the servo stays where it is.
-            if pwm > 0.0 {
-                *cmd = servo.map.angle(pwm);
+            if pwm > 0 {
+                *cmd = servo.map.angle(f64::from(pwm));
             }
         }
-        (MAV_RESULT_ACCEPTED, None)
+        (MavResult::MAV_RESULT_ACCEPTED, None)
     }
 
     /// The flight controller's own pulses on the rudder and mainsail outputs (found by their
@@ -579,10 +564,7 @@ impl Vehicle {
     }
 
     fn set_interval(&mut self, id: f32, interval_us: f32) -> (MavResult, Option<String>) {
-        if let Some(id) = message_id(id).filter(|id| NO_AP_MESSAGE.contains(id)) {
-            // As measured on ArduPilot's SITL (tests/pymavlink/test_fc_conformance.py): DENIED,
-            // and the text, for every interval (0 and -1 included).
-            let text = format!("No ap_message for mavlink id ({id})");
+        if let Some(text) = message_id(id).and_then(outputs::no_ap_message_text) {
             return (MavResult::MAV_RESULT_DENIED, Some(text));
         }
         (self.set_stream_interval(id, interval_us), None)

@@ -94,14 +94,17 @@ class Link:
     """A pymavlink TCP connection to one of the firmware's serial ports, read by a thread that
     stores every message (in `self.msgs`, in arrival order; `mark()` is the current end)."""
 
-    def __init__(self, port, source_system, source_component, timeout=20.0):
+    def __init__(self, port, source_system, source_component, timeout=20.0, url=None):
+        """`url`: a pymavlink connection string instead of TCP to `port` (the emulator's links
+        are UDP: `udpout:127.0.0.1:PORT`)."""
+        url = url or f"tcp:127.0.0.1:{port}"
         deadline = time.monotonic() + timeout
         last_err = None
         self.conn = None
         while time.monotonic() < deadline:
             try:
                 self.conn = mavutil.mavlink_connection(
-                    f"tcp:127.0.0.1:{port}", source_system=source_system,
+                    url, source_system=source_system,
                     source_component=source_component, autoreconnect=False, retries=0,
                 )
                 break
@@ -109,7 +112,7 @@ class Link:
                 last_err = e
                 time.sleep(0.2)
         if self.conn is None:
-            raise AssertionError(f"could not connect to tcp 127.0.0.1:{port} in {timeout} s: {last_err}")
+            raise AssertionError(f"could not connect to {url} in {timeout} s: {last_err}")
         self.port = port
         self.msgs = []
         self.last = {}  # type -> the latest message of that type
@@ -247,6 +250,110 @@ class FcHelpers:
                             float(rudder), float(sail), float(hold_ms), 0, 0, 0, 0)
 
 
+    # -- flight controller states, as the conformance tests name them: the same commands for
+    #    ArduPilot and the emulator ----------------------------------------------------------
+
+    def set_mode(self, mode, timeout=15.0):
+        """MAV_CMD_DO_SET_MODE from the ground station until a HEARTBEAT shows `mode`."""
+        deadline = time.monotonic() + timeout
+        last = None
+        while time.monotonic() < deadline:
+            ack = self.command(self.gcs, M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode)
+            last = ack.result
+            if ack.result == M.MAV_RESULT_ACCEPTED:
+                hb, _ = self.gcs.wait("HEARTBEAT", 5, lambda h: h.get_srcComponent() == FC_COMPID
+                                      and h.custom_mode == mode, fail=False)
+                if hb is not None:
+                    return
+            time.sleep(0.3)
+        raise AssertionError(f"mode {mode} not taken in {timeout} s (last ACK result {last}); "
+                             f"STATUSTEXTs: {self.gcs.texts()[-8:]}")
+
+    def wait_armable_and_arm(self, timeout=60.0):
+        """Arms from the ground station, retrying while ArduPilot refuses (EKF/GPS not ready:
+        "Arm: System not initialised", ...), bounded. Returns the wall seconds it took."""
+        t0 = time.monotonic()
+        deadline = t0 + timeout
+        last = None
+        while time.monotonic() < deadline:
+            self.check_alive()
+            start = self.gcs.mark()
+            ack = self.command(self.gcs, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+            last = ack.result
+            if ack.result == M.MAV_RESULT_ACCEPTED:
+                hb, _ = self.gcs.wait(
+                    "HEARTBEAT", 5, lambda h: h.get_srcComponent() == FC_COMPID
+                    and h.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED, fail=False)
+                if hb is not None:
+                    return time.monotonic() - t0
+            self.gcs.wait("STATUSTEXT", 1.0, start=start, fail=False)
+            time.sleep(0.5)
+        raise AssertionError(f"not armed within {timeout} s (last ACK result {last}); "
+                             f"STATUSTEXTs: {self.gcs.texts()[-8:]}")
+
+    def disarm(self):
+        ack = self.command(self.gcs, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196)  # forced
+        assert ack.result == M.MAV_RESULT_ACCEPTED, f"disarm: result {ack.result}"
+        self.gcs.wait("HEARTBEAT", 5, lambda h: h.get_srcComponent() == FC_COMPID
+                      and not h.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED, what="disarmed HEARTBEAT")
+
+    def upload_mission(self, waypoints, timeout=20.0):
+        """Uploads home + `waypoints` [(lat, lon), ...] from the ground station: MISSION_COUNT,
+        then each MISSION_REQUEST (ArduPilot asks with MISSION_REQUEST, not _INT) answered with
+        MISSION_ITEM_INT. Returns the MISSION_ACK type."""
+        items = [(HOME[0], HOME[1], M.MAV_CMD_NAV_WAYPOINT, M.MAV_FRAME_GLOBAL)]
+        items += [(lat, lon, M.MAV_CMD_NAV_WAYPOINT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT) for lat, lon in waypoints]
+        link = self.gcs
+        start = link.mark()
+        link.send("mission_count_send", FC_SYSID, FC_COMPID, len(items), M.MAV_MISSION_TYPE_MISSION)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            m, idx = link.wait(["MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"], 5.0, start=start,
+                               what="MISSION_REQUEST or MISSION_ACK")
+            start = idx + 1
+            if m.get_type() == "MISSION_ACK":
+                return m.type
+            lat, lon, cmd, frame = items[m.seq]
+            link.send("mission_item_int_send", FC_SYSID, FC_COMPID, m.seq, frame, cmd, 0, 1,
+                      0, 0, 0, 0, int(round(lat * 1e7)), int(round(lon * 1e7)), 0,
+                      M.MAV_MISSION_TYPE_MISSION)
+        raise AssertionError(f"mission upload did not finish in {timeout} s")
+
+    def arm_if_disarmed(self):
+        if not self.armed():
+            took = self.wait_armable_and_arm()
+            print(f"armed after {took:.1f} s wall of retries")
+
+    def engage(self, mission=MISSION):
+        """Where the companion may steer: armed in AUTO with a mission (uploaded once)."""
+        self.arm_if_disarmed()
+        if self.mode() != AUTO:
+            if not getattr(self, "_mission_uploaded", False):
+                result = self.upload_mission(mission)
+                assert result == M.MAV_MISSION_ACCEPTED, f"mission upload: MISSION_ACK type {result}"
+                self._mission_uploaded = True
+            self.set_mode(AUTO)
+
+    def disengage(self, state):
+        """Where the companion may not steer: "disarmed" or "armed in HOLD"."""
+        if state == "disarmed":
+            if self.armed():
+                self.disarm()
+        elif state == "armed in HOLD":
+            self.arm_if_disarmed()
+            if self.mode() != HOLD:
+                self.set_mode(HOLD)
+        else:
+            raise ValueError(f"unknown state {state!r}")
+
+    def pilot_steers(self):
+        """Where RC input (RC_CHANNELS_OVERRIDE from SYSID_MYGCS) moves the outputs: armed in
+        MANUAL (in the other modes RC input is the pilot's, not the outputs')."""
+        self.arm_if_disarmed()
+        if self.mode() != MANUAL:
+            self.set_mode(MANUAL)
+
+
 class FC(FcHelpers):
     """One running ArduPilot Rover SITL sailboat with the sailmpc script installed."""
 
@@ -331,76 +438,6 @@ class FC(FcHelpers):
         self.log.close()
         shutil.rmtree(self.dir, ignore_errors=True)
 
-    def set_mode(self, mode, timeout=15.0):
-        """MAV_CMD_DO_SET_MODE from the ground station until a HEARTBEAT shows `mode`."""
-        deadline = time.monotonic() + timeout
-        last = None
-        while time.monotonic() < deadline:
-            ack = self.command(self.gcs, M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode)
-            last = ack.result
-            if ack.result == M.MAV_RESULT_ACCEPTED:
-                hb, _ = self.gcs.wait("HEARTBEAT", 5, lambda h: h.get_srcComponent() == FC_COMPID
-                                      and h.custom_mode == mode, fail=False)
-                if hb is not None:
-                    return
-            time.sleep(0.3)
-        raise AssertionError(f"mode {mode} not taken in {timeout} s (last ACK result {last}); "
-                             f"STATUSTEXTs: {self.gcs.texts()[-8:]}")
-
-    def wait_armable_and_arm(self, timeout=60.0):
-        """Arms from the ground station, retrying while ArduPilot refuses (EKF/GPS not ready:
-        "Arm: System not initialised", ...), bounded. Returns the wall seconds it took."""
-        t0 = time.monotonic()
-        deadline = t0 + timeout
-        last = None
-        while time.monotonic() < deadline:
-            self.check_alive()
-            start = self.gcs.mark()
-            ack = self.command(self.gcs, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-            last = ack.result
-            if ack.result == M.MAV_RESULT_ACCEPTED:
-                hb, _ = self.gcs.wait(
-                    "HEARTBEAT", 5, lambda h: h.get_srcComponent() == FC_COMPID
-                    and h.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED, fail=False)
-                if hb is not None:
-                    return time.monotonic() - t0
-            self.gcs.wait("STATUSTEXT", 1.0, start=start, fail=False)
-            time.sleep(0.5)
-        raise AssertionError(f"not armed within {timeout} s (last ACK result {last}); "
-                             f"STATUSTEXTs: {self.gcs.texts()[-8:]}")
-
-    def disarm(self):
-        ack = self.command(self.gcs, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196)  # forced
-        assert ack.result == M.MAV_RESULT_ACCEPTED, f"disarm: result {ack.result}"
-        self.gcs.wait("HEARTBEAT", 5, lambda h: h.get_srcComponent() == FC_COMPID
-                      and not h.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED, what="disarmed HEARTBEAT")
-
-    def upload_mission(self, waypoints, timeout=20.0):
-        """Uploads home + `waypoints` [(lat, lon), ...] from the ground station: MISSION_COUNT,
-        then each MISSION_REQUEST (ArduPilot asks with MISSION_REQUEST, not _INT) answered with
-        MISSION_ITEM_INT. Returns the MISSION_ACK type."""
-        items = [(HOME[0], HOME[1], M.MAV_CMD_NAV_WAYPOINT, M.MAV_FRAME_GLOBAL)]
-        items += [(lat, lon, M.MAV_CMD_NAV_WAYPOINT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT) for lat, lon in waypoints]
-        link = self.gcs
-        start = link.mark()
-        link.send("mission_count_send", FC_SYSID, FC_COMPID, len(items), M.MAV_MISSION_TYPE_MISSION)
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            m, idx = link.wait(["MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"], 5.0, start=start,
-                               what="MISSION_REQUEST or MISSION_ACK")
-            start = idx + 1
-            if m.get_type() == "MISSION_ACK":
-                return m.type
-            lat, lon, cmd, frame = items[m.seq]
-            link.send("mission_item_int_send", FC_SYSID, FC_COMPID, m.seq, frame, cmd, 0, 1,
-                      0, 0, 0, 0, int(round(lat * 1e7)), int(round(lon * 1e7)), 0,
-                      M.MAV_MISSION_TYPE_MISSION)
-        raise AssertionError(f"mission upload did not finish in {timeout} s")
-
-
-    # -- flight controller states, as the conformance tests name them (test_fc_conformance.py;
-    #    emulator_fc.EmulatorFC has the same) ----------------------------------------------------
-
     kind = "ardupilot"
 
     def variant(self, wind_speed_sensor=True):
@@ -411,40 +448,6 @@ class FC(FcHelpers):
             extra.append(self.dir / "no_wind_speed_sensor.parm")
             extra[0].write_text("WNDVN_SPEED_TYPE 0\n")
         return FC(speedup=self.speedup, extra_defaults=extra)
-
-    def arm_if_disarmed(self):
-        if not self.armed():
-            took = self.wait_armable_and_arm()
-            print(f"armed after {took:.1f} s wall of retries")
-
-    def engage(self, mission=MISSION):
-        """Where the companion may steer: armed in AUTO with a mission (uploaded once)."""
-        self.arm_if_disarmed()
-        if self.mode() != AUTO:
-            if not getattr(self, "_mission_uploaded", False):
-                result = self.upload_mission(mission)
-                assert result == M.MAV_MISSION_ACCEPTED, f"mission upload: MISSION_ACK type {result}"
-                self._mission_uploaded = True
-            self.set_mode(AUTO)
-
-    def disengage(self, state):
-        """Where the companion may not steer: "disarmed" or "armed in HOLD"."""
-        if state == "disarmed":
-            if self.armed():
-                self.disarm()
-        elif state == "armed in HOLD":
-            self.arm_if_disarmed()
-            if self.mode() != HOLD:
-                self.set_mode(HOLD)
-        else:
-            raise ValueError(f"unknown state {state!r}")
-
-    def pilot_steers(self):
-        """Where RC input (RC_CHANNELS_OVERRIDE from SYSID_MYGCS) moves the outputs: armed in
-        MANUAL (in the other modes RC input is the pilot's, not the outputs')."""
-        self.arm_if_disarmed()
-        if self.mode() != MANUAL:
-            self.set_mode(MANUAL)
 
 
 @pytest.fixture(scope="module")

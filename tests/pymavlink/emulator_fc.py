@@ -1,20 +1,18 @@
-"""`sailmpc sitl`, the project's emulator of an ArduPilot Rover sailboat, behind the same test
-interface as `ardupilot_fc.FC` (the real ArduPilot SITL firmware), so that one conformance test
-runs against both (test_fc_conformance.py).
+"""`sailmpc sim`'s flight controller, the project's stand-in for ArduPilot Rover on a sailboat,
+behind the same test interface as `ardupilot_fc.FC` (the real ArduPilot SITL firmware), so that
+one conformance test runs against both (test_fc_conformance.py).
 
-`EmulatorFC` starts `sailmpc sitl` (`$SAILMPC_BIN`, else `target/release/sailmpc` of this
-checkout) on a free loopback TCP port (`--endpoint tcpin:127.0.0.1:0`; the port is read from
-its first stdout line, `sailmpc sitl: NAME on ADDR ...`), at the ArduPilot harness's speed-up
-(`SPEEDUP`), with a scenario written for the run: sitl/four_point.toml with its home at the
-ArduPilot harness's `HOME`, and `wind_speed_sensor = false` when asked. Parameters come from
-params/sitl.parm. It then opens two TCP connections, the ground station (system 255, component
-190) and the companion (system 1, component 191), as `ardupilot_fc.Link`s (a reader thread each,
-every message kept with its arrival index).
-
-Differences from ArduPilot's harness that the tests need not know about: the emulator serves
-every TCP client alike (there is no SERIAL0/SERIAL1), its stream-rate table is one for all
-links, and it has no modes or arming yet (issue 11), so `engage()` has nothing to do and
-`disengage()` asks, as of ArduPilot, for a state it cannot reach yet.
+`EmulatorFC` starts `sailmpc sim --no-companion` (`$SAILMPC_BIN`, else `target/release/sailmpc`
+of this checkout) with its ground-station link and its companion port on free loopback UDP
+ports (`--gcs udpin:127.0.0.1:0 --companion-port udpin:127.0.0.1:0`; the ports are read from
+its stdout lines `sailmpc: GCS link on ADDR` and `sailmpc: companion port on ADDR`), at the
+ArduPilot harness's speed-up (`SPEEDUP`), with a scenario written for the run:
+sitl/four_point.toml with its home at the ArduPilot harness's `HOME`, no mission of its own
+beyond that scenario's, and `wind_speed_sensor = false` when asked. It then opens the ground
+station (system 255, component 190) on the first and the companion (system 1, component 191) on
+the second, as `ardupilot_fc.Link`s (udpout; a reader thread each, every message kept with its
+arrival index). Modes, arming and the mission are the flight controller's, asked for with the
+same commands as on ArduPilot (`FcHelpers`).
 
 Every wait is bounded; the process is killed at teardown, and with the test process
 (PR_SET_PDEATHSIG).
@@ -61,7 +59,7 @@ def scenario_text(wind_speed_sensor=True, home=HOME):
 
 
 class EmulatorFC(FcHelpers):
-    """One running `sailmpc sitl` with a ground station and a companion connected."""
+    """One running `sailmpc sim --no-companion` with a ground station and a companion connected."""
 
     kind = "emulator"
 
@@ -73,11 +71,13 @@ class EmulatorFC(FcHelpers):
         self.dir = Path(tempfile.mkdtemp(prefix="sailmpc-emulator-"))
         self.scenario = self.dir / "scenario.toml"
         self.scenario.write_text(scenario_text(wind_speed_sensor))
+        self.out = self.dir / "out"
         args = [
-            str(BIN), "sitl", "--endpoint", "tcpin:127.0.0.1:0", "--speedup", str(speedup),
-            "--scenario", str(self.scenario), "--param-file", str(PARAMS),
+            str(BIN), "sim", "--quiet", "--no-companion", "--gcs", "udpin:127.0.0.1:0",
+            "--companion-port", "udpin:127.0.0.1:0", "--speedup", str(speedup),
+            "--scenario", str(self.scenario), "--out", str(self.out),
         ]
-        self.log_path = self.dir / "sitl.log"
+        self.log_path = self.dir / "sim.log"
         self.log = open(self.log_path, "w")
         self.proc = subprocess.Popen(
             args, cwd=REPO, stdout=subprocess.PIPE, stderr=self.log, stdin=subprocess.DEVNULL,
@@ -87,14 +87,14 @@ class EmulatorFC(FcHelpers):
         self._hb_stop = threading.Event()
         self.gcs = None
         self.companion = None
-        self._first_line = threading.Event()
-        self.banner = None
+        self._ports = {}
+        self._ports_cv = threading.Condition()
         self._out_thread = threading.Thread(target=self._drain_stdout, daemon=True)
         self._out_thread.start()
         try:
-            port = self._port(timeout=20.0)
-            self.gcs_port = self.companion_port = port
-            self.gcs = self._link(port, GCS_SYSID, GCS_COMPID)
+            self.gcs_port = self._port("GCS link", timeout=20.0)
+            self.companion_port = self._port("companion port", timeout=20.0)
+            self.gcs = self._link(self.gcs_port, GCS_SYSID, GCS_COMPID)
             self._hb_thread = threading.Thread(target=self._heartbeats, daemon=True)
             self._hb_thread.start()
             self.gcs.wait("HEARTBEAT", 20, lambda m: m.get_srcComponent() == FC_COMPID,
@@ -105,7 +105,7 @@ class EmulatorFC(FcHelpers):
             self.set_interval(self.gcs, M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, 20)
             self.gcs.wait("SERVO_OUTPUT_RAW", 10, what="SERVO_OUTPUT_RAW after SET_MESSAGE_INTERVAL")
             if connect_companion:
-                self.companion = self._link(port, COMPANION_SYSID, COMPANION_COMPID)
+                self.companion = self._link(self.companion_port, COMPANION_SYSID, COMPANION_COMPID)
                 self.companion.wait("HEARTBEAT", 20, lambda m: m.get_srcComponent() == FC_COMPID,
                                     what="HEARTBEAT from the emulator on the companion link")
         except BaseException:
@@ -116,32 +116,37 @@ class EmulatorFC(FcHelpers):
 
     def _drain_stdout(self):
         for line in self.proc.stdout:
-            if self.banner is None:
-                self.banner = line.rstrip("\n")
-                self._first_line.set()
+            m = re.match(r"sailmpc: (GCS link|companion port) on 127\.0\.0\.1:(\d+)\b", line)
+            if m:
+                with self._ports_cv:
+                    self._ports[m.group(1)] = int(m.group(2))
+                    self._ports_cv.notify_all()
             try:
                 self.log.write(line)
             except ValueError:  # closed at teardown
                 return
-        self._first_line.set()
+        with self._ports_cv:
+            self._ports_cv.notify_all()
 
-    def _port(self, timeout):
-        if not self._first_line.wait(timeout) or self.banner is None:
+    def _port(self, which, timeout):
+        with self._ports_cv:
+            self._ports_cv.wait_for(lambda: which in self._ports or self.proc.poll() is not None, timeout)
+            port = self._ports.get(which)
+        if port is None:
             self.check_alive()
-            raise AssertionError(f"no first line from `sailmpc sitl` in {timeout} s: {self.log_text()}")
-        m = re.match(r"sailmpc sitl: .* on 127\.0\.0\.1:(\d+)\b", self.banner)
-        assert m, f"unexpected first line of `sailmpc sitl`: {self.banner!r}"
-        return int(m.group(1))
+            raise AssertionError(f"no `sailmpc: {which} on ...` line from `sailmpc sim` in {timeout} s: "
+                                 f"{self.log_text()}")
+        return port
 
     def _link(self, port, sysid, compid):
         self.check_alive()
-        link = Link(port, sysid, compid)
+        link = Link(port, sysid, compid, url=f"udpout:127.0.0.1:{port}")
         self.links.append(link)
         return link
 
     def check_alive(self):
         if self.proc.poll() is not None:
-            raise AssertionError(f"sailmpc sitl exited with {self.proc.returncode}: {self.log_text()}")
+            raise AssertionError(f"sailmpc sim exited with {self.proc.returncode}: {self.log_text()}")
 
     def log_text(self):
         if not self.log.closed:
@@ -164,34 +169,9 @@ class EmulatorFC(FcHelpers):
         """A second, fresh emulator like this one but for the wind speed sensor."""
         return EmulatorFC(speedup=self.speedup, wind_speed_sensor=wind_speed_sensor)
 
-    # -- flight controller state --------------------------------------------------------------
-
-    def engage(self):
-        """Where the companion may steer: the emulator always is (it has no modes yet)."""
-
-    def disengage(self, state):
-        """Where the companion may not steer ("disarmed", "armed in HOLD"), asked for as of
-        ArduPilot (forced disarm; arm, then MAV_CMD_DO_SET_MODE HOLD) without insisting: the
-        emulator has no modes or arming yet (issue 11) and answers UNSUPPORTED, so the gate test
-        fails on it (xfail); the day it takes these commands, that test passes and its strict
-        xfail says so."""
-        if state == "disarmed":
-            acks = [self.command(self.gcs, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196)]
-        elif state == "armed in HOLD":
-            acks = [self.command(self.gcs, M.MAV_CMD_COMPONENT_ARM_DISARM, 1),
-                    self.command(self.gcs, M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, HOLD)]
-        else:
-            raise ValueError(f"unknown state {state!r}")
-        print(f"emulator, {state}: ACK results {[a.result for a in acks]}")
-        time.sleep(0.3)  # a HEARTBEAT (1 Hz of the FC's clock) to say so
-
-    def pilot_steers(self):
-        """Where the ground station's RC_CHANNELS_OVERRIDE moves the outputs: always here."""
-
-
 @pytest.fixture(scope="module")
 def emulator_fc():
-    """A running `sailmpc sitl` with both links (module scope, as `ardupilot_fc`)."""
+    """A running `sailmpc sim --no-companion` with both links (module scope, as `ardupilot_fc`)."""
     fc = EmulatorFC()
     try:
         yield fc

@@ -1,6 +1,6 @@
 """The flight controller's side of the sailmpc contract, run against both flight controllers the
 project knows: ArduPilot Rover's real SITL sailboat with ardupilot/scripts/sailmpc_servo.lua
-(`ardupilot_fc.FC`) and the project's emulator `sailmpc sitl` (`emulator_fc.EmulatorFC`). Where
+(`ardupilot_fc.FC`) and `sailmpc sim`'s flight controller (`emulator_fc.EmulatorFC`). Where
 the emulator stands in for ArduPilot the same test must pass on both; an emulator that accepts
 what ArduPilot refuses is a bug of the emulator.
 
@@ -37,7 +37,6 @@ RUDDER, SAIL = 1234, 1777
 ACCEPTED, TEMPORARILY_REJECTED, DENIED, FAILED = 0, 1, 2, 4
 RESULT_NAMES = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED",
                 5: "IN_PROGRESS", 6: "CANCELLED"}
-NO_MODES = "the emulator has no modes yet: issue 11, the flight controller's role moves into the emulator"
 
 
 def name(result):
@@ -128,18 +127,15 @@ def flight_controller(request):
     companion (1/191) connected (module scope per kind: ArduPilot boots and arms in seconds)."""
     fc = FC() if request.param == "ardupilot" else EmulatorFC()
     try:
-        if fc.kind == "ardupilot":
-            assert not fc.armed(), "the FC should start disarmed"
+        assert not fc.armed(), f"{fc.kind}: the FC should start disarmed"
         yield fc
     finally:
         fc.stop()
 
 
-def test_user_1_refused_when_disarmed_or_in_hold(flight_controller, request):
+def test_user_1_refused_when_disarmed_or_in_hold(flight_controller):
     """Disarmed, then armed in HOLD: every USER_1 TEMPORARILY_REJECTED, nothing applied."""
     fc = flight_controller
-    if fc.kind == "emulator":
-        request.applymarker(pytest.mark.xfail(strict=True, reason=NO_MODES))
     quiet(fc)
     for state in ("disarmed", "armed in HOLD"):
         fc.disengage(state)
