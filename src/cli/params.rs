@@ -34,6 +34,17 @@ impl ParamArgs {
         self.store_over(scenario.params_over(&sailmpc::default_params()))
     }
 
+    /// `sailmpc sim`'s flight controller: the program's parameters and ArduPilot's output and
+    /// ground-station ones, with the files and assignments applied, sailing with the
+    /// ArduPilot-style controller (CTRL_TYPE 3) whatever CTRL_TYPE says for the companion.
+    pub fn flight_controller_store(&self) -> anyhow::Result<ParamStore> {
+        let mut store = self.store_over(sailmpc::flight_controller_params())?;
+        store
+            .set(sailmpc::control::CTRL_TYPE.name, 3.0)
+            .map_err(|e| anyhow::anyhow!("CTRL_TYPE 3: {e}"))?;
+        Ok(store)
+    }
+
     fn store_over(&self, mut store: ParamStore) -> anyhow::Result<ParamStore> {
         for file in &self.files {
             let entries = parm_file::load(file)?;
@@ -51,7 +62,13 @@ impl ParamArgs {
 #[derive(Debug, Subcommand)]
 pub enum ParamsCommand {
     /// Print every parameter: name, value, unit, range and description.
-    List(ParamArgs),
+    List {
+        /// The parameters of `sailmpc sim`'s flight controller instead of the companion's.
+        #[arg(long)]
+        flight_controller: bool,
+        #[command(flatten)]
+        params: ParamArgs,
+    },
     /// Write every parameter to a `.parm` file.
     Save {
         /// The file to write.
@@ -65,8 +82,15 @@ impl ParamsCommand {
     /// Runs the subcommand.
     pub fn run(self) -> anyhow::Result<()> {
         match self {
-            ParamsCommand::List(args) => {
-                let store = args.store()?;
+            ParamsCommand::List {
+                flight_controller,
+                params,
+            } => {
+                let store = if flight_controller {
+                    params.flight_controller_store()?
+                } else {
+                    params.store()?
+                };
                 let mut text = format!(
                     "{:<16} {:>10} {:<5} {:>18}  description\n",
                     "name", "value", "unit", "range"

@@ -133,15 +133,7 @@ impl SimArgs {
         // The flight controller sails with ArduPilot's sailing rules whenever the companion
         // does not (no companion, not in AUTO, a companion gone quiet); the companion sails
         // with the controller CTRL_TYPE chooses.
-        let mut fc_params = sailmpc::flight_controller_params();
-        for (def, value) in params.iter() {
-            fc_params
-                .set(def.name, value)
-                .map_err(|e| anyhow::anyhow!("{}: {e}", def.name))?;
-        }
-        fc_params
-            .set(sailmpc::control::CTRL_TYPE.name, 3.0)
-            .map_err(|e| anyhow::anyhow!("CTRL_TYPE 3: {e}"))?;
+        let fc_params = self.params.flight_controller_store()?;
         let signing = self.signing.options()?;
         let (lat, lon) = scenario
             .home

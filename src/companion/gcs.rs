@@ -18,6 +18,15 @@ use super::servo_gate::{may_steer, ServoGate};
 use super::streams::Schedule;
 use super::telemetry::{self, Snapshot};
 
+/// The links of the vehicle, each with its own stream rates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Link {
+    /// The ground stations'.
+    Gcs,
+    /// The companion's (the emulated flight controller's companion port).
+    Companion,
+}
+
 /// What handling a message changed, beyond the messages to send.
 #[derive(Debug, Default)]
 pub struct Effects {
@@ -56,6 +65,10 @@ pub struct GcsSession {
     /// The parameter microservice.
     pub params: ParamServer,
     schedule: Schedule,
+    /// The stream rates of the companion's link (the emulated flight controller's companion
+    /// port): as ArduPilot keeps rates per link, a companion asking for ATTITUDE at 10 Hz
+    /// does not change what the ground stations get.
+    port_schedule: Schedule,
     home_sent: bool,
     fallbacks_reported: u64,
     /// The companion's holds on the servos (MAV_CMD_USER_1, the script's contract).
@@ -86,6 +99,7 @@ impl GcsSession {
             missions,
             params: ParamServer::new(own, params),
             schedule: Schedule::default(),
+            port_schedule: Schedule::default(),
             home_sent: false,
             fallbacks_reported: 0,
             servos: ServoGate::default(),
@@ -126,7 +140,7 @@ impl GcsSession {
             return fx;
         }
         if let Some(decoded) = commands::decode(self.own, msg) {
-            let (result, mut extra) = self.apply(decoded.request, ap, snap);
+            let (result, mut extra) = self.apply(from, decoded.request, ap, snap);
             if let Some(cmd) = decoded.ack {
                 fx.out.push(commands::ack(from, cmd, result));
             }
@@ -265,6 +279,7 @@ impl GcsSession {
     /// Carries out a request; the ACK result and any messages it asks for.
     fn apply(
         &mut self,
+        from: Address,
         request: Request,
         ap: &mut Autopilot,
         snap: &Snapshot,
@@ -325,7 +340,10 @@ impl GcsSession {
                 (MAV_RESULT_DENIED, vec![])
             }
             Request::MessageInterval { id, interval_us } => {
-                if self.schedule.set_interval(id, interval_us, snap.time_ms) {
+                if self
+                    .schedule_for(from)
+                    .set_interval(id, interval_us, snap.time_ms)
+                {
                     (MAV_RESULT_ACCEPTED, vec![])
                 } else {
                     (MAV_RESULT_DENIED, vec![])
@@ -361,12 +379,22 @@ impl GcsSession {
                 start,
             } => {
                 // One group's messages only, as ArduPilot: QGC sends seven groups in a row.
-                self.schedule
+                self.schedule_for(from)
                     .set_group(stream, if start { rate_hz } else { 0 }, snap.time_ms);
                 (MAV_RESULT_ACCEPTED, vec![])
             }
             Request::Denied => (MAV_RESULT_DENIED, vec![]),
             Request::Unsupported => (MAV_RESULT_UNSUPPORTED, vec![]),
+        }
+    }
+
+    /// The stream rates of the link `from` is on: the companion's (component 191 of this
+    /// system) or the ground stations'.
+    fn schedule_for(&mut self, from: Address) -> &mut Schedule {
+        if from == (self.own.0, super::vehicle_link::COMPANION_COMPONENT) {
+            &mut self.port_schedule
+        } else {
+            &mut self.schedule
         }
     }
 
@@ -398,6 +426,13 @@ impl GcsSession {
         ap: &Autopilot,
         events: &[Event],
     ) -> Vec<Outgoing> {
+        let mut out = self.events(snap, ap, events);
+        out.extend(self.streams(Link::Gcs, snap, ap));
+        out
+    }
+
+    /// The messages `events` and the mission status call for, for every link.
+    pub fn events(&mut self, snap: &Snapshot, ap: &Autopilot, events: &[Event]) -> Vec<Outgoing> {
         let mut out = Vec::new();
         let info = |text: String| status_text(MavSeverity::MAV_SEVERITY_INFO, &text);
         for e in events {
@@ -463,7 +498,17 @@ impl GcsSession {
                 self.home_sent = true;
             }
         }
-        for id in self.schedule.due(snap.time_ms) {
+        out
+    }
+
+    /// The streams due on `link` at the vehicle time (each link has its own rates).
+    pub fn streams(&mut self, link: Link, snap: &Snapshot, ap: &Autopilot) -> Vec<Outgoing> {
+        let mut out = Vec::new();
+        let schedule = match link {
+            Link::Gcs => &mut self.schedule,
+            Link::Companion => &mut self.port_schedule,
+        };
+        for id in schedule.due(snap.time_ms) {
             if id == 42 {
                 out.push(self.missions.mission_current());
             } else if id == 242 {

@@ -27,7 +27,7 @@ use crate::protocol::{status_text, Outgoing};
 
 use super::autopilot::{Autopilot, Event, Mode};
 use super::failsafe::{Change, Failsafe, GcsAction, FS_SENS_TIMEOUT};
-use super::gcs::{GcsSession, Undecodable};
+use super::gcs::{GcsSession, Link, Undecodable};
 use super::gcs_link::GcsLink;
 use super::gcs_signing::SigningOptions;
 use super::persist::StateDir;
@@ -343,7 +343,8 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
     }
     let plays_fc = port.is_some();
     let (marker_tx, mut markers) = tokio::sync::watch::channel(None::<u32>);
-    let (tx, rx) = mpsc::unbounded_channel::<Vec<Outgoing>>();
+    let (tx, rx) = mpsc::unbounded_channel::<Vec<(Via, Outgoing)>>();
+    let tx = Outbox(tx);
     let _ = tx.send(boot_texts);
     let links = Links {
         gcs: gcs_link,
@@ -527,7 +528,17 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
                     *sail = pulses.sail.unwrap_or(*sail);
                 }
             }
-            let mut out = c.gcs.telemetry(&c.snap, &c.ap, &events);
+            let mut out;
+            let mut to_port = Vec::new();
+            if plays_fc {
+                // Each link gets its own streams, at its own rates.
+                out = c.gcs.events(&c.snap, &c.ap, &events);
+                let gcs_streams = c.gcs.streams(Link::Gcs, &c.snap, &c.ap);
+                let _ = tx.send_via(Via::Gcs, gcs_streams);
+                to_port = c.gcs.streams(Link::Companion, &c.snap, &c.ap);
+            } else {
+                out = c.gcs.telemetry(&c.snap, &c.ap, &events);
+            }
             out.extend(released.map(|t| status_text(MavSeverity::MAV_SEVERITY_INFO, t)));
             for ch in &changes {
                 let severity = match ch {
@@ -559,10 +570,7 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
                 // clock, as it would ArduPilot's at a speed-up; the ground stations' go at
                 // 1 Hz of wall time from the GCS task.
                 next_companion_heartbeat = now + 1000;
-                out.push(Outgoing::to(
-                    (own.0, super::vehicle_link::COMPANION_COMPONENT),
-                    telemetry::heartbeat(&c.ap),
-                ));
+                to_port.push(Outgoing::broadcast(telemetry::heartbeat(&c.ap)));
             }
             if plays_fc && !may_steer(c.ap.armed(), c.ap.mode()) {
                 // Leaving AUTO or disarming gives the outputs back at once, as the script does.
@@ -571,6 +579,12 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
                 }
             }
             status.show(&c.ap, &c.snap);
+            if plays_fc && cfg.lockstep {
+                // Last on the companion's link: it answers once it has all of this period.
+                let marker = crate::sitl::lockstep::emulator_marker(now * 1000).message();
+                to_port.push(Outgoing::broadcast(marker));
+            }
+            let _ = tx.send_via(Via::Port, to_port);
             out
         };
         let _ = tx.send(out);
@@ -581,8 +595,6 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
             if cfg.lockstep {
                 // The companion answers each period before time moves on: its commands for
                 // [now, now + tick) are then in before the physics steps.
-                let marker = crate::sitl::lockstep::emulator_marker(now * 1000).message();
-                let _ = tx.send(vec![Outgoing::broadcast(marker)]);
                 if let Some(text) = companion.wait(&mut markers, now).await {
                     let _ = tx.send(vec![status_text(MavSeverity::MAV_SEVERITY_WARNING, text)]);
                 }
@@ -694,7 +706,7 @@ async fn reconnect(
     vehicle: &Endpoint,
     link_cfg: LinkConfig,
     lost: &VehicleLinkError,
-    tx: &mpsc::UnboundedSender<Vec<Outgoing>>,
+    tx: &Outbox,
     interrupted: &tokio::sync::Notify,
 ) -> Option<VehicleLink> {
     eprintln!("sailmpc: {lost}; reconnecting");
@@ -822,6 +834,47 @@ fn waypoints(ap: &Autopilot, mission: &Mission, params: &ParamStore) -> Vec<(f64
         .collect()
 }
 
+/// Which link the GCS task sends a message on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Via {
+    /// By its target ([`Links::send`]).
+    Routed,
+    /// The ground stations' link only (their streams).
+    Gcs,
+    /// The companion's port only (its streams, its HEARTBEAT on the vehicle clock, the
+    /// lockstep marker), in order.
+    Port,
+}
+
+/// `out`, each to go by its target.
+fn routed(out: Vec<Outgoing>) -> Vec<(Via, Outgoing)> {
+    out.into_iter().map(|o| (Via::Routed, o)).collect()
+}
+
+/// The control loop's side of the GCS task's queue: one queue, so that what goes to a link
+/// goes in the order it was queued.
+struct Outbox(mpsc::UnboundedSender<Vec<(Via, Outgoing)>>);
+
+impl Outbox {
+    /// Queues messages to go by their targets.
+    fn send(&self, out: Vec<Outgoing>) -> Result<(), ()> {
+        if out.is_empty() {
+            return Ok(());
+        }
+        self.0.send(routed(out)).map_err(|_| ())
+    }
+
+    /// Queues messages for one link.
+    fn send_via(&self, via: Via, out: Vec<Outgoing>) -> Result<(), ()> {
+        if out.is_empty() {
+            return Ok(());
+        }
+        self.0
+            .send(out.into_iter().map(|o| (via, o)).collect())
+            .map_err(|_| ())
+    }
+}
+
 /// The flight controller's links: the ground stations', and (when it plays the flight
 /// controller) the companion's.
 struct Links {
@@ -842,21 +895,24 @@ impl Links {
         }
     }
 
-    /// Sends `out`: lockstep markers and replies to an address heard on the companion's port
-    /// go there only, other replies to the ground stations, broadcasts to both. Returns the
-    /// frames sent on the ground-station link, for the tlog.
-    async fn send(&mut self, out: &[Outgoing]) -> Vec<Vec<u8>> {
+    /// Sends `out`: what is for one link goes there; of the rest, replies to the companion
+    /// (component 191, or an address heard on its port) go to the port only, other replies to
+    /// the ground stations, broadcasts to both. Returns the frames sent on the ground-station
+    /// link, for the tlog.
+    async fn send(&mut self, out: &[(Via, Outgoing)]) -> Vec<Vec<u8>> {
         let Some(port) = self.port.as_mut() else {
-            return self.gcs.send(out).await.unwrap_or_default();
+            let out: Vec<Outgoing> = out.iter().map(|(_, o)| o.clone()).collect();
+            return self.gcs.send(&out).await.unwrap_or_default();
         };
         let (mut to_gcs, mut to_port) = (Vec::new(), Vec::new());
-        for o in out {
-            let marker = crate::sitl::lockstep::Marker::parse(&o.msg).is_some();
-            let companion = o.target.1 == super::vehicle_link::COMPANION_COMPONENT;
-            if marker
-                || companion
-                || (o.target != crate::protocol::BROADCAST && port.has_heard(o.target))
-            {
+        for (via, o) in out {
+            let companion = o.target.1 == super::vehicle_link::COMPANION_COMPONENT
+                || (o.target != crate::protocol::BROADCAST && port.has_heard(o.target));
+            if *via == Via::Port {
+                to_port.push(o.clone());
+            } else if *via == Via::Gcs {
+                to_gcs.push(o.clone());
+            } else if companion {
                 to_port.push(o.clone());
             } else if o.target != crate::protocol::BROADCAST {
                 to_gcs.push(o.clone());
@@ -933,16 +989,16 @@ fn inbound(
 async fn gcs_loop(
     mut links: Links,
     core: Arc<Mutex<Core>>,
-    mut rx: mpsc::UnboundedReceiver<Vec<Outgoing>>,
+    mut rx: mpsc::UnboundedReceiver<Vec<(Via, Outgoing)>>,
     mut tlog: Option<Tlog>,
     clock: Arc<AtomicU64>,
     markers: tokio::sync::watch::Sender<Option<u32>>,
 ) {
     let mut heartbeat = tokio::time::interval(Duration::from_secs(1));
     let mut poll = tokio::time::interval(Duration::from_millis(50));
-    let routed = links.port.is_some();
+    let two_links = links.port.is_some();
     loop {
-        let out: Vec<Outgoing> = tokio::select! {
+        let out: Vec<(Via, Outgoing)> = tokio::select! {
             (r, from_port) = links.recv() => {
                 let Ok(mut msgs) = r else { continue };
                 if from_port {
@@ -959,7 +1015,7 @@ async fn gcs_loop(
                         let _ = t.message(clock.load(Ordering::Relaxed), *header, msg);
                     }
                 }
-                let (mut out, forward) = inbound(&core, msgs, routed);
+                let (mut out, forward) = inbound(&core, msgs, two_links);
                 if !forward.is_empty() {
                     let sent = if from_port {
                         links.gcs.forward(&forward).await.unwrap_or_default()
@@ -999,7 +1055,7 @@ async fn gcs_loop(
                     // Nothing the companion sends is outside the dialect.
                     let _ = p.take_undecoded();
                 }
-                out
+                routed(out)
             }
             m = rx.recv() => match m {
                 Some(out) => out,
@@ -1023,7 +1079,7 @@ async fn gcs_loop(
             _ = poll.tick() => {
                 let mut c = lock(&core);
                 let now = c.wall_ms();
-                c.gcs.poll(now)
+                routed(c.gcs.poll(now))
             }
         };
         if out.is_empty() {

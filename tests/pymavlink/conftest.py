@@ -238,9 +238,10 @@ def download(conn, timeout=10.0):
 
 
 def cli_param_names():
-    """The parameter names `sailmpc params list` prints, in its order."""
+    """The parameter names of `sailmpc sim`'s flight controller (what a ground station lists
+    from component 1), as `sailmpc params list --flight-controller` prints them, in its order."""
     out = subprocess.run(
-        [str(BIN), "params", "list"], cwd=REPO, capture_output=True, text=True, timeout=30, check=True
+        [str(BIN), "params", "list", "--flight-controller"], cwd=REPO, capture_output=True, text=True, timeout=30, check=True
     ).stdout.splitlines()
     assert out[0].split()[0] == "name", out[0]
     return [line.split()[0] for line in out[1:] if line.strip()]

@@ -1,9 +1,11 @@
-"""`sailmpc companion --behind-fc` beside ArduPilot Rover's real SITL firmware: the topology of a
-real boat. The ground station (system 255, on SERIAL0) uploads the mission to the flight
-controller, arms it and picks AUTO; the companion (system 1, component 191, on SERIAL1) reads the
-mission, the mode and MISSION_CURRENT from it, and its rudder and sail reach the outputs through
-ardupilot/scripts/sailmpc_servo.lua. Times are the FC's (SERVO_OUTPUT_RAW.time_usec): the firmware
-runs at a speed-up, not in lockstep.
+"""`sailmpc companion --behind-fc` beside a flight controller, the topology of a real boat, on
+both flight controllers the project knows: ArduPilot Rover's real SITL firmware (the companion on
+its SERIAL1, TCP) and `sailmpc sim --no-companion`'s flight controller (the companion on its
+companion port, UDP). The ground station (system 255) uploads the mission to the flight
+controller, arms it and picks AUTO; the companion (system 1, component 191) reads the mission,
+the mode and MISSION_CURRENT from it, and its rudder and sail reach the outputs through the servo
+contract (ardupilot/scripts/sailmpc_servo.lua on ArduPilot). Times are the FC's
+(SERVO_OUTPUT_RAW.time_usec): both run at a speed-up, not in lockstep.
 """
 
 import os
@@ -17,6 +19,7 @@ import pytest
 from pymavlink import mavutil
 
 from ardupilot_fc import AUTO, FC, HOLD
+from emulator_fc import EmulatorFC
 
 M = mavutil.mavlink
 REPO = Path(__file__).resolve().parents[2]
@@ -42,12 +45,18 @@ class Companion:
 
     def __init__(self, fc, tmp, *extra):
         assert BIN.exists(), f"{BIN} not built: run `cargo build --release` first"
-        boat = ["--boat", str(BOAT)] if BOAT.exists() else []
+        # On ArduPilot the boat is SIM_Sailboat's (params/ardupilot_sailboat.toml); the emulator
+        # sails the companion's own default boat.
+        boat = ["--boat", str(BOAT)] if fc.kind == "ardupilot" else []
+        if fc.kind == "ardupilot":
+            vehicle = f"tcpout:127.0.0.1:{fc.companion_port}"
+        else:
+            vehicle = f"udpout:127.0.0.1:{fc.companion_port}"
         self.log_path = tmp / f"companion-{time.monotonic_ns()}.log"
         self.log = open(self.log_path, "w")
         self.proc = subprocess.Popen(
             [str(BIN), "companion", "--behind-fc", "--quiet", "--state-dir", str(tmp / "state"),
-             "--vehicle", f"tcpout:127.0.0.1:{fc.companion_port}", *boat, *extra],
+             "--vehicle", vehicle, *boat, *extra],
             cwd=REPO, stdout=self.log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
             preexec_fn=_die_with_parent if sys.platform == "linux" else None,
         )
@@ -63,9 +72,16 @@ class Companion:
         self.log.close()
 
 
-@pytest.fixture
-def fc_and_companion(tmp_path):
-    fc = FC(connect_companion=False)
+def flight_controller(kind, **kw):
+    """A fresh flight controller of `kind` with only the ground station connected."""
+    if kind == "ardupilot":
+        return FC(connect_companion=False, **kw)
+    return EmulatorFC(connect_companion=False, **kw)
+
+
+@pytest.fixture(params=["ardupilot", "emulator"])
+def fc_and_companion(request, tmp_path):
+    fc = flight_controller(request.param)
     companions = []
 
     def start(*extra):
@@ -191,11 +207,16 @@ def test_the_companions_parameters_are_reached_through_the_fc(fc_and_companion):
     assert v.param_value == 12
 
 
-def test_without_a_wind_speed_sensor_the_companion_sails_on_the_apparent_wind(tmp_path):
-    # WNDVN_SPEED_TYPE 0: ArduPilot's WIND says 0 m/s; the companion adds its own velocity back.
-    parm = tmp_path / "vane_only.parm"
-    parm.write_text("WNDVN_SPEED_TYPE 0\n")
-    fc = FC(connect_companion=False, extra_defaults=[parm])
+@pytest.mark.parametrize("kind", ["ardupilot", "emulator"])
+def test_without_a_wind_speed_sensor_the_companion_sails_on_the_apparent_wind(tmp_path, kind):
+    # WNDVN_SPEED_TYPE 0 (the emulator: `wind_speed_sensor = false`): WIND says 0 m/s; the
+    # companion adds its own velocity back.
+    if kind == "ardupilot":
+        parm = tmp_path / "vane_only.parm"
+        parm.write_text("WNDVN_SPEED_TYPE 0\n")
+        fc = flight_controller(kind, extra_defaults=[parm])
+    else:
+        fc = flight_controller(kind, wind_speed_sensor=False)
     comp = None
     try:
         comp = Companion(fc, tmp_path)
@@ -212,21 +233,29 @@ def test_without_a_wind_speed_sensor_the_companion_sails_on_the_apparent_wind(tm
         fc.stop()
 
 
-def test_the_companion_sails_a_mission_to_the_end_on_ardupilots_boat(tmp_path):
+@pytest.mark.parametrize("kind", ["ardupilot", "emulator"])
+def test_the_companion_sails_a_mission_to_the_end(tmp_path, kind):
     """The first two legs of the paper's four-point mission (a broad reach north-east, then a
-    beat north-west 45 deg off the wind) in 3 m/s from the west, SIM_Sailboat's boat: the
-    companion sails both legs itself, its rudder guard never trips, ArduPilot completes the
-    mission. MPC_T 0.1: SIM_Sailboat turns about 127 deg/s at full rudder, and the MPC's
-    forward-Euler prediction of that mode is unstable at longer periods (results/ardupilot)."""
-    parm = tmp_path / "west_wind.parm"
-    parm.write_text("SIM_WIND_DIR 270\nWP_RADIUS 10\n")
-    # Speed-up 2, not 5: the loop's wall-clock latency counts that many times over on the FC's
-    # clock, and at 5 a 0.1 s control period on a boat this quick lost its grip (a hold ran
-    # out, the beat was not finished in 600 s).
-    fc = FC(speedup=2, connect_companion=False, extra_defaults=[parm])
+    beat north-west 45 deg off the wind) in 3 m/s from the west: the companion sails both legs
+    itself, its rudder guard never trips, the flight controller completes the mission. On
+    ArduPilot, SIM_Sailboat's boat with MPC_T 0.1: it turns about 127 deg/s at full rudder, and
+    the MPC's forward-Euler prediction of that mode is unstable at longer periods
+    (results/ardupilot); the emulator sails the companion's own boat with its defaults."""
+    if kind == "ardupilot":
+        parm = tmp_path / "west_wind.parm"
+        parm.write_text("SIM_WIND_DIR 270\nWP_RADIUS 10\n")
+        # Speed-up 2, not 5: the loop's wall-clock latency counts that many times over on the
+        # FC's clock, and at 5 a 0.1 s control period on a boat this quick lost its grip (a
+        # hold ran out, the beat was not finished in 600 s).
+        fc = flight_controller(kind, speedup=2, extra_defaults=[parm])
+        extra = ("--set", "MPC_T=0.1")
+    else:
+        # The scenario's wind is from 270 at 3 m/s already, WP_RADIUS 10 the default.
+        fc = flight_controller(kind)
+        extra = ()
     comp = None
     try:
-        comp = Companion(fc, tmp_path, "--set", "MPC_T=0.1")
+        comp = Companion(fc, tmp_path, *extra)
         start = fc.gcs.mark()
         fc.wait_armable_and_arm()
         legs = [(36.0664 + 100 / 111_195, 120.37 + 100 / (111_195 * 0.80804)),

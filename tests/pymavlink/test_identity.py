@@ -9,8 +9,7 @@ from conftest import command, expect
 
 def test_heartbeat_says_ardupilot_boat_component_1(sim):
     _, conn = sim
-    hb = expect(conn, "HEARTBEAT", 5, lambda m: m.get_srcSystem() == 1)
-    assert hb.get_srcComponent() == 1
+    hb = expect(conn, "HEARTBEAT", 5, lambda m: m.get_srcSystem() == 1 and m.get_srcComponent() == 1)
     assert hb.type == mavutil.mavlink.MAV_TYPE_SURFACE_BOAT
     assert hb.autopilot == mavutil.mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
     assert hb.mavlink_version == 3
@@ -19,6 +18,15 @@ def test_heartbeat_says_ardupilot_boat_component_1(sim):
     assert hb.base_mode & mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
     assert not hb.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED
     assert conn.flightmode == "HOLD"
+
+
+def test_the_companion_is_component_191_behind_the_flight_controller(sim):
+    """The topology of a real boat: the flight controller (1/1) routes the companion's
+    HEARTBEAT to the ground station, an onboard controller that is not an autopilot."""
+    _, conn = sim
+    hb = expect(conn, "HEARTBEAT", 10, lambda m: m.get_srcSystem() == 1 and m.get_srcComponent() == 191)
+    assert hb.type == mavutil.mavlink.MAV_TYPE_ONBOARD_CONTROLLER
+    assert hb.autopilot == mavutil.mavlink.MAV_AUTOPILOT_INVALID
 
 
 def test_mode_mapping_is_rovers_and_set_mode_uses_it(sim):
