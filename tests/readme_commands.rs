@@ -35,6 +35,11 @@ fn the_main_job_sails_the_mission_and_writes_its_outputs() {
 
 /// Waits for a HEARTBEAT from system 1 component 1 on `socket`.
 fn heartbeat_on(socket: &UdpSocket, within: Duration) -> bool {
+    heartbeat_of(socket, 1, within)
+}
+
+/// Waits for a HEARTBEAT from system 1 component `component` on `socket`.
+fn heartbeat_of(socket: &UdpSocket, component: u8, within: Duration) -> bool {
     let until = Instant::now() + within;
     let (mut buf, mut d) = (vec![0u8; 65536], Decoder::new());
     socket
@@ -45,7 +50,7 @@ fn heartbeat_on(socket: &UdpSocket, within: Duration) -> bool {
             d.push(&buf[..n]);
             while let Some((h, m)) = d.next_message() {
                 if h.system_id == 1
-                    && h.component_id == 1
+                    && h.component_id == component
                     && matches!(
                         m,
                         mavlink::dialects::ardupilotmega::MavMessage::HEARTBEAT(_)
@@ -99,6 +104,59 @@ fn the_main_job_then_sim_in_real_time_and_sped_up_reach_a_gcs_on_14550() {
         assert!(heard, "{args:?}: no HEARTBEAT on 14550");
         assert!(status.success(), "{args:?}: exit {status:?} after Ctrl-C");
     }
+}
+
+#[test]
+fn your_own_companion_sails_behind_sims_flight_controller() {
+    // README: `cargo run --release -- sim --no-companion --speedup 5 --companion-port
+    // udpin:127.0.0.1:14560` and `cargo run --release -- companion --behind-fc --vehicle
+    // udpout:127.0.0.1:14560`, on a free port instead of 14560, and the GCS link on a free port
+    // instead of 14550 (the main-job test's). The ground station hears the companion (1/191)
+    // through the flight controller.
+    let gcs = UdpSocket::bind("127.0.0.1:0").expect("bind");
+    let gcs_port = gcs.local_addr().expect("addr").port();
+    let port = UdpSocket::bind("127.0.0.1:0")
+        .and_then(|s| s.local_addr())
+        .expect("a free port")
+        .port();
+    let state = std::env::temp_dir().join(format!("sailmpc-readme-behind-{}", std::process::id()));
+    let mut sim = sailmpc()
+        .args([
+            "sim",
+            "--no-companion",
+            "--speedup",
+            "5",
+            "--companion-port",
+        ])
+        .arg(format!("udpin:127.0.0.1:{port}"))
+        .args([
+            "--gcs",
+            &format!("udpout:127.0.0.1:{gcs_port}"),
+            "--quiet",
+            "--out",
+        ])
+        .arg(&state)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start sim");
+    let mut companion = sailmpc()
+        .args(["companion", "--behind-fc", "--vehicle"])
+        .arg(format!("udpout:127.0.0.1:{port}"))
+        .args(["--quiet", "--state-dir"])
+        .arg(state.join("companion"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start the companion");
+    let heard = heartbeat_of(&gcs, 191, Duration::from_secs(20));
+    let c = interrupt(&mut companion);
+    let s = interrupt(&mut sim);
+    assert!(heard, "no HEARTBEAT from 1/191 reached the ground station");
+    assert!(
+        c.success() && s.success(),
+        "exit after Ctrl-C: {c:?}, {s:?}"
+    );
 }
 
 #[test]

@@ -151,7 +151,7 @@ impl Voyage {
             })
             .await;
         self.c.send(&gcs_heartbeat()).await;
-        for id in [1.0, 33.0, 62.0, 74.0, 168.0, 251.0] {
+        for id in [1.0, 33.0, 62.0, 74.0, 168.0] {
             let off = self
                 .c
                 .command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, id, -1.0);

@@ -161,7 +161,7 @@ impl Client {
     /// Turns off the fast streams (signed as the client signs), so the few messages the test
     /// waits for are not lost in a lockstep flood.
     async fn quiet_streams(&mut self) {
-        for id in [1.0, 30.0, 33.0, 36.0, 42.0, 62.0, 74.0, 168.0, 251.0] {
+        for id in [1.0, 30.0, 33.0, 36.0, 42.0, 62.0, 74.0, 168.0] {
             let r = self
                 .command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, id, -1.0)
                 .await;

@@ -610,8 +610,8 @@ impl Autopilot {
             let Some(target) = self.target else { break };
             let pos = target.leg.locate(&self.position);
             let distance = self.position.distance(&target.leg.to);
-            let reached = distance <= target.radius || pos.along_track >= pos.length;
-            if reached && !self.last_item_is_the_fcs() {
+            let arrived = crate::guidance::reached(&target.leg, &self.position, target.radius);
+            if arrived && !self.last_item_is_the_fcs() {
                 self.arrive();
                 continue;
             }

@@ -379,8 +379,11 @@ impl GcsSession {
                 start,
             } => {
                 // One group's messages only, as ArduPilot: QGC sends seven groups in a row.
-                self.schedule_for(from)
-                    .set_group(stream, if start { rate_hz } else { 0 }, snap.time_ms);
+                self.schedule_for(from).set_group(
+                    stream,
+                    if start { rate_hz } else { 0 },
+                    snap.time_ms,
+                );
                 (MAV_RESULT_ACCEPTED, vec![])
             }
             Request::Denied => (MAV_RESULT_DENIED, vec![]),
@@ -924,6 +927,137 @@ mod tests {
         assert!(out
             .iter()
             .any(|o| matches!(&o.msg, MavMessage::MISSION_CURRENT(c) if c.seq == 2)));
+    }
+
+    /// A session with the emulated flight controller's parameters (SERVOn_FUNCTION, SYSID_MYGCS).
+    fn fc_setup() -> (GcsSession, Autopilot, Snapshot) {
+        let ap = Autopilot::new(Boat::fujin(), crate::default_params());
+        let gcs = GcsSession::new(OWN, crate::flight_controller_params(), Mission::default());
+        (gcs, ap, Snapshot::default())
+    }
+
+    const COMPANION: Address = (1, 191);
+
+    #[test]
+    fn the_companions_pulses_are_taken_only_armed_in_auto() {
+        let (mut gcs, mut ap, mut snap) = fc_setup();
+        let user_1 = command(
+            MavCmd::MAV_CMD_USER_1,
+            [1600.0, 1800.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
+        let fx = gcs.handle(0, COMPANION, &user_1, &mut ap, &snap);
+        assert_eq!(
+            ack_of(&fx),
+            Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED)
+        );
+        assert_eq!(fx.out[0].target, COMPANION, "the ACK goes to the companion");
+        at_sea(&mut snap);
+        upload(&mut gcs, &mut ap, &snap, 3);
+        ap.arm(true, true).expect("armed");
+        ap.set_mode(Mode::Auto).expect("auto");
+        let fx = gcs.handle(0, COMPANION, &user_1, &mut ap, &snap);
+        assert_eq!(ack_of(&fx), Some(MavResult::MAV_RESULT_ACCEPTED));
+        let texts: Vec<_> = fx
+            .out
+            .iter()
+            .filter(|o| matches!(o.msg, MavMessage::STATUSTEXT(_)))
+            .collect();
+        assert_eq!(texts.len(), 1, "'sailmpc: companion steering' once");
+        let (p, _) = gcs.servos.pulses(snap.time_ms * 1000);
+        assert_eq!((p.rudder, p.sail), (Some(1600), Some(1800)));
+    }
+
+    #[test]
+    fn do_set_servo_on_an_assigned_output_is_refused_with_ardupilots_text() {
+        let (mut gcs, mut ap, snap) = fc_setup();
+        for (channel, want) in [
+            (1.0, MavResult::MAV_RESULT_FAILED),
+            (4.0, MavResult::MAV_RESULT_FAILED),
+            (2.0, MavResult::MAV_RESULT_ACCEPTED),
+        ] {
+            let msg = command(
+                MavCmd::MAV_CMD_DO_SET_SERVO,
+                [channel, 1500.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            );
+            let fx = gcs.handle(0, GCS, &msg, &mut ap, &snap);
+            assert_eq!(ack_of(&fx), Some(want), "SERVO{channel}");
+            let text = fx.out.iter().find_map(|o| match &o.msg {
+                MavMessage::STATUSTEXT(t) => Some(t.text.to_str().unwrap_or("").to_string()),
+                _ => None,
+            });
+            let expect = (want == MavResult::MAV_RESULT_FAILED)
+                .then(|| format!("ServoRelayEvent: Channel {channel} is already in use"));
+            assert_eq!(text, expect);
+        }
+        let named = command(
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            [251.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
+        assert_eq!(
+            ack_of(&gcs.handle(0, GCS, &named, &mut ap, &snap)),
+            Some(MavResult::MAV_RESULT_DENIED)
+        );
+    }
+
+    #[test]
+    fn rc_override_is_taken_from_the_ground_station_alone() {
+        let (mut gcs, mut ap, snap) = fc_setup();
+        let rc = |chan1_raw, chan4_raw| {
+            MavMessage::RC_CHANNELS_OVERRIDE(
+                mavlink::dialects::ardupilotmega::RC_CHANNELS_OVERRIDE_DATA {
+                    chan1_raw,
+                    chan4_raw,
+                    target_system: 1,
+                    target_component: 1,
+                    ..Default::default()
+                },
+            )
+        };
+        gcs.handle(0, COMPANION, &rc(1900, 1100), &mut ap, &snap);
+        assert_eq!(
+            gcs.rc_override,
+            RcOverride::default(),
+            "from system 1: dropped"
+        );
+        gcs.handle(0, GCS, &rc(1900, u16::MAX), &mut ap, &snap);
+        assert_eq!(
+            gcs.rc_override,
+            RcOverride {
+                rudder: Some(1900),
+                sail: None
+            }
+        );
+        gcs.handle(0, GCS, &rc(0, 1200), &mut ap, &snap);
+        assert_eq!(
+            gcs.rc_override,
+            RcOverride {
+                rudder: None,
+                sail: Some(1200)
+            }
+        );
+    }
+
+    #[test]
+    fn each_link_has_its_own_stream_rates() {
+        let (mut gcs, mut ap, mut snap) = fc_setup();
+        at_sea(&mut snap);
+        let interval = command(
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            [30.0, 100_000.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
+        gcs.handle(0, COMPANION, &interval, &mut ap, &snap);
+        let off = command(
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            [30.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
+        gcs.handle(0, GCS, &off, &mut ap, &snap);
+        let (mut to_gcs, mut to_companion) = (0, 0);
+        for t in (0..1000).step_by(50) {
+            snap.time_ms = t;
+            to_gcs += count(&gcs.streams(Link::Gcs, &snap, &ap), 30);
+            to_companion += count(&gcs.streams(Link::Companion, &snap, &ap), 30);
+        }
+        assert_eq!((to_gcs, to_companion), (0, 10), "ATTITUDE in 1 s");
     }
 
     fn count(out: &[Outgoing], id: u32) -> usize {

@@ -500,9 +500,7 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
                     if cfg.auto_start && !c.ap.armed() && summary.track.is_empty() {
                         auto_start(&mut c.ap, lat, lon);
                     }
-                    let t0 = Instant::now();
                     let d = c.ap.step(now as f64 / 1000.0, &state, lat, lon, &wind);
-                    c.snap.solve_us = Some(t0.elapsed().as_secs_f64() * 1e6);
                     input = d.input;
                     if let Some(u) = input {
                         let sail_max = params.read_deg(&crate::control::SAIL_ANGLE_MAX);

@@ -66,9 +66,8 @@ pub const STREAMS: &[StreamDef] = &[
     // ArduPilot sends HOME_POSITION when home is set and when asked; MSG_HOME is in no group,
     // but SET_MESSAGE_INTERVAL streams it (MAVSDK's set_rate_home, QGC's re-requests).
     def(242, "HOME_POSITION", None, None),
-    // The apparent wind pair goes out with WIND in ArduPilot (AP_WindVane::send_wind), so the
-    // group is WIND's; the MPC values ride along.
-    def(251, "NAMED_VALUE_FLOAT", Some(1000), Some(EXTRA3)),
+    // No NAMED_VALUE_FLOAT stream: ArduPilot has no ap_message for it (SET_MESSAGE_INTERVAL
+    // 251 is DENIED); the apparent wind pair goes out with every WIND (AP_WindVane::send_wind).
 ];
 
 fn find(id: u32) -> Option<&'static StreamDef> {
@@ -214,7 +213,8 @@ mod tests {
         assert_eq!(ms(36), Some(500), "RC_CHANNELS");
         assert_eq!(ms(33), Some(333), "POSITION");
         assert_eq!((ms(30), ms(74)), (Some(100), Some(100)), "EXTRA1, EXTRA2");
-        assert_eq!((ms(168), ms(251)), (Some(333), Some(333)), "EXTRA3");
+        assert_eq!(ms(168), Some(333), "EXTRA3");
+        assert_eq!(ms(251), None, "NAMED_VALUE_FLOAT is no stream");
         assert_eq!(ms(242), None, "no group");
         s.set_group(MAV_DATA_STREAM_POSITION, 0, 0);
         assert_eq!(ms_of(&s, 33), None, "rate 0 stops the group");

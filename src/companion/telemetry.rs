@@ -32,8 +32,6 @@ pub struct Snapshot {
     pub input: Option<Input>,
     /// What the navigator steers for.
     pub nav: Option<NavStatus>,
-    /// Duration of the last controller step, us (wall time, measured at the edge).
-    pub solve_us: Option<f64>,
     /// Inbound messages discarded as invalid so far.
     pub rejected: u64,
     /// Unix time now, us, when the vehicle has said (its SYSTEM_TIME).
@@ -227,14 +225,6 @@ pub fn stream(id: u32, snap: &Snapshot, ap: &Autopilot) -> Vec<MavMessage> {
                     v.push(named_float(ms, "AppWndDir", aw.angle.to_degrees() as f32));
                 }
             }
-            v
-        }
-        251 => {
-            let mut v = Vec::new();
-            if let Some(us) = snap.solve_us {
-                v.push(named_float(ms, "MpcSolveUs", us as f32));
-            }
-            v.push(named_float(ms, "MpcFallbck", ap.fallbacks() as f32));
             v
         }
         _ => vec![],

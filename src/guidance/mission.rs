@@ -70,6 +70,15 @@ pub struct Steering {
     pub reached: Option<usize>,
 }
 
+/// Whether a boat at `p` has reached the end of `leg` (the waypoint `leg.to`): inside its
+/// acceptance `radius`, or past the line through it square to the leg (ArduPilot's rule too:
+/// a boat that misses the circle must not circle back for it). The one arrival rule: the
+/// experiments' tracker and the flight controller's AUTO both ask it.
+pub fn reached(leg: &Leg, p: &Point, radius: f64) -> bool {
+    let pos = leg.locate(p);
+    p.distance(&leg.to) <= radius || pos.along_track >= pos.length
+}
+
 /// Sails a list of waypoints in order, leg by leg.
 #[derive(Debug, Clone)]
 pub struct WaypointTracker {
@@ -112,21 +121,16 @@ impl WaypointTracker {
         })
     }
 
-    /// Advances on arrival and returns where to steer, or None when complete.
-    ///
-    /// A waypoint is reached inside its acceptance radius, or when the boat has passed the line
-    /// through it square to the leg (ArduPilot's rule too: a boat that misses the circle must
-    /// not circle back for it).
+    /// Advances on arrival ([`reached`]) and returns where to steer, or None when complete.
     pub fn update(&mut self, p: &Point) -> Option<Steering> {
         let (to, radius) = *self.waypoints.get(self.target)?;
         let leg = Leg {
             from: self.leg_start,
             to,
         };
-        let pos = leg.locate(p);
-        let mut reached = None;
-        if p.distance(&to) <= radius || pos.along_track >= pos.length {
-            reached = Some(self.target);
+        let mut arrived = None;
+        if reached(&leg, p, radius) {
+            arrived = Some(self.target);
             self.target += 1;
             self.leg_start = to;
         }
@@ -138,7 +142,7 @@ impl WaypointTracker {
                     cross_track: 0.0,
                     distance: 0.0,
                     target: self.target,
-                    reached,
+                    reached: arrived,
                 })
             }
         };
@@ -152,7 +156,7 @@ impl WaypointTracker {
             cross_track: pos.cross_track,
             distance: p.distance(&to),
             target: self.target,
-            reached,
+            reached: arrived,
         })
     }
 }

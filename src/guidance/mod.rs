@@ -11,7 +11,7 @@ mod sailing;
 
 pub use los::{Leg, LegPosition, Point};
 pub use mission::{
-    GuidanceConfig, Steering, WaypointTracker, GUIDANCE_PARAMS, LOS_LOOKAHEAD, WP_RADIUS,
+    reached, GuidanceConfig, Steering, WaypointTracker, GUIDANCE_PARAMS, LOS_LOOKAHEAD, WP_RADIUS,
 };
 pub use navigator::{Navigation, Navigator, LOS_INTEGRAL, NAVIGATOR_PARAMS};
 pub use points_of_sail::{PointsOfSail, PolarTable};

@@ -112,7 +112,7 @@ pub fn start_sim_timed(
 /// socket buffer and lose the few messages it waits for (a real GCS on a radio link does the
 /// same with SET_MESSAGE_INTERVAL).
 pub async fn quiet_streams(c: &mut Client) {
-    for id in [1.0, 30.0, 33.0, 36.0, 74.0, 168.0, 251.0] {
+    for id in [1.0, 30.0, 33.0, 36.0, 74.0, 168.0] {
         let result = c
             .command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, id, -1.0)
             .await;
