@@ -1018,11 +1018,8 @@ async fn gcs_loop(
                     let sent = if from_port {
                         links.gcs.forward(&forward).await.unwrap_or_default()
                     } else {
-                        match links.port.as_mut() {
-                            Some(p) => {
-                                let _ = p.forward(&forward).await;
-                            }
-                            None => {}
+                        if let Some(p) = links.port.as_mut() {
+                            let _ = p.forward(&forward).await;
                         }
                         Vec::new()
                     };
