@@ -88,6 +88,7 @@ impl CompanionArgs {
             vehicle: self.vehicle,
             gcs: self.gcs,
             lockstep: self.lockstep,
+            speedup: None,
             boat,
             params: self.params.store()?,
             state_dir: Some(self.state_dir),

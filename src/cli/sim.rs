@@ -154,14 +154,11 @@ impl SimArgs {
             },
             sim_store,
         );
+        // The physics runs in lockstep with the flight controller always, and the flight
+        // controller with its companion: `--speedup` (and real time) paces the lockstep to the
+        // wall clock, `--lockstep` lets it run as fast as it can once armed.
         let period_s = params.read(&sailmpc::control::MPC_T);
-        let mode = if self.lockstep {
-            TimeMode::Lockstep { period_s }
-        } else {
-            TimeMode::RealTime {
-                speedup: self.speedup,
-            }
-        };
+        let mode = TimeMode::Lockstep { period_s };
         let out = self.out.clone();
         let name = scenario.name.clone();
         let on_complete_out = out.clone();
@@ -192,12 +189,14 @@ impl SimArgs {
             let (bound_tx, bound_rx) = tokio::sync::oneshot::channel();
             let companion_port = Some(CompanionPort {
                 endpoint: self.companion_port.clone(),
+                lockstep: !self.no_companion,
                 bound: (!self.no_companion).then_some(bound_tx),
             });
             let cfg = CompanionConfig {
                 vehicle: vehicle_endpoint,
                 gcs: self.gcs,
-                lockstep: self.lockstep,
+                lockstep: true,
+                speedup: (!self.lockstep).then_some(self.speedup),
                 boat: scenario.boat.clone(),
                 params: fc_params,
                 state_dir: Some(self.state_dir.unwrap_or_else(|| out.join("state"))),
@@ -227,7 +226,7 @@ impl SimArgs {
                     boat: scenario.boat.clone(),
                     params,
                     duration_s: None,
-                    lockstep: self.lockstep,
+                    lockstep: true,
                 }))),
                 // --no-companion, or the flight controller failed first.
                 Err(_) => None,

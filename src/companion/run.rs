@@ -78,6 +78,9 @@ pub struct CompanionConfig {
     pub gcs: Endpoint,
     /// Lockstep with the emulator.
     pub lockstep: bool,
+    /// In lockstep, vehicle time this many times as fast as the wall clock all the time (None:
+    /// the wall clock's pace while disarmed, as fast as the CPU allows once armed).
+    pub speedup: Option<f64>,
     /// The boat the controller predicts with.
     pub boat: Boat,
     /// Parameters (before the state directory's are applied).
@@ -113,6 +116,9 @@ pub struct CompanionConfig {
 pub struct CompanionPort {
     /// Where the companion connects (udpin; port 0 picks a free one).
     pub endpoint: Endpoint,
+    /// The companion there runs in lockstep (`sim`'s own): each period's marker is relayed to
+    /// it and its answer waited for before time moves on.
+    pub lockstep: bool,
     /// Told the address bound, once it is.
     pub bound: Option<tokio::sync::oneshot::Sender<std::net::SocketAddr>>,
 }
@@ -342,6 +348,8 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
         port = Some(l);
     }
     let plays_fc = port.is_some();
+    let companion_lockstep =
+        cfg.lockstep && cfg.companion_port.as_ref().is_some_and(|p| p.lockstep);
     let (marker_tx, mut markers) = tokio::sync::watch::channel(None::<u32>);
     let (tx, rx) = mpsc::unbounded_channel::<Vec<(Via, Outgoing)>>();
     let tx = Outbox(tx);
@@ -375,7 +383,7 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
     // In lockstep the companion is waited for from the first period, so that a run is the
     // same whenever the companion's process gets to connect.
     let mut companion = CompanionClock {
-        answering: plays_fc,
+        answering: companion_lockstep,
         first: true,
     };
     let mut next_companion_heartbeat = 0u64;
@@ -399,7 +407,7 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
     let mut summary = RunSummary::default();
     let mut status = StatusLine::new(cfg.status_line);
     let mut completion_reported = false;
-    let mut pace: Option<(Instant, u64)> = None;
+    let mut pace: Option<(Instant, u64, f64)> = None;
     let result: anyhow::Result<()> = loop {
         let tick = tokio::select! {
             t = link.next_tick(tick_ms) => match t {
@@ -577,7 +585,7 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
                 }
             }
             status.show(&c.ap, &c.snap);
-            if plays_fc && cfg.lockstep {
+            if companion_lockstep {
                 // Last on the companion's link: it answers once it has all of this period.
                 let marker = crate::sitl::lockstep::emulator_marker(now * 1000).message();
                 to_port.push(Outgoing::broadcast(marker));
@@ -590,7 +598,7 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
             if control_tick {
                 own_input = input;
             }
-            if cfg.lockstep {
+            if companion_lockstep {
                 // The companion answers each period before time moves on: its commands for
                 // [now, now + tick) are then in before the physics steps.
                 if let Some(text) = companion.wait(&mut markers, now).await {
@@ -656,8 +664,11 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
             }
         }
         if cfg.lockstep {
-            let armed = lock(&core).ap.armed();
-            pace_while_disarmed(&mut pace, armed, now).await;
+            let speed = match cfg.speedup {
+                Some(s) => Some(s),
+                None => (!lock(&core).ap.armed()).then_some(1.0),
+            };
+            pace_lockstep(&mut pace, speed, now).await;
         }
         let done = summary.completed && cfg.stop.on_complete;
         let timed_out = cfg
@@ -744,17 +755,23 @@ pub(crate) fn listen_for_ctrl_c(interrupted: Arc<tokio::sync::Notify>) -> std::i
     Ok(())
 }
 
-/// In lockstep, keeps simulated time to the wall clock while the boat is disarmed and lets it
-/// run as fast as the CPU allows once armed: a script's or a person's set-up (connect, upload,
-/// arm) then costs the boat seconds of drifting, not the hundreds of seconds it would at full
-/// speed. `pace` holds the wall instant and vehicle time at which the disarmed spell began.
-async fn pace_while_disarmed(pace: &mut Option<(Instant, u64)>, armed: bool, now_ms: u64) {
-    if armed {
+/// In lockstep, keeps simulated time to `speed` times the wall clock (None: as fast as the CPU
+/// allows). `sim --lockstep` paces at 1 while the boat is disarmed, so that a script's or a
+/// person's set-up (connect, upload, arm) costs the boat seconds of drifting, not the hundreds
+/// of seconds it would at full speed, and not at all once armed; `sim` and `sim --speedup N`
+/// pace at 1 or N throughout, which keeps the companion in lockstep however busy the machine
+/// is (a companion that renews a 600 ms hold in wall time could not keep up at 50x). `pace`
+/// holds the wall instant and vehicle time the spell at this speed began, and the speed.
+async fn pace_lockstep(pace: &mut Option<(Instant, u64, f64)>, speed: Option<f64>, now_ms: u64) {
+    let Some(speed) = speed.filter(|s| s.is_finite() && *s > 0.0) else {
         *pace = None;
         return;
+    };
+    if pace.is_some_and(|(_, _, s)| s != speed) {
+        *pace = None;
     }
-    let (wall0, sim0) = *pace.get_or_insert((Instant::now(), now_ms));
-    let due = wall0 + Duration::from_millis(now_ms.saturating_sub(sim0));
+    let (wall0, sim0, _) = *pace.get_or_insert((Instant::now(), now_ms, speed));
+    let due = wall0 + Duration::from_secs_f64(now_ms.saturating_sub(sim0) as f64 / 1000.0 / speed);
     tokio::time::sleep_until(due.into()).await;
 }
 
