@@ -8,6 +8,8 @@
 //! - HOLD: sail eased fully out, rudder centred.
 //! - LOITER: sail back to the loiter point when the boat drifts beyond LOIT_RADIUS, then hold.
 //! - AUTO: sail the mission's items from the current one; at the end, hold (mission COMPLETE).
+//!   Do-commands, DO_JUMP, LOITER_TIME and NAV_DELAY as ArduPilot Rover executes them
+//!   (see [`crate::protocol::mission_commands`]).
 //! - RTL: sail home, then loiter there. GUIDED: sail to the DO_REPOSITION target, then loiter.
 //! - Disarmed: no servo commands in any mode.
 
@@ -17,6 +19,8 @@ use crate::guidance::{Leg, Navigator, Point, SailEvent, Situation, WP_RADIUS};
 use crate::model::{Boat, Input, State, TrueWind};
 use crate::params::{ParamDef, ParamStore};
 use crate::protocol::mission::{Mission, MissionItem};
+use crate::protocol::mission_commands::{hold_seconds, role, Role};
+use crate::protocol::mission_sequence::{next_sailed, JumpCounts, StationHold};
 
 use mavlink::dialects::ardupilotmega::MavCmd;
 
@@ -103,6 +107,14 @@ pub enum Event {
     CurrentItem(u16),
     /// The last mission item is done.
     MissionComplete,
+    /// AUTO holds station at item `seq` for `seconds` (LOITER_TIME, a waypoint's hold time,
+    /// NAV_DELAY) before going on.
+    Holding {
+        /// The item.
+        seq: u16,
+        /// How long, s.
+        seconds: f64,
+    },
     /// RTL or GUIDED arrived at its target.
     Arrived,
     /// The controller fell back to its baseline this period.
@@ -186,6 +198,10 @@ pub struct Autopilot {
     /// Behind a flight controller: the last item is reached when the flight controller says
     /// so (its radius and its finish line), not by this autopilot's own rule.
     fc_ends_mission: bool,
+    /// DO_JUMPs taken in this run of the mission.
+    jumps: JumpCounts,
+    /// The timed station hold AUTO is in, if any.
+    hold: Option<StationHold>,
 }
 
 /// What a restart needs to carry on where the autopilot was: the state directory keeps the
@@ -236,6 +252,8 @@ impl Autopilot {
             pending: Vec::new(),
             mission_id: Mission::default().opaque_id(),
             fc_ends_mission: false,
+            jumps: JumpCounts::default(),
+            hold: None,
         }
     }
 
@@ -250,7 +268,12 @@ impl Autopilot {
     fn last_item_is_the_fcs(&self) -> bool {
         self.fc_ends_mission
             && self.mode == Mode::Auto
-            && usize::from(self.current) >= self.mission_items()
+            && next_sailed(
+                &self.mission.items,
+                self.current + 1,
+                &mut self.jumps.clone(),
+            )
+            .is_none()
     }
 
     /// Replaces the parameters; the controller is rebuilt with them (its memory starts afresh).
@@ -336,6 +359,7 @@ impl Autopilot {
             self.current = self.current.max(1);
             if self.progress == Progress::Complete {
                 self.current = 1;
+                self.jumps = JumpCounts::default();
             }
         }
         if mode == Mode::Guided && self.guided.is_none() {
@@ -369,6 +393,7 @@ impl Autopilot {
         };
         self.current = 1;
         self.target = None;
+        self.jumps = JumpCounts::default();
         if self.mode == Mode::Auto {
             if self.mission_items() == 0 {
                 self.mode = Mode::Hold;
@@ -389,6 +414,11 @@ impl Autopilot {
             self.progress = Progress::NotStarted;
         }
         self.target = None;
+        // The new item starts now, as ArduPilot's set_current_cmd starts it: a station held
+        // for the old one is let go.
+        if self.mode == Mode::Auto {
+            self.loiter = None;
+        }
         Ok(())
     }
 
@@ -396,11 +426,11 @@ impl Autopilot {
     /// `seq`: as [`Autopilot::set_current`]; with `reset` (param 2 = 1, or seq 0) the mission
     /// also starts over from `seq`, as ArduPilot's AP_Mission resets its progress there: a paused
     /// or completed mission becomes not started (AUTO then runs it from `seq`) and a loiter item
-    /// being held is let go. ArduPilot also resets its DO_JUMP counters here; this autopilot
-    /// keeps none (it executes no DO_JUMP).
+    /// being held is let go; the DO_JUMP counts start afresh, as AP_Mission's do.
     pub fn set_current_item(&mut self, seq: u16, reset: bool) -> Result<(), &'static str> {
         self.set_current(seq)?;
         if reset {
+            self.jumps = JumpCounts::default();
             if matches!(self.progress, Progress::Paused | Progress::Complete) {
                 self.progress = Progress::NotStarted;
             }
@@ -528,7 +558,9 @@ impl Autopilot {
         let from = self.position;
         let radius = self.wp_radius();
         self.target = match self.mode {
-            Mode::Auto if self.progress != Progress::Complete => self.mission_target(from),
+            Mode::Auto if self.progress != Progress::Complete => {
+                self.start_item(self.current, from)
+            }
             Mode::Rtl => self.origin.map(|_| Target {
                 leg: Leg {
                     from,
@@ -556,16 +588,19 @@ impl Autopilot {
         };
         let to = if item.command == MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH {
             Point::new(0.0, 0.0)
+        } else if (item.x, item.y) == (0, 0) {
+            // No location means "here", as ArduPilot's Location::sanitize has it.
+            from
         } else {
             self.local(item.x, item.y)?
         };
-        // The leg starts at the previous waypoint when there is one, as in ArduPilot.
-        let prev = self
-            .current
-            .checked_sub(1)
-            .filter(|&s| s >= 1)
-            .and_then(|s| self.item(s))
-            .filter(|p| p.command == MavCmd::MAV_CMD_NAV_WAYPOINT)
+        // The leg starts at the previous item sailed to when there is one, as in ArduPilot
+        // (do-commands between them do not count).
+        let prev = (1..self.current)
+            .rev()
+            .filter_map(|s| self.item(s))
+            .find(|p| role(p.command).is_some_and(Role::is_sailed))
+            .filter(|p| p.has_position() && (p.x, p.y) != (0, 0))
             .and_then(|p| self.local(p.x, p.y));
         Some(Target {
             leg: Leg {
@@ -594,6 +629,7 @@ impl Autopilot {
         if self.mode == Mode::Auto && self.progress == Progress::Paused {
             self.progress = Progress::Active;
         }
+        self.end_hold(t);
         self.retarget();
         let situation = Situation {
             t,
@@ -708,15 +744,13 @@ impl Autopilot {
                     .item(seq)
                     .map(|i| i.command == MavCmd::MAV_CMD_NAV_LOITER_UNLIM)
                     .unwrap_or(false);
+                let hold = self.item(seq).map_or(0.0, |i| hold_seconds(i.param1));
                 if loiter_item {
                     self.loiter = Some((target.leg.to, false));
-                } else if usize::from(seq) < self.mission_items() {
-                    self.current = seq + 1;
-                    self.pending.push(Event::CurrentItem(self.current));
-                    self.target = self.mission_target(self.position);
+                } else if hold > 0.0 {
+                    self.start_hold(seq, hold, target.leg.to);
                 } else {
-                    self.progress = Progress::Complete;
-                    self.pending.push(Event::MissionComplete);
+                    self.target = self.start_item(seq + 1, self.position);
                 }
             }
             Mode::Rtl | Mode::Guided => {
@@ -724,6 +758,53 @@ impl Autopilot {
                 self.loiter = Some((target.leg.to, false));
             }
             _ => {}
+        }
+    }
+
+    /// AUTO moves on to the first item at or after `first` that it sails or waits at (passing
+    /// do-commands, following DO_JUMPs), and returns where to sail; a NAV_DELAY holds station
+    /// where the boat is instead, and past the last item the mission is complete.
+    fn start_item(&mut self, first: u16, from: Point) -> Option<Target> {
+        let Some(seq) = next_sailed(&self.mission.items, first, &mut self.jumps) else {
+            self.progress = Progress::Complete;
+            self.pending.push(Event::MissionComplete);
+            return None;
+        };
+        if seq != self.current {
+            self.current = seq;
+            self.pending.push(Event::CurrentItem(seq));
+        }
+        let item = self.item(seq)?;
+        if role(item.command) == Some(Role::Delay) {
+            let seconds = hold_seconds(item.param1);
+            self.start_hold(seq, seconds, from);
+            return None;
+        }
+        self.mission_target(from)
+    }
+
+    /// Holds station at `point` for `seconds` as item `seq` (LOITER's behaviour meanwhile).
+    fn start_hold(&mut self, seq: u16, seconds: f64, point: Point) {
+        self.loiter = Some((point, false));
+        self.hold = Some(StationHold::new(seq, seconds));
+        self.pending.push(Event::Holding { seq, seconds });
+    }
+
+    /// A timed hold whose time is up lets the mission go on; one that no longer applies (the
+    /// mode or the item changed, which let the station go) is dropped.
+    fn end_hold(&mut self, t: f64) {
+        let Some(hold) = self.hold.as_mut() else {
+            return;
+        };
+        if self.mode != Mode::Auto || self.loiter.is_none() || hold.seq != self.current {
+            self.hold = None;
+            return;
+        }
+        if hold.is_over(t) {
+            self.hold = None;
+            self.loiter = None;
+            self.loiter_return_from = None;
+            self.target = self.start_item(self.current + 1, self.position);
         }
     }
 }
@@ -996,6 +1077,107 @@ mod tests {
         ap.reposition(lat, lon, true).expect("allowed");
         assert_eq!(ap.mode(), Mode::Guided);
         ap.reposition(lat, lon, false).expect("already GUIDED");
+    }
+
+    /// A mission item without a location (do-commands, delays, jumps).
+    fn command(seq: u16, command: MavCmd, param1: f32, param2: f32) -> MissionItem {
+        MissionItem {
+            param1,
+            param2,
+            x: 0,
+            y: 0,
+            frame: MavFrame::MAV_FRAME_MISSION,
+            ..item(seq, command, 0.0, 0.0)
+        }
+    }
+
+    fn armed_in_auto(mission: Mission) -> Autopilot {
+        let mut ap = autopilot();
+        ap.set_mission(mission);
+        ap.arm(true, false).expect("home from the mission");
+        ap.set_mode(Mode::Auto).expect("mission loaded");
+        ap
+    }
+
+    /// Heading north at 2 m/s, wind 3 m/s from the west: north-south legs are beam reaches.
+    fn reaching(ap: &mut Autopilot, duration: f64) -> Vec<Period> {
+        let start = State {
+            surge: 2.0,
+            ..Default::default()
+        };
+        sail(ap, start, TrueWind::from_degrees(3.0, 270.0), duration)
+    }
+
+    #[test]
+    fn do_commands_are_passed_and_a_jump_repeats_its_loop_as_ardupilot_counts() {
+        let wp = MavCmd::MAV_CMD_NAV_WAYPOINT;
+        let mut ap = armed_in_auto(Mission::new(vec![
+            item(0, wp, 0.0, 0.0),
+            item(1, wp, 80.0, 0.0),
+            command(2, MavCmd::MAV_CMD_DO_CHANGE_SPEED, 1.0, 1.5),
+            item(3, wp, 0.0, 5.0),
+            // Back to 1 once more, then on to 5.
+            command(4, MavCmd::MAV_CMD_DO_JUMP, 1.0, 1.0),
+            item(5, wp, 40.0, 0.0),
+        ]));
+        let log = reaching(&mut ap, 500.0);
+        assert_eq!(reached(&log), vec![1, 3, 1, 3, 5]);
+        assert_eq!(ap.progress(), Progress::Complete);
+        let currents: Vec<u16> = events(&log)
+            .into_iter()
+            .filter_map(|(_, _, e)| match e {
+                Event::CurrentItem(s) => Some(s),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(
+            currents,
+            vec![3, 1, 3, 5],
+            "the do-command and the jump are never current"
+        );
+    }
+
+    #[test]
+    fn loiter_time_and_nav_delay_hold_station_for_their_time_then_go_on() {
+        let wp = MavCmd::MAV_CMD_NAV_WAYPOINT;
+        let mut loiter = item(1, MavCmd::MAV_CMD_NAV_LOITER_TIME, 60.0, 0.0);
+        loiter.param1 = 30.0;
+        let mut ap = armed_in_auto(Mission::new(vec![
+            item(0, wp, 0.0, 0.0),
+            loiter,
+            command(2, MavCmd::MAV_CMD_NAV_DELAY, 20.0, -1.0),
+            item(3, wp, 0.0, 0.0),
+        ]));
+        let log = reaching(&mut ap, 300.0);
+        let at = |want: &Event| {
+            events(&log)
+                .into_iter()
+                .find(|(_, _, e)| e == want)
+                .map(|(t, s, _)| (t, s))
+                .unwrap_or_else(|| panic!("no {want:?}"))
+        };
+        let (reached_1, _) = at(&Event::ItemReached(1));
+        let (held_1, _) = at(&Event::Holding {
+            seq: 1,
+            seconds: 30.0,
+        });
+        let (delay_start, _) = at(&Event::CurrentItem(2));
+        let (delay_end, _) = at(&Event::CurrentItem(3));
+        assert_eq!(held_1, reached_1, "the hold starts on arrival");
+        // The hold counts from the period after the arrival.
+        let hold = delay_start - reached_1;
+        assert!((30.0..=31.0).contains(&hold), "held {hold} s");
+        let delay = delay_end - delay_start;
+        assert!((20.0..=21.0).contains(&delay), "delayed {delay} s");
+        assert_eq!(reached(&log), vec![1, 3]);
+        // Meanwhile the boat keeps station near the loiter point (LOIT_RADIUS 20 m, plus the
+        // way it takes to turn back).
+        let widest = log
+            .iter()
+            .filter(|(t, _, _)| (reached_1..delay_start).contains(t))
+            .map(|(_, s, _)| (s.north - 60.0).hypot(s.east))
+            .fold(0.0, f64::max);
+        assert!(widest <= 40.0, "{widest:.1} m from the loiter point");
     }
 
     #[test]

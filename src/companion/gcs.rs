@@ -125,6 +125,18 @@ impl GcsSession {
                     // The server resolved seq (0 is item 1) against the same mission.
                     let _ = ap.set_current_item(seq.max(1), reset);
                 }
+                MissionEvent::GoTo {
+                    partner,
+                    lat_e7,
+                    lon_e7,
+                } => {
+                    // Rover takes a "go to here" item only in GUIDED (GCS_MAVLink_Rover.cpp,
+                    // handle_guided_request); 0,0 is no target, as for DO_REPOSITION.
+                    let taken = ap.mode() == Mode::Guided
+                        && (lat_e7, lon_e7) != (0, 0)
+                        && ap.set_guided_target(lat_e7, lon_e7).is_ok();
+                    fx.out.push(MissionServer::guided_ack(partner, taken));
+                }
             }
         }
     }
@@ -304,6 +316,9 @@ impl GcsSession {
                     }
                 }
                 Event::MissionComplete => out.push(info("Mission complete".into())),
+                Event::Holding { seq, seconds } => out.push(info(format!(
+                    "Holding station at #{seq} for {seconds:.0} s"
+                ))),
                 Event::ModeChanged(m) => out.push(info(format!("Mode {}", m.name()))),
                 Event::Armed(true) => out.push(info("Armed".into())),
                 Event::Armed(false) => out.push(info("Disarmed".into())),

@@ -35,6 +35,7 @@ use mavlink::dialects::ardupilotmega::{
 };
 use thiserror::Error;
 
+use super::mission_commands::{has_location, needs_number, role};
 use super::{addressed_to, status_text, Address, Outgoing};
 
 /// Scale of latitude and longitude in MISSION_ITEM_INT (degrees * 1e7).
@@ -53,13 +54,13 @@ pub struct MissionItem {
     pub seq: u16,
     /// Frame of `x`, `y`, `z`.
     pub frame: MavFrame,
-    /// NAV_WAYPOINT, NAV_LOITER_UNLIM or NAV_RETURN_TO_LAUNCH.
+    /// One of the commands of [`super::mission_commands::role`].
     pub command: MavCmd,
     /// The author's "current" mark; the server reports its own current item instead.
     pub current: bool,
     /// Whether to go on to the next item once this one is done.
     pub autocontinue: bool,
-    /// Param 1 (NAV_WAYPOINT: hold time, ignored by a boat).
+    /// Param 1 (NAV_WAYPOINT, NAV_LOITER_TIME: hold time in s; NAV_DELAY: delay in s).
     pub param1: f32,
     /// Param 2 (NAV_WAYPOINT: acceptance radius in m, 0 = the vehicle's default).
     pub param2: f32,
@@ -96,23 +97,23 @@ impl MissionItem {
 
     /// Whether `x`/`y` hold a position the vehicle will sail to.
     pub fn has_position(&self) -> bool {
-        self.command != MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH
+        role(self.command).is_some_and(|r| r.sails_to_position())
     }
 
     /// Checks the item is one this vehicle can sail; `Err` is the MAV_MISSION_RESULT to send.
     ///
-    /// NaN is allowed where MISSION_ITEM_INT lets it mean "use the default" (params the boat
-    /// ignores, yaw); infinity never means anything and is refused in every param.
+    /// The commands are those ArduPilot stores ([`super::mission_commands`]). Items with a
+    /// location need a global frame and coordinates in range; the others may have any frame,
+    /// as in AP_Mission. NaN is allowed where MISSION_ITEM_INT lets it mean "use the default"
+    /// (params the boat ignores, yaw), not in a hold time, delay or jump; infinity never means
+    /// anything and is refused in every param.
     pub fn validate(&self) -> Result<(), MavMissionResult> {
         use MavMissionResult::*;
-        let positional = match self.command {
-            MavCmd::MAV_CMD_NAV_WAYPOINT | MavCmd::MAV_CMD_NAV_LOITER_UNLIM => true,
-            MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => false,
-            _ => return Err(MAV_MISSION_UNSUPPORTED),
-        };
-        let frame_ok =
-            is_global(self.frame) || (!positional && self.frame == MavFrame::MAV_FRAME_MISSION);
-        if !frame_ok {
+        if role(self.command).is_none() {
+            return Err(MAV_MISSION_UNSUPPORTED);
+        }
+        let located = has_location(self.command);
+        if located && !is_global(self.frame) {
             return Err(MAV_MISSION_UNSUPPORTED_FRAME);
         }
         let params = [
@@ -125,16 +126,23 @@ impl MissionItem {
         if let Some(&(_, result)) = params.iter().find(|(value, _)| value.is_infinite()) {
             return Err(result);
         }
+        let (number1, number2) = needs_number(self.command);
+        if number1 && self.param1.is_nan() {
+            return Err(MAV_MISSION_INVALID_PARAM1);
+        }
+        if number2 && self.param2.is_nan() {
+            return Err(MAV_MISSION_INVALID_PARAM2);
+        }
         // Guidance uses the acceptance radius, so it must be a real distance.
         if self.command == MavCmd::MAV_CMD_NAV_WAYPOINT
             && !(self.param2.is_finite() && self.param2 >= 0.0)
         {
             return Err(MAV_MISSION_INVALID_PARAM2);
         }
-        if positional && !(-LAT_LIMIT_E7..=LAT_LIMIT_E7).contains(&self.x) {
+        if located && !(-LAT_LIMIT_E7..=LAT_LIMIT_E7).contains(&self.x) {
             return Err(MAV_MISSION_INVALID_PARAM5_X);
         }
-        if positional && !(-LON_LIMIT_E7..=LON_LIMIT_E7).contains(&self.y) {
+        if located && !(-LON_LIMIT_E7..=LON_LIMIT_E7).contains(&self.y) {
             return Err(MAV_MISSION_INVALID_PARAM6_Y);
         }
         Ok(())
@@ -149,6 +157,32 @@ impl MissionItem {
             param4: self.param4,
             x: self.x,
             y: self.y,
+            z: self.z,
+            seq: self.seq,
+            command: self.command,
+            target_system: target.0,
+            target_component: target.1,
+            frame: self.frame,
+            current: u8::from(self.current),
+            autocontinue: u8::from(self.autocontinue),
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        }
+    }
+}
+
+impl MissionItem {
+    /// The item as the deprecated float MISSION_ITEM for `target`: degE7 become degrees in
+    /// global frames, as AP_Mission's `convert_MISSION_ITEM_INT_to_MISSION_ITEM` (and the
+    /// inverse of the conversion below).
+    pub fn to_mavlink_float(&self, target: Address) -> MISSION_ITEM_DATA {
+        let scale = if is_global(self.frame) { 1.0 / E7 } else { 1.0 };
+        MISSION_ITEM_DATA {
+            param1: self.param1,
+            param2: self.param2,
+            param3: self.param3,
+            param4: self.param4,
+            x: (f64::from(self.x) * scale) as f32,
+            y: (f64::from(self.y) * scale) as f32,
             z: self.z,
             seq: self.seq,
             command: self.command,
@@ -477,15 +511,9 @@ fn supported_frame(number: u16) -> Option<MavFrame> {
     .find(|frame| *frame as u16 == number)
 }
 
-/// The command with this number, if the vehicle can sail it.
+/// The command with this number, if a mission may hold it.
 fn supported_command(number: u16) -> Option<MavCmd> {
-    [
-        MavCmd::MAV_CMD_NAV_WAYPOINT,
-        MavCmd::MAV_CMD_NAV_LOITER_UNLIM,
-        MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH,
-    ]
-    .into_iter()
-    .find(|command| *command as u16 == number)
+    super::mission_commands::by_number(number)
 }
 
 /// The WPL field a validation result points at.
@@ -571,6 +599,16 @@ pub enum MissionEvent {
         /// Whether the mission restarts (seq 0, or DO_SET_MISSION_CURRENT param2 = 1).
         reset: bool,
     },
+    /// A "go to here" item (current = 2): sail to this point if in GUIDED, and answer
+    /// `partner` with [`MissionServer::guided_ack`].
+    GoTo {
+        /// Who asked, for the ACK.
+        partner: Address,
+        /// Latitude, degE7.
+        lat_e7: i32,
+        /// Longitude, degE7.
+        lon_e7: i32,
+    },
 }
 
 /// A seq that names no item the vehicle can head for.
@@ -624,6 +662,8 @@ pub struct MissionServer {
     /// Partner and final seq of the last completed upload, to re-ACK a repeated final item.
     last_upload: Option<(Address, u16)>,
     events: Vec<MissionEvent>,
+    /// Whether the hint to use MISSION_REQUEST_INT went out already (once, as ArduPilot).
+    float_request_warned: bool,
 }
 
 impl MissionServer {
@@ -642,6 +682,7 @@ impl MissionServer {
             downloads: Vec::new(),
             last_upload: None,
             events: Vec::new(),
+            float_request_warned: false,
         }
     }
 
@@ -766,20 +807,30 @@ impl MissionServer {
             MavMessage::MISSION_COUNT(m) if for_us(m.target_system, m.target_component) => {
                 self.on_count(now_ms, from, m.count, m.mission_type)
             }
-            MavMessage::MISSION_ITEM_INT(m) if for_us(m.target_system, m.target_component) => {
-                self.on_item(now_ms, from, m.mission_type, MissionItem::from(m))
-            }
-            MavMessage::MISSION_ITEM(m) if for_us(m.target_system, m.target_component) => {
-                self.on_item(now_ms, from, m.mission_type, MissionItem::from(m))
-            }
+            MavMessage::MISSION_ITEM_INT(m) if for_us(m.target_system, m.target_component) => self
+                .on_item(
+                    now_ms,
+                    from,
+                    m.mission_type,
+                    m.current,
+                    MissionItem::from(m),
+                ),
+            MavMessage::MISSION_ITEM(m) if for_us(m.target_system, m.target_component) => self
+                .on_item(
+                    now_ms,
+                    from,
+                    m.mission_type,
+                    m.current,
+                    MissionItem::from(m),
+                ),
             MavMessage::MISSION_REQUEST_LIST(m) if for_us(m.target_system, m.target_component) => {
                 self.on_request_list(now_ms, from, m.mission_type)
             }
             MavMessage::MISSION_REQUEST_INT(m) if for_us(m.target_system, m.target_component) => {
-                self.on_request(now_ms, from, m.seq, m.mission_type)
+                self.on_request(now_ms, from, m.seq, m.mission_type, false)
             }
             MavMessage::MISSION_REQUEST(m) if for_us(m.target_system, m.target_component) => {
-                self.on_request(now_ms, from, m.seq, m.mission_type)
+                self.on_request(now_ms, from, m.seq, m.mission_type, true)
             }
             MavMessage::MISSION_ACK(m) if for_us(m.target_system, m.target_component) => {
                 self.on_ack(from, m.mission_type)
@@ -829,6 +880,15 @@ impl MissionServer {
         mission_type: MavMissionType,
     ) -> Vec<Outgoing> {
         use MavMissionResult::*;
+        if is_fence_or_rally(mission_type) {
+            // An empty plan is what this vehicle holds; an empty upload changes nothing.
+            let result = if count == 0 {
+                MAV_MISSION_ACCEPTED
+            } else {
+                MAV_MISSION_UNSUPPORTED
+            };
+            return vec![ack(from, result, mission_type, 0)];
+        }
         if mission_type != MavMissionType::MAV_MISSION_TYPE_MISSION {
             return vec![ack(from, MAV_MISSION_UNSUPPORTED, mission_type, 0)];
         }
@@ -860,10 +920,15 @@ impl MissionServer {
         now_ms: u64,
         from: Address,
         mission_type: MavMissionType,
+        current: u8,
         item: MissionItem,
     ) -> Vec<Outgoing> {
         use MavMissionResult::*;
-        if mission_type != MavMissionType::MAV_MISSION_TYPE_MISSION {
+        let is_mission = mission_type == MavMissionType::MAV_MISSION_TYPE_MISSION;
+        if is_mission && matches!(current, 2 | 3) {
+            return self.on_guided_item(from, current, &item);
+        }
+        if !is_mission {
             return vec![ack(from, MAV_MISSION_UNSUPPORTED, mission_type, 0)];
         }
         let Some(upload) = self.upload.as_mut() else {
@@ -927,6 +992,9 @@ impl MissionServer {
         from: Address,
         mission_type: MavMissionType,
     ) -> Vec<Outgoing> {
+        if is_fence_or_rally(mission_type) {
+            return vec![count_message(from, 0, mission_type, 0)];
+        }
         if let Some(refusal) = self.refuse_download(from, mission_type) {
             return refusal;
         }
@@ -940,16 +1008,13 @@ impl MissionServer {
                 idle_deadline_ms: now_ms + self.config.download_idle_ms,
             });
         }
-        vec![Outgoing::to(
+        // Validation keeps missions within u16.
+        let count = len as u16;
+        vec![count_message(
             from,
-            MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-                // Validation keeps missions within u16.
-                count: len as u16,
-                target_system: from.0,
-                target_component: from.1,
-                mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-                opaque_id: self.opaque_id,
-            }),
+            count,
+            MavMissionType::MAV_MISSION_TYPE_MISSION,
+            self.opaque_id,
         )]
     }
 
@@ -959,18 +1024,73 @@ impl MissionServer {
         from: Address,
         seq: u16,
         mission_type: MavMissionType,
+        float: bool,
     ) -> Vec<Outgoing> {
         use MavMissionResult::*;
+        if is_fence_or_rally(mission_type) {
+            // The plan is empty: every seq is beyond it.
+            return vec![ack(from, MAV_MISSION_INVALID_SEQUENCE, mission_type, 0)];
+        }
         if let Some(refusal) = self.refuse_download(from, mission_type) {
             return refusal;
         }
         let Some(item) = self.mission.items.get(usize::from(seq)) else {
             return vec![ack_mission(from, MAV_MISSION_INVALID_SEQUENCE)];
         };
-        let mut data = item.to_mavlink(from);
-        data.current = u8::from(seq == self.current_seq);
+        let mut item = item.clone();
+        item.current = seq == self.current_seq;
         self.note_sent(now_ms, from, seq);
-        vec![Outgoing::to(from, MavMessage::MISSION_ITEM_INT(data))]
+        if !float {
+            return vec![Outgoing::to(
+                from,
+                MavMessage::MISSION_ITEM_INT(item.to_mavlink(from)),
+            )];
+        }
+        // The deprecated request gets the deprecated item, and the client a hint once, as
+        // ArduPilot's MissionItemProtocol::handle_mission_request does.
+        let mut out = vec![Outgoing::to(
+            from,
+            MavMessage::MISSION_ITEM(item.to_mavlink_float(from)),
+        )];
+        if !std::mem::replace(&mut self.float_request_warned, true) {
+            out.push(status_text(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "got MISSION_REQUEST; use MISSION_REQUEST_INT!",
+            ));
+        }
+        out
+    }
+
+    /// A single item with current = 2 ("go to here" of QGC and Mission Planner: sail there in
+    /// GUIDED) or 3 (change altitude, nothing for a boat), outside any upload. As ArduPilot's
+    /// GCS_MAVLINK::handle_mission_item: the item is checked as an uploaded one would be
+    /// (refused with that result), an altitude change is ACCEPTED at once, and the go-to is
+    /// queued as [`MissionEvent::GoTo`] for the vehicle, which answers with
+    /// [`MissionServer::guided_ack`].
+    fn on_guided_item(&mut self, from: Address, current: u8, item: &MissionItem) -> Vec<Outgoing> {
+        if let Err(result) = item.validate() {
+            return vec![ack_mission(from, result)];
+        }
+        if current == 3 {
+            return vec![ack_mission(from, MavMissionResult::MAV_MISSION_ACCEPTED)];
+        }
+        self.events.push(MissionEvent::GoTo {
+            partner: from,
+            lat_e7: item.x,
+            lon_e7: item.y,
+        });
+        Vec::new()
+    }
+
+    /// The answer to a [`MissionEvent::GoTo`]: ACCEPTED when the vehicle took the target,
+    /// MAV_MISSION_ERROR when not (ArduPilot's result when Rover is not in GUIDED).
+    pub fn guided_ack(to: Address, taken: bool) -> Outgoing {
+        let result = if taken {
+            MavMissionResult::MAV_MISSION_ACCEPTED
+        } else {
+            MavMissionResult::MAV_MISSION_ERROR
+        };
+        ack_mission(to, result)
     }
 
     fn on_ack(&mut self, from: Address, mission_type: MavMissionType) -> Vec<Outgoing> {
@@ -987,6 +1107,9 @@ impl MissionServer {
 
     fn on_clear_all(&mut self, from: Address, mission_type: MavMissionType) -> Vec<Outgoing> {
         use MavMissionResult::*;
+        if is_fence_or_rally(mission_type) {
+            return vec![ack(from, MAV_MISSION_ACCEPTED, mission_type, 0)];
+        }
         // There is no fence or rally plan, so clearing "all" clears the mission.
         if !matches!(
             mission_type,
@@ -1123,6 +1246,36 @@ fn ack(
             target_system: to.0,
             target_component: to.1,
             mavtype: result,
+            mission_type,
+            opaque_id,
+        }),
+    )
+}
+
+/// Fence and rally plans: this vehicle holds none and keeps none. As ArduPilot with empty
+/// ones (GCS_Common.cpp, MissionItemProtocol): a download is MISSION_COUNT 0, and clearing or
+/// an upload of 0 items is ACCEPTED. An upload with items is MAV_MISSION_UNSUPPORTED, the
+/// answer ArduPilot gives for a plan type it has no store for: a fence that is not enforced
+/// must not look accepted.
+fn is_fence_or_rally(mission_type: MavMissionType) -> bool {
+    matches!(
+        mission_type,
+        MavMissionType::MAV_MISSION_TYPE_FENCE | MavMissionType::MAV_MISSION_TYPE_RALLY
+    )
+}
+
+fn count_message(
+    to: Address,
+    count: u16,
+    mission_type: MavMissionType,
+    opaque_id: u32,
+) -> Outgoing {
+    Outgoing::to(
+        to,
+        MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count,
+            target_system: to.0,
+            target_component: to.1,
             mission_type,
             opaque_id,
         }),
@@ -1365,8 +1518,9 @@ mod tests {
 
     #[test]
     fn unsupported_command_is_refused_and_the_old_mission_kept() {
+        // A local-frame take-off: not among the commands ArduPilot stores.
         let mut bad = MissionItem::waypoint(1, 356_000_000, 1_397_000_000);
-        bad.command = MavCmd::MAV_CMD_DO_CHANGE_SPEED;
+        bad.command = MavCmd::MAV_CMD_NAV_TAKEOFF_LOCAL;
         let (server, out) = refused_upload(bad);
         assert_eq!(
             result_of(&out),
@@ -1569,17 +1723,51 @@ mod tests {
     }
 
     #[test]
-    fn deprecated_mission_request_is_answered_with_mission_item_int() {
-        let mut server = server_with(plan(1, 0));
-        let msg = MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
-            seq: 1,
-            target_system: OWN.0,
-            target_component: OWN.1,
-            mission_type: MISSION,
-        });
-        let out = server.handle(0, GCS, &msg);
+    fn deprecated_mission_request_is_answered_with_a_float_mission_item_and_a_hint_once() {
+        let mut server = server_with(plan(2, 0));
+        let request = |seq| {
+            MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
+                seq,
+                target_system: OWN.0,
+                target_component: OWN.1,
+                mission_type: MISSION,
+            })
+        };
+        let out = server.handle(0, GCS, &request(1));
+        let want = &server.mission().items[1];
+        let Some(MavMessage::MISSION_ITEM(m)) = out.first().map(|o| &o.msg) else {
+            panic!("expected MISSION_ITEM, got {out:?}");
+        };
+        assert_eq!(
+            (m.seq, m.target_system, m.target_component),
+            (1, GCS.0, GCS.1)
+        );
+        // Degrees in the float item, back to the same degE7 within f32's precision.
         assert!(
-            matches!(&out[..], [Outgoing { msg: MavMessage::MISSION_ITEM_INT(m), .. }] if m.seq == 1)
+            (f64::from(m.x) * 1e7 - f64::from(want.x)).abs() < 10.0,
+            "{}",
+            m.x
+        );
+        assert!(
+            (f64::from(m.y) * 1e7 - f64::from(want.y)).abs() < 100.0,
+            "{}",
+            m.y
+        );
+        assert_eq!(MissionItem::from(m).command, want.command);
+        let hints = |out: &[Outgoing]| {
+            out.iter()
+                .filter(|o| matches!(&o.msg, MavMessage::STATUSTEXT(t) if t.text.to_str().is_ok_and(|x| x.contains("MISSION_REQUEST_INT"))))
+                .count()
+        };
+        assert_eq!(hints(&out), 1);
+        let again = server.handle(0, GCS, &request(2));
+        assert!(
+            matches!(&again[..], [Outgoing { msg: MavMessage::MISSION_ITEM(m), .. }] if m.seq == 2)
+        );
+        // The INT request still gets the INT item.
+        let int = server.handle(0, GCS, &request_int(1));
+        assert!(
+            matches!(&int[..], [Outgoing { msg: MavMessage::MISSION_ITEM_INT(m), .. }] if m.seq == 1)
         );
     }
 
@@ -1617,30 +1805,179 @@ mod tests {
     }
 
     #[test]
-    fn other_mission_types_are_unsupported() {
+    fn fence_and_rally_are_empty_plans_that_only_an_empty_upload_changes() {
+        use MavMissionResult::*;
         let mut server = server_with(plan(1, 0));
-        let fence = MavMissionType::MAV_MISSION_TYPE_FENCE;
-        let msg = MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-            count: 3,
+        for kind in [
+            MavMissionType::MAV_MISSION_TYPE_FENCE,
+            MavMissionType::MAV_MISSION_TYPE_RALLY,
+        ] {
+            let list = MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
+                target_system: OWN.0,
+                target_component: OWN.1,
+                mission_type: kind,
+            });
+            let out = server.handle(0, GCS, &list);
+            assert!(
+                matches!(&out[..], [Outgoing { msg: MavMessage::MISSION_COUNT(c), target }]
+                    if c.count == 0 && c.mission_type == kind && *target == GCS),
+                "{out:?}"
+            );
+            let count_of = |count| {
+                MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+                    count,
+                    target_system: OWN.0,
+                    target_component: OWN.1,
+                    mission_type: kind,
+                    opaque_id: 0,
+                })
+            };
+            for (count, want) in [(0, MAV_MISSION_ACCEPTED), (3, MAV_MISSION_UNSUPPORTED)] {
+                let ack = ack_in(&server.handle(0, GCS, &count_of(count))).expect("ack");
+                assert_eq!(
+                    (ack.mavtype, ack.mission_type),
+                    (want, kind),
+                    "count {count}"
+                );
+            }
+            let clear = MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA {
+                target_system: OWN.0,
+                target_component: OWN.1,
+                mission_type: kind,
+            });
+            let ack = ack_in(&server.handle(0, GCS, &clear)).expect("ack");
+            assert_eq!(
+                (ack.mavtype, ack.mission_type),
+                (MAV_MISSION_ACCEPTED, kind)
+            );
+        }
+        // None of it touched the flight plan.
+        assert_eq!(server.mission(), &plan(1, 0));
+        assert!(!server.is_uploading());
+        let all = MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
             target_system: OWN.0,
             target_component: OWN.1,
-            mission_type: fence,
-            opaque_id: 0,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_ALL,
         });
-        let ack = ack_in(&server.handle(0, GCS, &msg)).expect("ack");
-        assert_eq!(ack.mavtype, MavMissionResult::MAV_MISSION_UNSUPPORTED);
-        assert_eq!(ack.mission_type, fence);
-        let msg = MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
-            target_system: OWN.0,
-            target_component: OWN.1,
-            mission_type: MavMissionType::MAV_MISSION_TYPE_RALLY,
-        });
-        let out = server.handle(0, GCS, &msg);
+        assert_eq!(
+            result_of(&server.handle(0, GCS, &all)),
+            Some(MAV_MISSION_UNSUPPORTED)
+        );
+    }
+
+    #[test]
+    fn plans_with_do_commands_jumps_and_timed_holds_are_accepted() {
+        let mut mission = plan(3, 0);
+        let extra = [
+            (
+                MavCmd::MAV_CMD_DO_CHANGE_SPEED,
+                MavFrame::MAV_FRAME_MISSION,
+                1.0,
+                2.0,
+            ),
+            (
+                MavCmd::MAV_CMD_NAV_LOITER_TIME,
+                MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                30.0,
+                0.0,
+            ),
+            (
+                MavCmd::MAV_CMD_NAV_DELAY,
+                MavFrame::MAV_FRAME_MISSION,
+                10.0,
+                -1.0,
+            ),
+            (
+                MavCmd::MAV_CMD_DO_JUMP,
+                MavFrame::MAV_FRAME_MISSION,
+                1.0,
+                2.0,
+            ),
+            (
+                MavCmd::MAV_CMD_CONDITION_DELAY,
+                MavFrame::MAV_FRAME_LOCAL_NED,
+                5.0,
+                0.0,
+            ),
+        ];
+        for (command, frame, param1, param2) in extra {
+            let seq = mission.items.len() as u16;
+            let mut it = MissionItem::waypoint(seq, 356_010_000, 1_397_000_000);
+            (it.command, it.frame, it.param1, it.param2) = (command, frame, param1, param2);
+            if !crate::protocol::mission_commands::has_location(command) {
+                (it.x, it.y) = (0, 0);
+            }
+            mission.items.push(it);
+        }
+        let mut server = MissionServer::new(OWN);
+        let out = upload(&mut server, 0, &mission);
         assert_eq!(
             result_of(&out),
+            Some(MavMissionResult::MAV_MISSION_ACCEPTED)
+        );
+        assert_eq!(server.mission(), &mission);
+        // A delay or jump needs its numbers.
+        let mut jump = mission.items[7].clone();
+        jump.param1 = f32::NAN;
+        assert_eq!(
+            jump.validate(),
+            Err(MavMissionResult::MAV_MISSION_INVALID_PARAM1)
+        );
+        jump.param1 = 1.0;
+        jump.param2 = f32::NAN;
+        assert_eq!(
+            jump.validate(),
+            Err(MavMissionResult::MAV_MISSION_INVALID_PARAM2)
+        );
+        // A located item in a local frame is still refused.
+        let mut loiter = mission.items[5].clone();
+        loiter.frame = MavFrame::MAV_FRAME_LOCAL_NED;
+        assert_eq!(
+            loiter.validate(),
+            Err(MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME)
+        );
+    }
+
+    fn guided_item(current: u8, command: MavCmd) -> MavMessage {
+        let mut data = MissionItem::waypoint(0, 356_010_000, 1_397_000_000).to_mavlink(OWN);
+        data.current = current;
+        data.command = command;
+        MavMessage::MISSION_ITEM_INT(data)
+    }
+
+    #[test]
+    fn a_go_to_here_item_is_handed_to_the_vehicle_and_not_stored() {
+        let mut server = server_with(plan(2, 0));
+        let out = server.handle(0, GCS, &guided_item(2, MavCmd::MAV_CMD_NAV_WAYPOINT));
+        assert!(out.is_empty(), "the vehicle answers: {out:?}");
+        assert_eq!(
+            server.take_events(),
+            vec![MissionEvent::GoTo {
+                partner: GCS,
+                lat_e7: 356_010_000,
+                lon_e7: 1_397_000_000
+            }]
+        );
+        assert_eq!(server.mission(), &plan(2, 0));
+        assert!(!server.is_uploading());
+        let ack = |taken| match MissionServer::guided_ack(GCS, taken).msg {
+            MavMessage::MISSION_ACK(a) => a.mavtype,
+            other => panic!("{other:?}"),
+        };
+        assert_eq!(ack(true), MavMissionResult::MAV_MISSION_ACCEPTED);
+        assert_eq!(ack(false), MavMissionResult::MAV_MISSION_ERROR);
+        // An item ArduPilot would refuse gets that refusal; an altitude change is accepted.
+        let bad = server.handle(0, GCS, &guided_item(2, MavCmd::MAV_CMD_NAV_TAKEOFF_LOCAL));
+        assert_eq!(
+            result_of(&bad),
             Some(MavMissionResult::MAV_MISSION_UNSUPPORTED)
         );
-        assert!(!server.is_uploading());
+        let alt = server.handle(0, GCS, &guided_item(3, MavCmd::MAV_CMD_NAV_WAYPOINT));
+        assert_eq!(
+            result_of(&alt),
+            Some(MavMissionResult::MAV_MISSION_ACCEPTED)
+        );
+        assert!(server.take_events().is_empty());
     }
 
     #[test]
@@ -1942,7 +2279,7 @@ mod tests {
             (3, "lon")
         );
         assert_eq!(
-            field_error("1\t0\t3\t178\t0\t0\t0\t0\t35\t139\t0\t1\n"),
+            field_error("1\t0\t3\t24\t0\t0\t0\t0\t35\t139\t0\t1\n"),
             (3, "command")
         );
         assert_eq!(

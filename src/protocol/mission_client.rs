@@ -22,12 +22,11 @@
 //! - A MISSION_ACK with an error from the flight controller ends the download (ArduPilot answers
 //!   DENIED while a GCS uploads). [`MissionWatch`] then downloads again at the next
 //!   MISSION_CURRENT.
-//! - Items the companion cannot sail do not fail the download. [`MissionItem::validate`] refuses
-//!   every command but NAV_WAYPOINT, NAV_LOITER_UNLIM and NAV_RETURN_TO_LAUNCH, and positional
-//!   items outside a global frame or with bad params; ArduPilot missions routinely hold DO_*
-//!   commands (speed, servos, jumps). Such an item cannot stay in the [`Mission`]: guidance
-//!   (companion/autopilot.rs) sails to x/y of any item that is not RTL or a loiter, so a kept
-//!   DO_CHANGE_SPEED would be a waypoint at 0 N 0 E. So every refused item is *left out*, the
+//! - Items the companion cannot take do not fail the download. [`MissionItem::validate`] refuses
+//!   commands ArduPilot itself does not store (see [`super::mission_commands`]; DO_* commands,
+//!   jumps and delays are kept and sequenced as ArduPilot does), and located items outside a
+//!   global frame or with bad params. A refused item cannot stay in the [`Mission`], so every
+//!   refused item is *left out*, the
 //!   rest renumbered 0, 1, 2, ... (the [`Mission`] invariant), and each omission reported as a
 //!   [`SkippedItem`] with the flight controller's seq, its command number and the validation
 //!   result. [`Downloaded::fc_seqs`] maps each kept item back to the flight controller's seq, for
@@ -863,7 +862,7 @@ mod tests {
     #[test]
     fn unsupported_items_are_left_out_and_reported() {
         let mut items = plan(4);
-        items[2].command = MavCmd::MAV_CMD_DO_CHANGE_SPEED;
+        items[2].command = MavCmd::MAV_CMD_NAV_TAKEOFF_LOCAL;
         items[2].x = 0;
         items[2].y = 0;
         items[4].frame = MavFrame::MAV_FRAME_LOCAL_NED;
@@ -881,7 +880,7 @@ mod tests {
             [
                 SkippedItem {
                     seq: 2,
-                    command: MavCmd::MAV_CMD_DO_CHANGE_SPEED as u16,
+                    command: MavCmd::MAV_CMD_NAV_TAKEOFF_LOCAL as u16,
                     result: MavMissionResult::MAV_MISSION_UNSUPPORTED,
                 },
                 SkippedItem {

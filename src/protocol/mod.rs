@@ -10,6 +10,8 @@ pub mod commands;
 pub mod ftp;
 pub mod mission;
 pub mod mission_client;
+pub mod mission_commands;
+pub mod mission_sequence;
 pub mod params;
 pub use crate::params::parm_file;
 
