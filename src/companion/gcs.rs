@@ -57,6 +57,9 @@ pub struct GcsSession {
     schedule: Schedule,
     home_sent: bool,
     fallbacks_reported: u64,
+    /// Sailing-guidance texts lately sent, so a decision flapping at a threshold repeats its
+    /// text at most every REPEAT_WINDOW_S of vehicle time.
+    sail_texts: crate::protocol::text_limit::RepeatLimit,
 }
 
 impl GcsSession {
@@ -73,6 +76,7 @@ impl GcsSession {
             schedule: Schedule::default(),
             home_sent: false,
             fallbacks_reported: 0,
+            sail_texts: Default::default(),
         }
     }
 
@@ -323,7 +327,12 @@ impl GcsSession {
                 Event::Armed(true) => out.push(info("Armed".into())),
                 Event::Armed(false) => out.push(info("Disarmed".into())),
                 Event::Arrived => out.push(info("Arrived".into())),
-                Event::Sail(e) => out.push(sail_status(e)),
+                Event::Sail(e) => {
+                    let now = snap.time_ms as f64 / 1000.0;
+                    if self.sail_texts.allow(&format!("{e:?}"), now) {
+                        out.push(sail_status(e));
+                    }
+                }
                 Event::Fallback => {
                     // Once at the first fallback and then at every hundredth, not every period.
                     let n = ap.fallbacks();
@@ -773,6 +782,61 @@ mod tests {
                 .count();
         }
         assert_eq!(attitudes, 50, "10 Hz for 5 s of vehicle time");
+    }
+
+    #[test]
+    fn a_sailing_text_repeated_within_ten_seconds_goes_out_once() {
+        use crate::guidance::{SailEvent, Tack};
+        let (mut gcs, ap, mut snap) = setup();
+        let beat = Event::Sail(SailEvent::StartedBeat {
+            tack: Tack::Starboard,
+            upwind: true,
+        });
+        let mut sent = Vec::new();
+        for ms in [0, 4_000, 8_000, 12_000, 16_000] {
+            snap.time_ms = ms;
+            let texts = gcs
+                .telemetry(&snap, &ap, std::slice::from_ref(&beat))
+                .iter()
+                .filter(|o| matches!(&o.msg, MavMessage::STATUSTEXT(t) if t.text.to_str().is_ok_and(|x| x.starts_with("Beating"))))
+                .count();
+            sent.push(texts);
+        }
+        assert_eq!(sent, vec![1, 0, 0, 1, 0]);
+    }
+
+    #[test]
+    fn a_go_to_here_item_is_obeyed_in_guided_only() {
+        let (mut gcs, mut ap, snap) = setup();
+        ap.set_home(GeoOrigin::from_degrees(36.0664, 120.37));
+        let go_to = |lat: i32| {
+            MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+                x: lat,
+                y: 1_203_700_000,
+                current: 2,
+                command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+                frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                target_system: 1,
+                target_component: 1,
+                ..Default::default()
+            })
+        };
+        let result = |fx: &Effects| {
+            fx.out.iter().find_map(|o| match &o.msg {
+                MavMessage::MISSION_ACK(a) => Some(a.mavtype),
+                _ => None,
+            })
+        };
+        // In HOLD: MAV_MISSION_ERROR and nothing changes, as ArduPilot Rover.
+        let fx = gcs.handle(0, GCS, &go_to(360_674_000), &mut ap, &snap);
+        assert_eq!(result(&fx), Some(MavMissionResult::MAV_MISSION_ERROR));
+        assert_eq!((ap.mode(), ap.checkpoint().guided), (Mode::Hold, None));
+        ap.set_mode(Mode::Guided).expect("guided");
+        let fx = gcs.handle(0, GCS, &go_to(360_674_000), &mut ap, &snap);
+        assert_eq!(result(&fx), Some(MavMissionResult::MAV_MISSION_ACCEPTED));
+        let target = ap.checkpoint().guided.expect("a target");
+        assert!((target.north - 111.2).abs() < 0.5, "{target:?}");
+        assert!(gcs.missions.mission().is_empty(), "not stored as a mission");
     }
 
     #[test]

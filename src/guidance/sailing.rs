@@ -93,6 +93,11 @@ const BEAR_AWAY: f64 = 0.8;
 const RECOVERED_FRACTION: f64 = 0.5;
 /// Below this true wind there is nothing to sail by, m/s.
 const CALM: f64 = 0.3;
+/// Hysteresis of the beating zones, rad: a beat (or downwind gybing) starts only once the mark
+/// is this far inside its zone, and ends at the zone's edge. A mark near the tack limit (a leg
+/// about 54 deg off the wind) would otherwise start a beat, fetch, and start another one every
+/// few seconds as wind shifts and the boat's own track move its bearing across the limit.
+const ZONE_HYSTERESIS: f64 = 0.087;
 
 /// The settings of the sailing guidance.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -356,8 +361,20 @@ impl SailingGuidance {
 
         let mark = s.position.bearing(&leg.to);
         let rel_mark = wrap_pi(mark - wind);
-        let zone_up = rel_mark.abs() < points.tack_limit;
-        let zone_down = matches!(points.run, Some((_, limit)) if self.config.gybe_downwind && rel_mark.abs() > limit);
+        // Within a beat or one of its turns the zone reaches to its edge; from outside, the
+        // mark must be ZONE_HYSTERESIS inside it.
+        let margin = |up: bool| {
+            let inside = matches!(self.phase,
+                Phase::Beating { upwind, .. } | Phase::Turning { upwind, .. } if upwind == up);
+            if inside {
+                0.0
+            } else {
+                ZONE_HYSTERESIS
+            }
+        };
+        let zone_up = rel_mark.abs() < points.tack_limit - margin(true);
+        let zone_down = matches!(points.run, Some((_, limit))
+            if self.config.gybe_downwind && rel_mark.abs() > limit + margin(false));
 
         if let Phase::Turning { to, upwind, since } = self.phase {
             let heading_ref = self.course_on(to, upwind, &points, wind);
@@ -654,6 +671,54 @@ mod tests {
         assert_eq!(c.event, Some(SailEvent::TurnDone { seconds: 9.0 }));
         assert_eq!(c.phase, Phase::Direct);
         assert_eq!(g2.stats().tacks, 1);
+    }
+
+    #[test]
+    fn a_mark_near_the_tack_limit_starts_one_beat_not_one_after_another() {
+        let mut g = guidance();
+        // The mark 1 km away, its bearing swinging 1.5 deg either side of the 43 deg tack
+        // limit as the boat moves (wind from the north): beat, fetch, beat, ...
+        let beats = (0..40)
+            .filter_map(|k| {
+                let off = if k % 2 == 0 { -1.5 } else { 1.5 };
+                let bearing = (deg(BEAT) + off).to_radians();
+                let leg = Leg {
+                    from: Point::new(0.0, 0.0),
+                    to: Point::new(1000.0 * bearing.cos(), 1000.0 * bearing.sin()),
+                };
+                let situation = at(f64::from(k), 0.0, 0.0, 43.0, 2.0, 0.0);
+                g.steer(&situation, &leg, bearing).event
+            })
+            .filter(|e| matches!(e, SailEvent::StartedBeat { .. }))
+            .count();
+        assert_eq!(beats, 0, "never ZONE_HYSTERESIS inside the zone: no beat");
+        // Once well inside, one beat starts; the next swing out fetches the mark, and the
+        // swings back in (less than ZONE_HYSTERESIS) start no other.
+        let mut g = guidance();
+        let mut started = 0;
+        for k in 0..40 {
+            let off = if k == 0 {
+                -10.0
+            } else if k % 2 == 0 {
+                -1.5
+            } else {
+                1.5
+            };
+            let bearing = (deg(BEAT) + off).to_radians();
+            let leg = Leg {
+                from: Point::new(0.0, 0.0),
+                to: Point::new(1000.0 * bearing.cos(), 1000.0 * bearing.sin()),
+            };
+            let c = g.steer(&at(f64::from(k), 0.0, 0.0, 33.0, 2.0, 0.0), &leg, bearing);
+            if matches!(c.event, Some(SailEvent::StartedBeat { .. })) {
+                started += 1;
+            }
+            if k % 2 == 1 {
+                // Outside the zone on this swing: fetched, sailing straight at the mark.
+                assert_eq!(c.phase, Phase::Direct, "period {k}");
+            }
+        }
+        assert_eq!(started, 1);
     }
 
     #[test]

@@ -13,6 +13,7 @@ pub mod mission_client;
 pub mod mission_commands;
 pub mod mission_sequence;
 pub mod params;
+pub mod text_limit;
 pub use crate::params::parm_file;
 
 /// A MAVLink `(system id, component id)` pair.
