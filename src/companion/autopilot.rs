@@ -739,16 +739,19 @@ impl Autopilot {
         match self.mode {
             Mode::Auto => {
                 let seq = self.current;
-                self.pending.push(Event::ItemReached(seq));
                 let loiter_item = self
                     .item(seq)
                     .map(|i| i.command == MavCmd::MAV_CMD_NAV_LOITER_UNLIM)
                     .unwrap_or(false);
                 let hold = self.item(seq).map_or(0.0, |i| hold_seconds(i.param1));
+                // A timed hold is reached when it is over, as ArduPilot's verify_nav_wp.
+                if hold > 0.0 {
+                    self.start_hold(seq, hold, target.leg.to);
+                    return;
+                }
+                self.pending.push(Event::ItemReached(seq));
                 if loiter_item {
                     self.loiter = Some((target.leg.to, false));
-                } else if hold > 0.0 {
-                    self.start_hold(seq, hold, target.leg.to);
                 } else {
                     self.target = self.start_item(seq + 1, self.position);
                 }
@@ -801,10 +804,12 @@ impl Autopilot {
             return;
         }
         if hold.is_over(t) {
+            let seq = hold.seq;
             self.hold = None;
             self.loiter = None;
             self.loiter_return_from = None;
-            self.target = self.start_item(self.current + 1, self.position);
+            self.pending.push(Event::ItemReached(seq));
+            self.target = self.start_item(seq + 1, self.position);
         }
     }
 }
@@ -1156,25 +1161,26 @@ mod tests {
                 .map(|(t, s, _)| (t, s))
                 .unwrap_or_else(|| panic!("no {want:?}"))
         };
-        let (reached_1, _) = at(&Event::ItemReached(1));
-        let (held_1, _) = at(&Event::Holding {
+        let (arrived_1, _) = at(&Event::Holding {
             seq: 1,
             seconds: 30.0,
         });
+        let (reached_1, _) = at(&Event::ItemReached(1));
         let (delay_start, _) = at(&Event::CurrentItem(2));
         let (delay_end, _) = at(&Event::CurrentItem(3));
-        assert_eq!(held_1, reached_1, "the hold starts on arrival");
-        // The hold counts from the period after the arrival.
-        let hold = delay_start - reached_1;
+        // Reached once the hold is over, as ArduPilot reports it; the hold counts from the
+        // period after the arrival.
+        assert_eq!(reached_1, delay_start);
+        let hold = delay_start - arrived_1;
         assert!((30.0..=31.0).contains(&hold), "held {hold} s");
         let delay = delay_end - delay_start;
         assert!((20.0..=21.0).contains(&delay), "delayed {delay} s");
-        assert_eq!(reached(&log), vec![1, 3]);
+        assert_eq!(reached(&log), vec![1, 2, 3]);
         // Meanwhile the boat keeps station near the loiter point (LOIT_RADIUS 20 m, plus the
         // way it takes to turn back).
         let widest = log
             .iter()
-            .filter(|(t, _, _)| (reached_1..delay_start).contains(t))
+            .filter(|(t, _, _)| (arrived_1..delay_start).contains(t))
             .map(|(_, s, _)| (s.north - 60.0).hypot(s.east))
             .fold(0.0, f64::max);
         assert!(widest <= 40.0, "{widest:.1} m from the loiter point");
