@@ -209,3 +209,95 @@ def test_request_data_stream_sets_each_groups_own_rates(sim):
         assert abs(r[m] - 2) < 0.5, f"{m}: EXTENDED_STATUS at 2 Hz"
     assert abs(r["WIND"] - 1) < 0.3, "EXTRA3 at 1 Hz"
     # (SERVO_OUTPUT_RAW, RC_CHANNELS, only streams once the controller drives the servos.)
+
+
+def test_mission_planners_connect_sequence_completes_phase_by_phase(sim):
+    """Mission Planner's connect as ArduPilot/MissionPlanner's source does it, each phase timed
+    (target under 2 s, no retries): MAVLinkInterface.OpenBg waits for two HEARTBEATs of
+    component 1, sends its STATUSTEXT "Mission Planner <version>", asks for AUTOPILOT_VERSION
+    (getVersion; here with MAV_CMD_REQUEST_MESSAGE, the command in getVersion's body was not
+    checked) and DO_SEND_BANNER without waiting for its ACK; getParamListMavftp tries MAVLink
+    FTP only when AUTOPILOT_VERSION has MAV_PROTOCOL_CAPABILITY_FTP, then PARAM_REQUEST_LIST to
+    the vehicle's component (whole-list retry after 4 s of silence); MainV2.doConnect reads
+    rally and fence points only when RALLY_TOTAL > 0 / FENCE_TOTAL > 1 are parameters;
+    CurrentState requests the seven stream groups (EXTENDED_STATUS, POSITION, EXTRA1-3,
+    RAW_SENSORS, RC_CHANNELS); the Flight Plan's "Read" downloads the mission."""
+    from test_qgc_connect import Replay, download_plan
+
+    _, conn = sim
+    r = Replay(conn)
+    timings = []
+
+    def phase(name, fn):
+        t0 = time.monotonic()
+        out = fn()
+        timings.append((name, time.monotonic() - t0, out))
+        return out
+
+    def two_heartbeats():
+        # The first came while the fixture connected; the vehicle beats at 1 Hz.
+        seen = 1
+        while seen < 2:
+            hb = r.wait("HEARTBEAT", lambda m: m.get_type() == "HEARTBEAT"
+                        and m.get_srcComponent() == 1 and m.type != M.MAV_TYPE_GCS, 2.5)
+            assert hb is not None, "Mission Planner waits for 2 heartbeats of component 1"
+            seen += 1
+        return hb.type
+
+    def version_and_banner():
+        conn.mav.statustext_send(M.MAV_SEVERITY_INFO, b"Mission Planner 1.3.82")
+        result, version = r.request_message(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                                            want="AUTOPILOT_VERSION")
+        assert version is not None, result
+        conn.mav.command_long_send(1, 1, M.MAV_CMD_DO_SEND_BANNER, 0, 0, 0, 0, 0, 0, 0, 0)
+        return version.capabilities
+
+    def parameters(capabilities):
+        assert not capabilities & M.MAV_PROTOCOL_CAPABILITY_FTP, "MP would try FTP first"
+        conn.mav.param_request_list_send(1, 1)
+        got, total = {}, None
+        deadline = time.monotonic() + 4.0  # MP re-requests the whole list after 4 s
+        while (total is None or len(got) < total) and time.monotonic() < deadline:
+            m = r.pump(0.05)
+            if m is not None and m.get_type() == "PARAM_VALUE" and m.get_srcComponent() == 1:
+                got[m.param_index] = m.param_id
+                total = m.param_count
+        assert total is not None and len(got) == total, f"{len(got)} of {total}: MP would retry"
+        return got
+
+    vehicle_type = phase("two HEARTBEATs", two_heartbeats)
+    capabilities = phase("AUTOPILOT_VERSION, banner", version_and_banner)
+    params = phase("parameters (list)", lambda: parameters(capabilities))
+    names = set(params.values())
+    fence = "FENCE_TOTAL" in names
+    rally = "RALLY_TOTAL" in names
+
+    def streams():
+        for stream, rate in [(M.MAV_DATA_STREAM_EXTENDED_STATUS, 2), (M.MAV_DATA_STREAM_POSITION, 2),
+                             (M.MAV_DATA_STREAM_EXTRA1, 4), (M.MAV_DATA_STREAM_EXTRA2, 4),
+                             (M.MAV_DATA_STREAM_EXTRA3, 2), (M.MAV_DATA_STREAM_RAW_SENSORS, 2),
+                             (M.MAV_DATA_STREAM_RC_CHANNELS, 2)]:
+            conn.mav.request_data_stream_send(1, 1, stream, rate, 1)
+        # The HUD needs ATTITUDE (EXTRA1) and the map GLOBAL_POSITION_INT (POSITION).
+        seen = set()
+        deadline = time.monotonic() + 2.0
+        while seen != {"ATTITUDE", "GLOBAL_POSITION_INT", "SYS_STATUS"} and time.monotonic() < deadline:
+            m = r.pump(0.05)
+            if m is not None and m.get_type() in ("ATTITUDE", "GLOBAL_POSITION_INT", "SYS_STATUS"):
+                seen.add(m.get_type())
+        return sorted(seen)
+
+    streamed = phase("stream requests", streams)
+    items = phase("Flight Plan Read (mission)", lambda: download_plan(r, M.MAV_MISSION_TYPE_MISSION))
+    for name, seconds, out in timings:
+        shown = f"{len(out)} parameters" if name.startswith("parameters") else (
+            f"{out:#x}" if name.startswith("AUTOPILOT") else out)
+        print(f"Mission Planner phase {name:<28} {seconds * 1000:7.1f} ms  {shown}")
+    print(f"fence read {'run' if fence else 'skipped (no FENCE_TOTAL)'}, "
+          f"rally read {'run' if rally else 'skipped (no RALLY_TOTAL)'}; retries {r.retries or 'none'}")
+    assert vehicle_type == M.MAV_TYPE_GROUND_ROVER or vehicle_type == M.MAV_TYPE_SURFACE_BOAT
+    assert streamed == ["ATTITUDE", "GLOBAL_POSITION_INT", "SYS_STATUS"]
+    assert items == 5
+    assert not r.retries, r.retries
+    slow = [(n, round(t, 2)) for n, t, _ in timings if t > 2.0]
+    assert not slow, f"phases over 2 s: {slow}"
