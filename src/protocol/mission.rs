@@ -76,6 +76,30 @@ pub struct MissionItem {
     pub z: f32,
 }
 
+/// MISSION_ITEM_INT or MISSION_ITEM from a [`MissionItem`]: the two messages have the same
+/// fields but for the type of x and y, given here already converted.
+macro_rules! wire_item {
+    ($message:ident, $item:expr, $target:expr, $x:expr, $y:expr) => {
+        $message {
+            param1: $item.param1,
+            param2: $item.param2,
+            param3: $item.param3,
+            param4: $item.param4,
+            x: $x,
+            y: $y,
+            z: $item.z,
+            seq: $item.seq,
+            command: $item.command,
+            target_system: $target.0,
+            target_component: $target.1,
+            frame: $item.frame,
+            current: u8::from($item.current),
+            autocontinue: u8::from($item.autocontinue),
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        }
+    };
+}
+
 impl MissionItem {
     /// A NAV_WAYPOINT at `lat_e7`, `lon_e7` with the default acceptance radius.
     pub fn waypoint(seq: u16, lat_e7: i32, lon_e7: i32) -> Self {
@@ -150,49 +174,22 @@ impl MissionItem {
 
     /// The item as MISSION_ITEM_INT addressed to `target`.
     pub fn to_mavlink(&self, target: Address) -> MISSION_ITEM_INT_DATA {
-        MISSION_ITEM_INT_DATA {
-            param1: self.param1,
-            param2: self.param2,
-            param3: self.param3,
-            param4: self.param4,
-            x: self.x,
-            y: self.y,
-            z: self.z,
-            seq: self.seq,
-            command: self.command,
-            target_system: target.0,
-            target_component: target.1,
-            frame: self.frame,
-            current: u8::from(self.current),
-            autocontinue: u8::from(self.autocontinue),
-            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-        }
+        wire_item!(MISSION_ITEM_INT_DATA, self, target, self.x, self.y)
     }
-}
 
-impl MissionItem {
     /// The item as the deprecated float MISSION_ITEM for `target`: degE7 become degrees in
     /// global frames, as AP_Mission's `convert_MISSION_ITEM_INT_to_MISSION_ITEM` (and the
     /// inverse of the conversion below).
     pub fn to_mavlink_float(&self, target: Address) -> MISSION_ITEM_DATA {
         let scale = if is_global(self.frame) { 1.0 / E7 } else { 1.0 };
-        MISSION_ITEM_DATA {
-            param1: self.param1,
-            param2: self.param2,
-            param3: self.param3,
-            param4: self.param4,
-            x: (f64::from(self.x) * scale) as f32,
-            y: (f64::from(self.y) * scale) as f32,
-            z: self.z,
-            seq: self.seq,
-            command: self.command,
-            target_system: target.0,
-            target_component: target.1,
-            frame: self.frame,
-            current: u8::from(self.current),
-            autocontinue: u8::from(self.autocontinue),
-            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-        }
+        let degrees = |v: i32| (f64::from(v) * scale) as f32;
+        wire_item!(
+            MISSION_ITEM_DATA,
+            self,
+            target,
+            degrees(self.x),
+            degrees(self.y)
+        )
     }
 }
 
@@ -807,22 +804,14 @@ impl MissionServer {
             MavMessage::MISSION_COUNT(m) if for_us(m.target_system, m.target_component) => {
                 self.on_count(now_ms, from, m.count, m.mission_type)
             }
-            MavMessage::MISSION_ITEM_INT(m) if for_us(m.target_system, m.target_component) => self
-                .on_item(
-                    now_ms,
-                    from,
-                    m.mission_type,
-                    m.current,
-                    MissionItem::from(m),
-                ),
-            MavMessage::MISSION_ITEM(m) if for_us(m.target_system, m.target_component) => self
-                .on_item(
-                    now_ms,
-                    from,
-                    m.mission_type,
-                    m.current,
-                    MissionItem::from(m),
-                ),
+            MavMessage::MISSION_ITEM_INT(m) if for_us(m.target_system, m.target_component) => {
+                let item = MissionItem::from(m);
+                self.on_item(now_ms, from, m.mission_type, m.current, item)
+            }
+            MavMessage::MISSION_ITEM(m) if for_us(m.target_system, m.target_component) => {
+                let item = MissionItem::from(m);
+                self.on_item(now_ms, from, m.mission_type, m.current, item)
+            }
             MavMessage::MISSION_REQUEST_LIST(m) if for_us(m.target_system, m.target_component) => {
                 self.on_request_list(now_ms, from, m.mission_type)
             }
@@ -1725,13 +1714,16 @@ mod tests {
     #[test]
     fn deprecated_mission_request_is_answered_with_a_float_mission_item_and_a_hint_once() {
         let mut server = server_with(plan(2, 0));
+        // mission_type's default is MISSION.
         let request = |seq| {
-            MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
+            let (target_system, target_component) = OWN;
+            let data = MISSION_REQUEST_DATA {
                 seq,
-                target_system: OWN.0,
-                target_component: OWN.1,
-                mission_type: MISSION,
-            })
+                target_system,
+                target_component,
+                ..Default::default()
+            };
+            MavMessage::MISSION_REQUEST(data)
         };
         let out = server.handle(0, GCS, &request(1));
         let want = &server.mission().items[1];
