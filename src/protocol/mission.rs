@@ -23,6 +23,10 @@
 //!   reboots and a GCS need not upload it again.
 //! - Unknown MAV_CMD or MAV_FRAME numbers never reach this code: the `mavlink` crate refuses to
 //!   decode such messages, so the GCS sees a timeout rather than UNSUPPORTED for them.
+//! - The commands a plan may hold are ArduPilot's ([`super::mission_commands`]).
+//! - Fence and rally plans are empty (see `is_fence_or_rally`); a MISSION_REQUEST gets a float
+//!   MISSION_ITEM; a lone item with current = 2 is a GUIDED target, current = 3 an altitude
+//!   change, as in ArduPilot's GCS_MAVLINK::handle_mission_item.
 
 // The spec requires serving MISSION_ITEM, MISSION_REQUEST, MISSION_SET_CURRENT and the _INT
 // frames that the crate marks deprecated: GCSs still send them.
