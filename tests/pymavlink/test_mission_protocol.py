@@ -211,7 +211,7 @@ def jump_plan():
 
 
 def test_a_plan_with_do_commands_holds_and_a_jump_is_accepted_and_sailed(start_sim):
-    sim = start_sim(speedup=50)
+    sim = start_sim(speedup=25)
     conn = sim.connect()
     plan = jump_plan()
     result, requested = upload(conn, plan)
@@ -221,28 +221,37 @@ def test_a_plan_with_do_commands_holds_and_a_jump_is_accepted_and_sailed(start_s
     for m, w in zip(got, plan):
         assert (m.command, m.frame, m.param1, m.param2, m.x, m.y) == (
             w["command"], w["frame"], w["param1"], w["param2"], w["x"], w["y"]), m.seq
+    # ATTITUDE at 10 Hz of vehicle time: the clock below then reads to 0.1 s.
+    interval = command(conn, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 100_000)
+    assert interval == M.MAV_RESULT_ACCEPTED
     assert command(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
     conn.set_mode("AUTO")
     expect(conn, "COMMAND_ACK", 5, lambda a: a.command == M.MAV_CMD_DO_SET_MODE)
 
-    clock_ms = 0  # the vehicle's clock: the last time_boot_ms seen
+    # The vehicle's clock: the companion sends a period's events before that period's streams,
+    # so an event is stamped with the time_boot_ms of the next ATTITUDE (due every period).
+    stamps, pending = [], []
     reached, currents, holds = [], [], []
-    deadline = time.monotonic() + 90
-    while True:
+    deadline = time.monotonic() + 120
+    complete = False
+    while not (complete and not pending):
         assert time.monotonic() < deadline, f"not complete; reached {reached}, current {currents}"
         m = recv(conn, None, 5)
         assert m is not None, "the sim went silent"
-        clock_ms = getattr(m, "time_boot_ms", clock_ms)
         t = m.get_type()
-        if t == "MISSION_ITEM_REACHED":
-            reached.append((m.seq, clock_ms))
+        if t == "ATTITUDE":
+            stamps.append(m.time_boot_ms)
+            for kind, value in pending:
+                kind.append((value, m.time_boot_ms))
+            pending = []
+        elif t == "MISSION_ITEM_REACHED":
+            pending.append((reached, m.seq))
         elif t == "MISSION_CURRENT":
             if not currents or currents[-1][0] != m.seq:
-                currents.append((m.seq, clock_ms))
-            if m.mission_state == M.MISSION_STATE_COMPLETE:
-                break
+                currents.append((m.seq, None))
+            complete = complete or m.mission_state == M.MISSION_STATE_COMPLETE
         elif t == "STATUSTEXT" and m.text.startswith("Holding station"):
-            holds.append((m.text, clock_ms))
+            pending.append((holds, m.text))
     seqs = [s for s, _ in reached]
     assert seqs == [1, 3, 4, 1, 3, 4, 6], reached
     # The do-command and the jump are never the current item.
@@ -250,12 +259,18 @@ def test_a_plan_with_do_commands_holds_and_a_jump_is_accepted_and_sailed(start_s
     assert [h for h, _ in holds] == ["Holding station at #3 for 15 s",
                                      "Holding station at #4 for 10 s"] * 2, holds
     # Each hold lasts its time on the vehicle's clock, from its start to its item's
-    # MISSION_ITEM_REACHED (the streams' period and one control period of slack).
+    # MISSION_ITEM_REACHED: at least that long (less a control period), and it ends at the
+    # first control period after it, so at most one period more. The period is the clock's
+    # step, measured: at 25x on a loaded machine the vehicle's clock advances in steps of
+    # 0.1 s to seconds, as the sim keeps up with the wall clock.
     done = [(s, ms) for s, ms in reached if s in (3, 4)]
-    for (text, start), (seq, end) in zip(holds, done):
+    for (text, begin), (seq, end) in zip(holds, done):
         want = 15.0 if seq == 3 else 10.0
-        held = (end - start) / 1000
-        assert want - 0.3 <= held <= want + 1.0, f"{text}: held {held:.2f} s"
+        held = (end - begin) / 1000
+        during = [b - a for a, b in zip(stamps, stamps[1:]) if begin <= a < end]
+        step = max(during) / 1000
+        assert want - step - 0.05 <= held <= want + 2 * step + 0.05, (
+            f"{text}: held {held:.2f} s, clock steps up to {step:.2f} s")
     print("reached (seq, vehicle s): " + ", ".join(f"{s} {ms / 1000:.1f}" for s, ms in reached))
 
 
