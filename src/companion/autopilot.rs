@@ -19,7 +19,7 @@ use crate::guidance::{Leg, Navigator, Point, SailEvent, Situation, WP_RADIUS};
 use crate::model::{Boat, Input, State, TrueWind};
 use crate::params::{ParamDef, ParamStore};
 use crate::protocol::mission::{Mission, MissionItem};
-use crate::protocol::mission_commands::{hold_seconds, role, Role};
+use crate::protocol::mission_commands::{hold_on_arrival, hold_seconds, role, Role};
 use crate::protocol::mission_sequence::{next_sailed, JumpCounts, StationHold};
 
 use mavlink::dialects::ardupilotmega::MavCmd;
@@ -743,7 +743,9 @@ impl Autopilot {
                     .item(seq)
                     .map(|i| i.command == MavCmd::MAV_CMD_NAV_LOITER_UNLIM)
                     .unwrap_or(false);
-                let hold = self.item(seq).map_or(0.0, |i| hold_seconds(i.param1));
+                let hold = self
+                    .item(seq)
+                    .map_or(0.0, |i| hold_on_arrival(i.command, i.param1));
                 // A timed hold is reached when it is over, as ArduPilot's verify_nav_wp.
                 if hold > 0.0 {
                     self.start_hold(seq, hold, target.leg.to);

@@ -190,6 +190,16 @@ pub fn hold_seconds(param: f32) -> f64 {
     }
 }
 
+/// How long AUTO holds station at an item once there, s: a NAV_WAYPOINT's or NAV_LOITER_TIME's
+/// param1 (Rover's `do_nav_wp`); nothing for any other item (a LOITER_TURNS' param1 counts
+/// turns, a LOITER_UNLIM holds for good).
+pub fn hold_on_arrival(command: MavCmd, param1: f32) -> f64 {
+    match command {
+        MavCmd::MAV_CMD_NAV_WAYPOINT | MavCmd::MAV_CMD_NAV_LOITER_TIME => hold_seconds(param1),
+        _ => 0.0,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -247,5 +257,13 @@ mod tests {
         assert_eq!(hold_seconds(-5.0), 0.0);
         assert_eq!(hold_seconds(f32::NAN), 0.0);
         assert_eq!(hold_seconds(1e9), 65535.0);
+        assert_eq!(hold_on_arrival(MavCmd::MAV_CMD_NAV_LOITER_TIME, 30.0), 30.0);
+        assert_eq!(hold_on_arrival(MavCmd::MAV_CMD_NAV_WAYPOINT, 5.0), 5.0);
+        assert_eq!(
+            hold_on_arrival(MavCmd::MAV_CMD_NAV_LOITER_TURNS, 3.0),
+            0.0,
+            "turns"
+        );
+        assert_eq!(hold_on_arrival(MavCmd::MAV_CMD_NAV_LOITER_UNLIM, 9.0), 0.0);
     }
 }
