@@ -259,17 +259,21 @@ def test_a_plan_with_do_commands_holds_and_a_jump_is_accepted_and_sailed(start_s
     assert [h for h, _ in holds] == ["Holding station at #3 for 15 s",
                                      "Holding station at #4 for 10 s"] * 2, holds
     # Each hold lasts its time on the vehicle's clock, from its start to its item's
-    # MISSION_ITEM_REACHED: at least that long (less a control period), and it ends at the
-    # first control period after it, so at most one period more. The period is the clock's
-    # step, measured: at 25x on a loaded machine the vehicle's clock advances in steps of
-    # 0.1 s to seconds, as the sim keeps up with the wall clock.
+    # MISSION_ITEM_REACHED: it starts at the first control period after the arrival and ends
+    # at the first one after its time, so it lasts up to two control periods more (MPC_T,
+    # 0.5 s by default, or longer when the vehicle's clock steps further), and the stamps are
+    # as fine as the clock's step plus ATTITUDE's 0.1 s. The step is measured: at 25x on a
+    # loaded machine the clock advances 0.1 s to seconds at a time.
     done = [(s, ms) for s, ms in reached if s in (3, 4)]
+    print("holds (vehicle s): " + ", ".join(
+        f"#{seq} {(end - begin) / 1000:.1f}" for (_, begin), (seq, end) in zip(holds, done)))
     for (text, begin), (seq, end) in zip(holds, done):
         want = 15.0 if seq == 3 else 10.0
         held = (end - begin) / 1000
         during = [b - a for a, b in zip(stamps, stamps[1:]) if begin <= a < end]
         step = max(during) / 1000
-        assert want - step - 0.05 <= held <= want + 2 * step + 0.05, (
+        period = max(0.5, step)
+        assert want - step - 0.1 <= held <= want + 2 * period + step + 0.1, (
             f"{text}: held {held:.2f} s, clock steps up to {step:.2f} s")
     print("reached (seq, vehicle s): " + ", ".join(f"{s} {ms / 1000:.1f}" for s, ms in reached))
 
