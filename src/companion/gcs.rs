@@ -64,6 +64,8 @@ pub struct GcsSession {
     pub missions: MissionServer,
     /// The parameter microservice.
     pub params: ParamServer,
+    /// MAVLink FTP: `@PARAM/param.pck` from the parameters.
+    ftp: crate::protocol::ftp::FtpServer,
     schedule: Schedule,
     /// The stream rates of the companion's link (the emulated flight controller's companion
     /// port): as ArduPilot keeps rates per link, a companion asking for ATTITUDE at 10 Hz
@@ -101,6 +103,7 @@ impl GcsSession {
             own,
             missions,
             params: ParamServer::new(own, params),
+            ftp: Default::default(),
             schedule: Schedule::default(),
             port_schedule: Schedule::default(),
             home_sent: false,
@@ -129,9 +132,10 @@ impl GcsSession {
         fx.out.extend(self.missions.handle(wall_ms, from, msg));
         self.mission_events(ap, &mut fx);
         fx.out.extend(self.params.handle(wall_ms, from, msg));
-        // MAVLink FTP: NAKed at once, so a GCS falls back to the parameter protocol.
-        fx.out
-            .extend(crate::protocol::ftp::handle(self.own, from, msg));
+        // MAVLink FTP: the parameter file, so a GCS gets every parameter in one burst.
+        let store = self.params.store();
+        let ftp = crate::protocol::ftp::handle(&mut self.ftp, self.own, wall_ms, from, msg, store);
+        fx.out.extend(ftp);
         if self.params.take_changed() {
             ap.set_params(self.params.store().clone());
             fx.params_changed = true;

@@ -12,6 +12,7 @@ pub mod mission;
 pub mod mission_client;
 pub mod mission_commands;
 pub mod mission_sequence;
+pub mod param_pack;
 pub mod params;
 pub mod text_limit;
 pub use crate::params::parm_file;

@@ -1,7 +1,8 @@
 """What real ground stations expect of the vehicle and now get (issue 14), seen by a client:
 
-- MAVLink FTP is NAKed at once, as ArduPilot's GCS_FTP answers a missing file, so MAVProxy
-  (without `set param_ftp 0`) and QGroundControl fall back to PARAM_REQUEST_LIST at once;
+- MAVLink FTP serves `@PARAM/param.pck` as ArduPilot's GCS_FTP and AP_Filesystem_Param do, so
+  MAVProxy (without `set param_ftp 0`) gets every parameter in one burst; other files are NAKed
+  at once as ArduPilot answers a missing file;
 - GPS_RAW_INT streams (3D fix, satellites) and follows SET_MESSAGE_INTERVAL;
 - SYS_STATUS carries the sensor bits MAVSDK's health checks read;
 - HOME_POSITION streams once SET_MESSAGE_INTERVAL asks for it;
@@ -37,20 +38,84 @@ def ftp_parse(m):
                 burst_complete=burst, offset=offset, data=bytes(m.payload[12:12 + size]))
 
 
-def test_ftp_open_of_the_parameter_file_is_naked_at_once(sim):
+def test_ftp_opens_the_parameter_file_at_once_and_naks_a_missing_one(sim):
     _, conn = sim
-    name = b"@PARAM/param.pck"
     t0 = time.monotonic()
-    ftp_send(conn, 17, 3, OP_OPEN_FILE_RO, name)
+    ftp_send(conn, 17, 3, OP_OPEN_FILE_RO, b"@PARAM/param.pck")
     m = expect(conn, "FILE_TRANSFER_PROTOCOL", 2.0)
     dt = time.monotonic() - t0
     r = ftp_parse(m)
-    print(f"FTP NAK after {dt * 1000:.1f} ms: {r}")
+    print(f"FTP open ACK after {dt * 1000:.1f} ms: {r}")
     assert dt < 0.5, dt
     assert (m.target_system, m.target_component) == (255, 190), "addressed to the asker"
     assert (r["seq"], r["session"]) == (18, 3)
-    assert (r["opcode"], r["req_opcode"]) == (OP_NAK, OP_OPEN_FILE_RO)
-    assert (r["size"], r["data"]) == (1, bytes([ERR_FILE_NOT_FOUND]))
+    assert (r["opcode"], r["req_opcode"], r["size"]) == (OP_ACK, OP_OPEN_FILE_RO, 4)
+    # ArduPilot's stat estimate: 12 bytes a parameter.
+    assert struct.unpack("<I", r["data"])[0] == 12 * len(cli_param_names())
+    ftp_send(conn, 30, 4, OP_OPEN_FILE_RO, b"@PARAM/missing.pck")
+    r = ftp_parse(expect(conn, "FILE_TRANSFER_PROTOCOL", 2.0))
+    assert (r["seq"], r["opcode"], r["data"]) == (31, OP_NAK, bytes([ERR_FILE_NOT_FOUND]))
+
+
+def _mavftp_get_params(conn):
+    """`@PARAM/param.pck?withdefaults=1` by pymavlink's own FTP client (mavftp.MAVFTP, as
+    `mavftp.py getparams` runs it), decoded by its own parser; (raw bytes, ParamData, s)."""
+    from pymavlink import mavftp
+
+    ftp = mavftp.MAVFTP(conn, target_system=1, target_component=1)
+    got = {}
+
+    def done(fh):
+        got["data"] = None if fh is None else fh.read()
+
+    t0 = time.monotonic()
+    ret = ftp.cmd_get(["@PARAM/param.pck?withdefaults=1", "-"], callback=done)
+    assert ret.error_code == mavftp.FtpError.Success, ret
+    ret = ftp.process_ftp_reply("get", timeout=10)
+    dt = time.monotonic() - t0
+    assert ret.error_code == mavftp.FtpError.Success, ret
+    data = got.get("data")
+    assert data, "no file"
+    pdata = mavftp.MAVFTP.ftp_param_decode(data)
+    assert pdata is not None, "param.pck does not decode"
+    print(f"pymavlink mavftp: {len(data)} bytes, {len(pdata.params)} parameters in {dt:.2f} s")
+    return data, pdata, dt
+
+
+def test_pymavlinks_mavftp_downloads_param_pck_matching_param_value(sim):
+    """The file pymavlink downloads has every parameter in PARAM_VALUE's order, with
+    PARAM_VALUE's value and type; a parameter set away from its default carries the default
+    (the value it had before), the others keep theirs."""
+    _, conn = sim
+    names = cli_param_names()
+    _, before, _ = _mavftp_get_params(conn)
+    defaults_before = {n.decode(): d for n, d, _ in before.defaults}
+    assert defaults_before["RUD_MAX"] == 35.0, "at its default: the value"
+    conn.mav.param_set_send(1, 1, b"RUD_MAX", 30.0, M.MAV_PARAM_TYPE_REAL32)
+    echo = expect(conn, "PARAM_VALUE", 2.0, cond=lambda m: m.param_id == "RUD_MAX")
+    assert echo.param_value == 30.0, echo
+    data, pdata, _ = _mavftp_get_params(conn)
+    assert struct.unpack("<HHH", data[:6]) == (0x671C, len(names), len(names))
+    assert [n.decode() for n, _, _ in pdata.params] == names
+
+    # The same parameters by the parameter protocol.
+    conn.mav.param_request_list_send(1, 1)
+    values = {}
+    deadline = time.monotonic() + 10
+    while len(values) < len(names) and time.monotonic() < deadline:
+        m = recv(conn, "PARAM_VALUE", deadline - time.monotonic())
+        if m is not None and m.get_srcComponent() == 1:
+            values[m.param_id] = (m.param_value, m.param_type)
+    assert len(values) == len(names), sorted(set(names) - set(values))
+    ftp_types = {M.MAV_PARAM_TYPE_REAL32: 4, M.MAV_PARAM_TYPE_INT32: 3}
+    for (name, v, ptype), (dname, d, _) in zip(pdata.params, pdata.defaults):
+        name = name.decode()
+        assert dname.decode() == name
+        value, wire_type = values[name]
+        assert v == value, (name, v, value)
+        assert ptype == ftp_types[wire_type], (name, ptype, wire_type)
+        assert d == defaults_before[name], (name, d, defaults_before[name])
+    assert values["RUD_MAX"][0] == 30.0
 
 
 def _mavproxy_fetch(tmp_path, cmd_line=None, timeout=30):
@@ -110,17 +175,15 @@ def _mavproxy_fetch(tmp_path, cmd_line=None, timeout=30):
 
 
 def test_mavproxy_fetches_parameters_without_param_ftp_0_at_once(tmp_path):
-    """Before the NAK, MAVProxy waited for two FTP timeouts (about 12 s). Now the time is
-    MAVProxy's own: it tries FTP on its next 1 s parameter tick after detecting the vehicle,
-    falls back on the tick after the NAK (1 s), and the list takes 0.5 s at the vehicle's
-    100 values a second. Measured 1.85-2.15 s (0.9-1.0 s with `set param_ftp 0`); the bound
-    leaves room for a loaded machine. Under 2 s every time needs the parameter file served
-    over FTP (one burst instead of the fallback tick)."""
+    """MAVProxy downloads `@PARAM/param.pck?withdefaults=1` over MAVLink FTP on its first
+    parameter tick after detecting the vehicle, in one burst. With the FTP NAK it fell back to
+    the list on the next 1 s tick (1.85-2.15 s); with the file served, measured 0.5-0.6 s
+    (the rest is MAVProxy's tick). The bound is the target, 2 s."""
     out, seconds = _mavproxy_fetch(tmp_path)
     print(f"MAVProxy parameters (FTP tried first): {seconds:.2f} s after detecting the vehicle")
     assert "FTP: request timed out" not in out, out
-    assert f"Received {len(cli_param_names())} parameters" in out, out
-    assert seconds < 2.6, seconds
+    assert f"Received {len(cli_param_names())} parameters (ftp)" in out, out
+    assert seconds < 2.0, seconds
 
 
 def test_gps_raw_int_streams_a_3d_fix_and_follows_set_message_interval(sim):

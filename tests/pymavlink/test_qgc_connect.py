@@ -10,8 +10,11 @@ retries). Taken from mavlink/qgroundcontrol:
   AUTOPILOT_VERSION's capabilities have MISSION_FENCE / MISSION_RALLY:
   GeoFenceManager::supported, RallyPointManager::supported).
 - src/FactSystem/ParameterManager.cc: for ArduPilot, MAVLink FTP of
-  `@PARAM/param.pck?withdefaults=1` first, PARAM_REQUEST_LIST when that fails; missing indices
-  are asked for again with PARAM_REQUEST_READ.
+  `@PARAM/param.pck?withdefaults=1` first (PARAM_REQUEST_LIST only when that fails), by
+  src/Vehicle/FTPManager.cc's download: OpenFileRO, BurstReadFile of 239 bytes from the
+  expected offset (again after each burst_complete) until the EOF NAK, ReadFile for any hole,
+  then ResetSessions; each request's sequence number is one past the last reply's, and a
+  reply older than the one expected is ignored.
 - src/MissionManager/PlanManager.cc: MISSION_REQUEST_LIST, MISSION_REQUEST_INT for each seq
   (1500 ms for the count, 250 ms per item, then asked again), MISSION_ACK.
 - src/FirmwarePlugin/APM/APMFirmwarePlugin.cc, initializeStreamRates: REQUEST_DATA_STREAM for
@@ -42,7 +45,9 @@ QGC_STREAM_RATES = [
     (M.MAV_DATA_STREAM_EXTRA1, 10), (M.MAV_DATA_STREAM_EXTRA2, 10),
     (M.MAV_DATA_STREAM_EXTRA3, 3),
 ]
-FTP_OPEN_FILE_RO, FTP_NAK = 4, 129
+FTP_RESET_SESSIONS, FTP_OPEN_FILE_RO, FTP_READ_FILE, FTP_BURST_READ_FILE = 2, 4, 5, 15
+FTP_ACK, FTP_NAK, FTP_ERR_EOF = 128, 129, 6
+FTP_TIMEOUT_S = 1.0
 # COMPONENT_METADATA and the deprecated COMPONENT_INFORMATION: not in pymavlink 2.4.50.
 MSG_ID_COMPONENT_METADATA, MSG_ID_COMPONENT_INFORMATION = 397, 395
 
@@ -114,40 +119,80 @@ def phase_component_information(r):
     return results
 
 
+class QgcFtp:
+    """FTPManager's side of one download: its sequence numbering and its old-reply filter."""
+
+    def __init__(self, r):
+        self.r = r
+        self.expected = 0  # _expectedIncomingSeqNumber
+
+    def request(self, opcode, session=0, offset=0, size=0, data=b""):
+        seq = (self.expected + 1) & 0xFFFF  # outgoing is one past the last incoming
+        self.expected = (self.expected + 2) & 0xFFFF
+        hdr = struct.pack("<HBBBBBBI", seq, session, opcode, size or len(data), 0, 0, 0, offset)
+        payload = hdr + data
+        self.r.conn.mav.file_transfer_protocol_send(0, 1, M.MAV_COMP_ID_AUTOPILOT1,
+                                                    list(payload + bytes(251 - len(payload))))
+
+    def reply(self, req_opcode):
+        """The next reply to `req_opcode` that is not older than expected, as a dict."""
+        def fresh(m):
+            if m.get_type() != "FILE_TRANSFER_PROTOCOL" or m.get_srcSystem() != 1:
+                return False
+            seq, _, _, _, req, _, _, _ = struct.unpack("<HBBBBBBI", bytes(m.payload[:12]))
+            old = ((self.expected - 1) - seq) & 0xFFFF < 0x7FFF
+            return req == req_opcode and not old
+        m = self.r.wait("FTP", fresh, FTP_TIMEOUT_S)
+        assert m is not None, f"no FTP answer to opcode {req_opcode}: QGC would time out"
+        seq, session, opcode, size, _, burst, _, offset = struct.unpack(
+            "<HBBBBBBI", bytes(m.payload[:12]))
+        return dict(seq=seq, session=session, opcode=opcode, size=size, burst=burst,
+                    offset=offset, data=bytes(m.payload[12:12 + size]))
+
+
 def phase_parameters(r):
-    """FTP first, then the list; returns {component: count} of complete parameter sets."""
-    name = b"@PARAM/param.pck?withdefaults=1"
-    hdr = struct.pack("<HBBBBBBI", 0, 0, FTP_OPEN_FILE_RO, len(name), 0, 0, 0, 0)
-    payload = hdr + name
-    r.conn.mav.file_transfer_protocol_send(0, 1, M.MAV_COMP_ID_AUTOPILOT1,
-                                           list(payload + bytes(251 - len(payload))))
-    nak = r.wait("FTP", lambda m: m.get_type() == "FILE_TRANSFER_PROTOCOL", 1.0)
-    assert nak is not None, "no FTP answer: QGC would wait for its FTP timeout"
-    assert nak.payload[3] == FTP_NAK, "the parameter file is not served; QGC falls back"
-    r.conn.mav.param_request_list_send(1, M.MAV_COMP_ID_ALL)
-    seen, counts = {}, {}
+    """FTPManager's download of the parameter file, parsed; returns {component: count}."""
+    from pymavlink import mavftp
 
-    def complete():
-        return counts and all(len(seen[c]) == n for c, n in counts.items())
-
-    deadline = time.monotonic() + PHASE_LIMIT_S * 2
-    quiet_since = time.monotonic()
-    while not complete() and time.monotonic() < deadline:
-        m = r.pump(0.05)
-        if m is not None and m.get_type() == "PARAM_VALUE" and m.get_srcSystem() == 1:
-            c = m.get_srcComponent()
-            seen.setdefault(c, set()).add(m.param_index)
-            counts[c] = m.param_count
-            quiet_since = time.monotonic()
-        elif time.monotonic() - quiet_since > 1.0 and counts:
-            # ParameterManager's wait timeout: ask for each missing index by number.
-            for c, n in counts.items():
-                for i in sorted(set(range(n)) - seen[c]):
-                    r.conn.mav.param_request_read_send(1, c, b"", i)
-                    r.retries["PARAM_REQUEST_READ"] = r.retries.get("PARAM_REQUEST_READ", 0) + 1
-            quiet_since = time.monotonic()
-    assert complete(), f"parameters incomplete: {({c: len(s) for c, s in seen.items()}, counts)}"
-    return counts
+    ftp = QgcFtp(r)
+    ftp.request(FTP_OPEN_FILE_RO, data=b"@PARAM/param.pck?withdefaults=1")
+    opened = ftp.reply(FTP_OPEN_FILE_RO)
+    assert (opened["opcode"], opened["size"]) == (FTP_ACK, 4), f"the file does not open: {opened}"
+    session, expected_offset, holes = opened["session"], 0, []
+    data = bytearray()
+    ftp.request(FTP_BURST_READ_FILE, session, expected_offset, 239)
+    while True:
+        rep = ftp.reply(FTP_BURST_READ_FILE)
+        if rep["opcode"] == FTP_NAK:
+            assert rep["data"][:1] == bytes([FTP_ERR_EOF]), f"burst failed: {rep}"
+            if rep["seq"] == ftp.expected:
+                break
+            # An EOF out of sequence: data is missing; burst again from the expected offset.
+            ftp.expected = rep["seq"]
+            r.retries["BurstReadFile after an early EOF"] = 1
+            ftp.request(FTP_BURST_READ_FILE, session, expected_offset, 239)
+            continue
+        if rep["offset"] > expected_offset:
+            holes.append((expected_offset, rep["offset"] - expected_offset))
+        elif rep["offset"] < expected_offset:
+            continue
+        data[rep["offset"]:rep["offset"] + rep["size"]] = rep["data"]
+        expected_offset = rep["offset"] + rep["size"]
+        if rep["burst"]:
+            ftp.expected = rep["seq"]
+            ftp.request(FTP_BURST_READ_FILE, session, expected_offset, 239)
+        else:
+            ftp.expected = (rep["seq"] + 1) & 0xFFFF
+    for offset, missing in holes:
+        r.retries[f"ReadFile {offset}"] = 1
+        ftp.request(FTP_READ_FILE, session, offset, min(239, missing))
+        rep = ftp.reply(FTP_READ_FILE)
+        data[offset:offset + rep["size"]] = rep["data"]
+    ftp.request(FTP_RESET_SESSIONS)
+    assert ftp.reply(FTP_RESET_SESSIONS)["opcode"] == FTP_ACK
+    pdata = mavftp.MAVFTP.ftp_param_decode(bytes(data))
+    assert pdata is not None and pdata.params, f"param.pck does not parse ({len(data)} bytes)"
+    return {M.MAV_COMP_ID_AUTOPILOT1: len(pdata.params)}
 
 
 def download_plan(r, mission_type):
@@ -204,7 +249,7 @@ def test_qgroundcontrols_connect_sequence_completes_phase_by_phase(sim):
     version = run("AUTOPILOT_VERSION", phase_autopilot_version)
     run("standard modes", phase_standard_modes)
     run("component information", phase_component_information)
-    counts = run("parameters (FTP, then list)", phase_parameters)
+    counts = run("parameters (FTP)", phase_parameters)
     n_items = run("mission", download_plan, M.MAV_MISSION_TYPE_MISSION)
     fence = version.capabilities & M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
     rally = version.capabilities & M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
