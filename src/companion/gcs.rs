@@ -1,6 +1,6 @@
 //! The ground-station side of the companion as one socket-free state machine: the mission,
-//! parameter and (file-less) FTP microservices, the commands, and the telemetry schedule,
-//! wired to the autopilot.
+//! parameter and FTP (the parameter file) microservices, the commands, and the telemetry
+//! schedule, wired to the autopilot.
 //! The GCS link hands it each inbound message with the wall time (protocol timeouts are the
 //! GCS's, in wall time); the control loop hands it the vehicle time and the autopilot's events
 //! (telemetry rates are the vehicle's, so they hold in lockstep).

@@ -175,10 +175,10 @@ def _mavproxy_fetch(tmp_path, cmd_line=None, timeout=30):
 
 
 def test_mavproxy_fetches_parameters_without_param_ftp_0_at_once(tmp_path):
-    """MAVProxy downloads `@PARAM/param.pck?withdefaults=1` over MAVLink FTP on its first
-    parameter tick after detecting the vehicle, in one burst. With the FTP NAK it fell back to
-    the list on the next 1 s tick (1.85-2.15 s); with the file served, measured 0.5-0.6 s
-    (the rest is MAVProxy's tick). The bound is the target, 2 s."""
+    """MAVProxy downloads `@PARAM/param.pck?withdefaults=1` over MAVLink FTP on a parameter
+    tick (1 s) after detecting the vehicle, in one burst. With the FTP NAK it fell back to the
+    list on the next tick: 2.00-2.10 s over 3 runs. With the file served: 0.39-1.01 s over 8
+    runs, the spread being where MAVProxy's tick falls. The bound is the target, 2 s."""
     out, seconds = _mavproxy_fetch(tmp_path)
     print(f"MAVProxy parameters (FTP tried first): {seconds:.2f} s after detecting the vehicle")
     assert "FTP: request timed out" not in out, out
