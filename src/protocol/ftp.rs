@@ -812,6 +812,12 @@ mod tests {
             assert_eq!(r.opcode, op::ACK, "{name}");
             one(&mut ftp, 0, &request(op::TERMINATE_SESSION, 8, 7, ""));
         }
+        // Bytes that are no text are outside input like any other: unknown arguments.
+        let mut raw = request(op::OPEN_FILE_RO, 20, 8, "@PARAM/param.pck?");
+        raw.data[17..20].copy_from_slice(&[0xFF, 0xC3, b'&']);
+        raw.size = 20;
+        assert_eq!(one(&mut ftp, 0, &raw).opcode, op::ACK);
+        one(&mut ftp, 0, &request(op::TERMINATE_SESSION, 21, 8, ""));
         let r = open(&mut ftp, 0, "@PARAM/param.pck?withdefaults=2");
         assert!(is_nak(&r, err::FAIL_ERRNO) && (r.size, r.data[1]) == (2, errno::EINVAL));
         // A file starting past the last parameter opens, but its header does not read.
@@ -896,5 +902,33 @@ mod tests {
         let mut ftp = FtpServer::new();
         assert!(handle(&mut ftp, (1, 191), 0, GCS, &msg(1, 1), &store()).is_empty());
         assert!(handle(&mut ftp, (1, 1), 0, GCS, &msg(2, 0), &store()).is_empty());
+    }
+
+    #[test]
+    fn arbitrary_payloads_never_panic() {
+        // A fixed pseudo-random sequence (an LCG): opcodes and sizes near the edges, names
+        // with the parameter file's prefix, any bytes after it.
+        let mut x: u64 = 0x2545_F491_4F6C_DD1D;
+        let mut next = || {
+            x = x.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+            (x >> 33) as u32
+        };
+        let mut ftp = FtpServer::new();
+        let s = store();
+        for n in 0..20_000u64 {
+            let mut payload = [0u8; HEADER + DATA_MAX];
+            for b in payload.iter_mut() {
+                *b = next() as u8;
+            }
+            payload[3] = [4, 5, 15, 1, 2, 3, 0, 6, 7, 11, 14, 128][next() as usize % 12];
+            if next() % 2 == 0 {
+                payload[HEADER..HEADER + 16].copy_from_slice(b"@PARAM/param.pck");
+                payload[4] = (16 + next() % 12) as u8;
+            }
+            payload[2] %= 3;
+            let p = Packet::parse(&payload);
+            let out = ftp.request(n * 7, GCS, &p, &s);
+            assert!(out.len() <= BURST_MAX as usize + 1);
+        }
     }
 }

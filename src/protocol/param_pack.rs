@@ -67,15 +67,19 @@ pub fn is_packed_file(name: &str) -> bool {
 
 /// C's `strtoul` in base 10, truncated to the `uint32_t` ArduPilot stores it in: leading
 /// white space, an optional sign, the digits (none: 0; too many: ULONG_MAX).
-fn strtoul_u32(s: &str) -> u32 {
-    let s = s.trim_start_matches([' ', '\t', '\n', '\r', '\x0b', '\x0c']);
-    let (negative, digits) = match s.as_bytes().first() {
+fn strtoul_u32(s: &[u8]) -> u32 {
+    let start = s
+        .iter()
+        .position(|b| !matches!(b, b' ' | b'\t' | b'\n' | b'\r' | 0x0b | 0x0c))
+        .unwrap_or(s.len());
+    let s = &s[start..];
+    let (negative, digits) = match s.first() {
         Some(b'-') => (true, &s[1..]),
         Some(b'+') => (false, &s[1..]),
         _ => (false, s),
     };
     let mut v: u64 = 0;
-    for b in digits.bytes().take_while(u8::is_ascii_digit) {
+    for &b in digits.iter().take_while(|b| b.is_ascii_digit()) {
         v = match v
             .checked_mul(10)
             .and_then(|v| v.checked_add(u64::from(b - b'0')))
@@ -90,28 +94,31 @@ fn strtoul_u32(s: &str) -> u32 {
 }
 
 /// The arguments after the `?` of `name`, parsed as AP_Filesystem_Param::open does: it steps
-/// one character at a time until a key matches, and after a key's value jumps to the next
-/// `&`; `start` and `count` must be below 65535 and `withdefaults` 0 or 1.
+/// one byte at a time until a key matches, and after a key's value jumps to the next `&`;
+/// `start` and `count` must be below 65535 and `withdefaults` 0 or 1. Bytes, not characters:
+/// the name is outside input, whatever its encoding.
 pub fn parse_query(name: &str) -> Result<Query, OpenError> {
+    let name = name.as_bytes();
     let mut q = Query::default();
-    let Some(mut i) = name.find('?') else {
+    let Some(mut i) = name.iter().position(|&b| b == b'?') else {
         return Ok(q);
     };
     while i < name.len() {
         i += 1;
         let rest = &name[i..];
-        let key = ["start=", "count=", "withdefaults="]
+        let key = [&b"start="[..], b"count=", b"withdefaults="]
             .into_iter()
             .find(|k| rest.starts_with(k));
         let Some(key) = key else { continue };
-        let v = strtoul_u32(&rest[key.len()..]);
+        let value = &rest[key.len()..];
+        let v = strtoul_u32(value);
         match key {
-            "start=" if v < u32::from(u16::MAX) => q.start = v as u16,
-            "count=" if v < u32::from(u16::MAX) => q.count = v as u16,
-            "withdefaults=" if v <= 1 => q.with_defaults = v == 1,
+            b"start=" if v < u32::from(u16::MAX) => q.start = v as u16,
+            b"count=" if v < u32::from(u16::MAX) => q.count = v as u16,
+            b"withdefaults=" if v <= 1 => q.with_defaults = v == 1,
             _ => return Err(OpenError::Invalid),
         }
-        match rest[key.len()..].find('&') {
+        match value.iter().position(|&b| b == b'&') {
             Some(amp) => i += key.len() + amp,
             None => break,
         }
@@ -427,6 +434,15 @@ mod tests {
         assert_eq!(q("param.pck?count=-1"), Err(OpenError::Invalid));
         assert_eq!(q("param.pck?start=x").map(|q| q.start), Ok(0));
         assert_eq!(q("param.pck?foo&count=3").map(|q| q.count), Ok(3));
+        assert_eq!(
+            q("param.pck?\u{e9}\u{1F600}&start=4").map(|q| q.start),
+            Ok(4)
+        );
+        assert_eq!(
+            q("param.pck?start= +7").map(|q| q.start),
+            Ok(7),
+            "strtoul's form"
+        );
         assert!(is_packed_file("param.pck"));
         assert!(is_packed_file("param.pck?start=1"));
         assert!(!is_packed_file("param.pckx"));
