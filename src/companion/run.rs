@@ -387,6 +387,7 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
         first: true,
     };
     let mut next_companion_heartbeat = 0u64;
+    let mut companion_met = false;
     let mut link = tokio::select! {
         link = VehicleLink::connect_with(&cfg.vehicle, link_cfg) => link?,
         _ = interrupted.notified() => {
@@ -445,10 +446,24 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
             _ = interrupted.notified() => break Ok(()),
         };
         let now = tick.time_ms;
+        if companion_lockstep && !companion_met {
+            // Before the first period: the companion answers a marker first, so that its
+            // stream requests are in and it is a peer of the port when the period's
+            // telemetry goes out, whenever its process got to connect.
+            companion_met = true;
+            let marker = crate::sitl::lockstep::emulator_marker(now * 1000).message();
+            let again = || {
+                let _ = tx.send_via(Via::Port, vec![Outgoing::broadcast(marker.clone())]);
+            };
+            again();
+            if let Some(text) = companion.wait(&mut markers, now, again).await {
+                let _ = tx.send(vec![status_text(MavSeverity::MAV_SEVERITY_WARNING, text)]);
+            }
+        }
         clock.store(now, Ordering::Relaxed);
         let mut input = None;
         let mut control_tick = false;
-        let out = {
+        let (out, gcs_streams, to_port) = {
             let mut guard = lock(&core);
             let c = &mut *guard;
             c.snap.time_ms = now;
@@ -536,11 +551,11 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
             }
             let mut out;
             let mut to_port = Vec::new();
+            let mut gcs_streams = Vec::new();
             if plays_fc {
                 // Each link gets its own streams, at its own rates.
                 out = c.gcs.events(&c.snap, &c.ap, &events);
-                let gcs_streams = c.gcs.streams(Link::Gcs, &c.snap, &c.ap);
-                let _ = tx.send_via(Via::Gcs, gcs_streams);
+                gcs_streams = c.gcs.streams(Link::Gcs, &c.snap, &c.ap);
                 to_port = c.gcs.streams(Link::Companion, &c.snap, &c.ap);
             } else {
                 out = c.gcs.telemetry(&c.snap, &c.ap, &events);
@@ -590,10 +605,13 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
                 let marker = crate::sitl::lockstep::emulator_marker(now * 1000).message();
                 to_port.push(Outgoing::broadcast(marker));
             }
-            let _ = tx.send_via(Via::Port, to_port);
-            out
+            (out, gcs_streams, to_port)
         };
+        // Events first (a MISSION_ITEM_REACHED before the MISSION_CURRENT that says COMPLETE),
+        // then each link's streams; the lockstep marker last on the companion's.
         let _ = tx.send(out);
+        let _ = tx.send_via(Via::Gcs, gcs_streams);
+        let _ = tx.send_via(Via::Port, to_port);
         if plays_fc {
             if control_tick {
                 own_input = input;
@@ -601,7 +619,11 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
             if companion_lockstep {
                 // The companion answers each period before time moves on: its commands for
                 // [now, now + tick) are then in before the physics steps.
-                if let Some(text) = companion.wait(&mut markers, now).await {
+                let marker = crate::sitl::lockstep::emulator_marker(now * 1000).message();
+                let again = || {
+                    let _ = tx.send_via(Via::Port, vec![Outgoing::broadcast(marker.clone())]);
+                };
+                if let Some(text) = companion.wait(&mut markers, now, again).await {
                     let _ = tx.send(vec![status_text(MavSeverity::MAV_SEVERITY_WARNING, text)]);
                 }
             }
@@ -1012,15 +1034,17 @@ async fn gcs_loop(
     let mut heartbeat = tokio::time::interval(Duration::from_secs(1));
     let mut poll = tokio::time::interval(Duration::from_millis(50));
     let two_links = links.port.is_some();
+    let mut answered = None;
     loop {
         let out: Vec<(Via, Outgoing)> = tokio::select! {
             (r, from_port) = links.recv() => {
                 let Ok(mut msgs) = r else { continue };
                 if from_port {
-                    // The companion's lockstep answers are for the control loop alone.
+                    // The companion's lockstep answers are for the control loop alone, and
+                    // only once what came before them is answered (below).
                     msgs.retain(|(_, m)| match crate::sitl::lockstep::Marker::parse(m) {
                         Some(marker) => {
-                            markers.send_replace(Some(marker.time_boot_ms));
+                            answered = Some(marker.time_boot_ms);
                             false
                         }
                         None => true,
@@ -1094,15 +1118,19 @@ async fn gcs_loop(
                 routed(c.gcs.poll(now))
             }
         };
-        if out.is_empty() {
-            continue;
-        }
-        let frames = links.send(&out).await;
-        if let Some(t) = tlog.as_mut() {
-            let now = clock.load(Ordering::Relaxed);
-            for f in frames {
-                let _ = t.frame(now, &f);
+        if !out.is_empty() {
+            let frames = links.send(&out).await;
+            if let Some(t) = tlog.as_mut() {
+                let now = clock.load(Ordering::Relaxed);
+                for f in frames {
+                    let _ = t.frame(now, &f);
+                }
             }
+        }
+        // The companion's answer lets time move on only now: the replies to what it sent
+        // before it (a mission item it asked for) are out first, whatever the scheduling.
+        if let Some(t) = answered.take() {
+            markers.send_replace(Some(t));
         }
     }
     if let Some(t) = tlog.as_mut() {
@@ -1124,14 +1152,20 @@ struct CompanionClock {
 const COMPANION_ANSWER_WAIT: Duration = Duration::from_secs(2);
 /// How long it waits for the companion's first answer (its start, its mission download).
 const COMPANION_START_WAIT: Duration = Duration::from_secs(10);
+/// How often, while waiting, the marker goes out again.
+const COMPANION_MARKER_AGAIN: Duration = Duration::from_millis(100);
 
 impl CompanionClock {
     /// Waits until the companion has answered the marker for `now_ms` (bounded); a text to
     /// send when it stopped answering.
+    /// `again` sends the marker once more: every COMPANION_MARKER_AGAIN while waiting, so that
+    /// a marker sent before the companion's first message (the port knew no peer yet) or a
+    /// lost datagram does not stall the run.
     async fn wait(
         &mut self,
         markers: &mut tokio::sync::watch::Receiver<Option<u32>>,
         now_ms: u64,
+        again: impl Fn(),
     ) -> Option<&'static str> {
         if !self.answering {
             // Its first answer, or its first since it last missed one.
@@ -1154,8 +1188,10 @@ impl CompanionClock {
                 self.first = false;
                 return None;
             }
-            match tokio::time::timeout_at(deadline, markers.changed()).await {
+            let until = deadline.min(tokio::time::Instant::now() + COMPANION_MARKER_AGAIN);
+            match tokio::time::timeout_at(until, markers.changed()).await {
                 Ok(Ok(())) => continue,
+                Err(_) if until < deadline => again(),
                 _ => {
                     self.first = false;
                     // Until it answers again: its next marker makes it count once more.

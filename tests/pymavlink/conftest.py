@@ -61,6 +61,14 @@ def gcs_heartbeat(conn):
     )
 
 
+def roomy_receive_buffer(conn):
+    """A 4 MB receive buffer on a pymavlink UDP connection: at a speed-up the boat sends
+    hundreds of messages a second (its own and the companion's, routed through it), and a
+    Python reader on a busy machine falls behind; loopback UDP then drops what a test waits
+    for. The kernel caps it at net.core.rmem_max."""
+    conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+
+
 class Sim:
     """One `sailmpc sim` process with the GCS link listening on a free UDP port."""
 
@@ -90,6 +98,7 @@ class Sim:
         conn = mavutil.mavlink_connection(
             f"udpout:127.0.0.1:{self.port}", source_system=255, source_component=190
         )
+        roomy_receive_buffer(conn)
         self.conns.append(conn)
         deadline = time.monotonic() + timeout
         while True:
