@@ -12,6 +12,7 @@ pub mod companion;
 pub mod control;
 pub mod experiment;
 pub mod guidance;
+pub mod identify;
 pub mod link;
 pub mod model;
 pub mod params;

@@ -4,6 +4,7 @@
 mod companion;
 mod controllers;
 mod experiment;
+mod identify;
 mod params;
 mod progress;
 mod scenario;
@@ -41,6 +42,10 @@ enum Command {
     Companion(companion::CompanionArgs),
     /// Run the boat emulator: an ArduPilot Rover sailboat on a MAVLink endpoint.
     Sitl(sitl::SitlArgs),
+    /// Fit the boat file's coefficients to a log (.tlog or CSV); write the boat, a report, a figure.
+    Identify(identify::IdentifyArgs),
+    /// Sail the identification manoeuvre (zig-zags, sail sweeps) on the emulator; write its log.
+    Manoeuvre(identify::ManoeuvreArgs),
 }
 
 impl Cli {
@@ -54,6 +59,8 @@ impl Cli {
             Command::Sitl(args) => args.run(),
             Command::Sim(args) => args.run(),
             Command::Companion(args) => args.run(),
+            Command::Identify(args) => args.run(),
+            Command::Manoeuvre(args) => args.run(),
         }
     }
 }

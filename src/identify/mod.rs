@@ -1,0 +1,31 @@
+//! System identification: fit the uncertain coefficients of a boat file to a log of the boat
+//! sailing. Grey box: the 4-DOF model of `model` stays as it is, and a documented set of scale
+//! factors on its coefficient groups (`Coefficient`) is fitted by Levenberg-Marquardt on the
+//! multi-step prediction error of heading, heel, speeds and rates. The log comes from the
+//! project's CSV or a `.tlog` (read at the edge), and is checked first: a log that cannot
+//! identify the boat is refused with what it lacks. Everything here is pure; files are read
+//! and written by the command line.
+
+mod coefficients;
+mod csv_log;
+mod fit;
+mod log;
+mod manoeuvre;
+mod predict;
+mod report;
+mod sim_log;
+mod tlog;
+mod uncertainty;
+
+pub use coefficients::{BaseBoat, Coefficient, ScaleError, Scales};
+pub use csv_log::{parse_csv_log, CsvLogError};
+pub use fit::{fit, FitConfig, FitError, FitResult};
+pub use log::{FitLog, LogProblem, LogRequirements, LogSample};
+pub use manoeuvre::{Manoeuvre, ManoeuvreConfig};
+pub use predict::{predict, PredictionConfig, CHANNELS};
+pub use report::{fit_figure_svg, identified_boat_toml, report_markdown};
+pub use sim_log::{add_noise, from_series, manoeuvre_wind, sail_manoeuvre, SensorNoise};
+pub use tlog::{parse_tlog, TlogError, SAMPLE_INTERVAL_MS};
+pub use uncertainty::{
+    uncertainty, Estimate, Uncertainty, CORRELATION_FLAG, IDENTIFIED_HALF_WIDTH,
+};

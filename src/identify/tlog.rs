@@ -1,0 +1,149 @@
+//! Reads a `.tlog` (each record: a big-endian u64 timestamp, then one MAVLink frame) into the
+//! fit's log. The messages are folded by the companion's own `VehicleView` (ATTITUDE,
+//! GLOBAL_POSITION_INT / LOCAL_POSITION_NED, WIND, NAMED_VALUE_FLOAT AppWndSpd / AppWndDir,
+//! SERVO_OUTPUT_RAW), so a log is read exactly as the companion reads the live link; the
+//! servo pulses become angles through the emulator's (ArduPilot sailboat SITL's) servo maps,
+//! SERVO1 the rudder and SERVO4 the mainsail. One sample is taken per ATTITUDE, at most one
+//! every `SAMPLE_INTERVAL_MS`; a channel not yet heard is NaN, which the log check reports.
+
+use mavlink::dialects::ardupilotmega::MavMessage;
+
+use crate::companion::estimator::{VehicleView, AUTOPILOT_COMPONENT};
+use crate::link::Decoder;
+use crate::model::{Input, State, TrueWind};
+use crate::sitl::servo::{ServoMap, RUDDER_CHANNEL, SAIL_CHANNEL};
+
+use super::log::{FitLog, LogSample};
+
+/// Shortest time between two samples, ms (the CSV logs' interval).
+pub const SAMPLE_INTERVAL_MS: u64 = 100;
+
+/// Why a tlog was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum TlogError {
+    /// A record is cut short or a frame does not start with a MAVLink magic byte.
+    #[error("tlog: record {record} at byte {offset}: {what}")]
+    Corrupt {
+        /// Record number (from 0).
+        record: usize,
+        /// Byte offset of the record.
+        offset: usize,
+        /// What is wrong.
+        what: &'static str,
+    },
+    /// No ATTITUDE from any autopilot.
+    #[error("tlog has no ATTITUDE message from an autopilot: nothing to fit")]
+    NoAttitude,
+}
+
+/// The length of the MAVLink frame starting at `b` (None if `b` does not start one).
+fn frame_len(b: &[u8]) -> Option<usize> {
+    match b.first()? {
+        0xFD => {
+            let len = *b.get(1)? as usize;
+            let signed = b.get(2)? & 0x01 != 0;
+            Some(12 + len + if signed { 13 } else { 0 })
+        }
+        0xFE => Some(8 + *b.get(1)? as usize),
+        _ => None,
+    }
+}
+
+/// Parses a tlog's bytes.
+pub fn parse_tlog(bytes: &[u8]) -> Result<FitLog, TlogError> {
+    let mut frames = Vec::new();
+    let mut at = 0usize;
+    while at < bytes.len() {
+        let record = frames.len();
+        let corrupt = |what| TlogError::Corrupt {
+            record,
+            offset: at,
+            what,
+        };
+        let frame = bytes.get(at + 8..).ok_or(corrupt("timestamp cut short"))?;
+        let n = frame_len(frame).ok_or(corrupt("no MAVLink frame after the timestamp"))?;
+        let frame = frame.get(..n).ok_or(corrupt("frame cut short"))?;
+        frames.push(frame);
+        at += 8 + n;
+    }
+    let mut decoder = Decoder::new();
+    let mut messages = Vec::with_capacity(frames.len());
+    for f in frames {
+        decoder.push(f);
+        // A frame the decoder does not know (another dialect) or with a bad checksum is skipped.
+        while let Some(m) = decoder.next_message() {
+            messages.push(m);
+        }
+    }
+    let sysid = messages
+        .iter()
+        .find(|(h, m)| {
+            h.component_id == AUTOPILOT_COMPONENT && matches!(m, MavMessage::ATTITUDE(_))
+        })
+        .and_then(|(h, _)| u8::try_from(h.system_id).ok())
+        .ok_or(TlogError::NoAttitude)?;
+    let mut view = VehicleView::new(sysid);
+    let (rudder_map, sail_map) = (ServoMap::rudder(), ServoMap::mainsail());
+    let mut samples = Vec::new();
+    let mut last_ms: Option<u64> = None;
+    for (h, m) in &messages {
+        // A system id above 255 (MAVLink 2 only) cannot be the autopilot the view follows.
+        let Ok(system) = u8::try_from(h.system_id) else {
+            continue;
+        };
+        let from = (system, h.component_id);
+        view.fold(from, m);
+        if !matches!(m, MavMessage::ATTITUDE(_)) || !view.is_from_vehicle(from) {
+            continue;
+        }
+        let Some(att) = view.attitude() else { continue };
+        let now = att.time_ms;
+        if last_ms.is_some_and(|l| now < l + SAMPLE_INTERVAL_MS) {
+            continue;
+        }
+        last_ms = Some(now);
+        let nan = f64::NAN;
+        let state = view.state().unwrap_or(State {
+            heading: att.value.heading,
+            heel: att.value.roll,
+            yaw_rate: att.value.yaw_rate,
+            roll_rate: att.value.roll_rate,
+            surge: nan,
+            sway: nan,
+            ..State::default()
+        });
+        let input = match view.servo_pwm() {
+            Some(p) => {
+                let pwm = |ch: u8| f64::from(p.value[usize::from(ch - 1)]);
+                let (r, s) = (pwm(RUDDER_CHANNEL), pwm(SAIL_CHANNEL));
+                Input {
+                    rudder: if rudder_map.accepts(r) {
+                        rudder_map.angle(r)
+                    } else {
+                        nan
+                    },
+                    sail: if sail_map.accepts(s) {
+                        sail_map.angle(s)
+                    } else {
+                        nan
+                    },
+                }
+            }
+            None => Input {
+                sail: nan,
+                rudder: nan,
+            },
+        };
+        let wind = view.wind().unwrap_or(TrueWind {
+            speed: nan,
+            from: nan,
+        });
+        samples.push(LogSample {
+            t: now as f64 / 1000.0,
+            state,
+            input,
+            wind,
+        });
+    }
+    Ok(FitLog { samples })
+}
