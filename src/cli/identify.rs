@@ -10,9 +10,9 @@ use anyhow::Context;
 use clap::Args;
 
 use sailmpc::identify::{
-    add_noise, fit, fit_figure_svg, identified_boat_toml, manoeuvre_wind, parse_csv_log,
-    report_markdown, sail_manoeuvre, uncertainty, BaseBoat, Coefficient, FitConfig, FitLog,
-    LogRequirements, ManoeuvreConfig, SensorNoise,
+    add_noise, fit_figure_svg, identified_boat_toml, identify, manoeuvre_wind, parse_csv_log,
+    report_markdown, sail_manoeuvre, BaseBoat, Coefficient, FitConfig, FitLog, LogRequirements,
+    ManoeuvreConfig, SensorNoise,
 };
 use sailmpc::model::Boat;
 
@@ -96,8 +96,6 @@ impl IdentifyArgs {
     pub fn run(self) -> anyhow::Result<()> {
         let base = read_base(&self.base)?;
         let log = read_log(&self.log)?;
-        log.check(&LogRequirements::default())
-            .with_context(|| format!("{} cannot identify the boat", self.log.display()))?;
         let mut cfg = FitConfig::default();
         if !self.only.is_empty() {
             cfg.free = self
@@ -110,20 +108,22 @@ impl IdentifyArgs {
                 .collect::<anyhow::Result<_>>()?;
         }
         let bar = progress::bar("fitting");
-        let most = (cfg.patience + 2) * (cfg.free.len() + 1);
-        let fitted = fit(&base, &log, &cfg, &|n| {
+        // Two passes at most, each bounded by the solver's patience.
+        let most = 2 * (cfg.patience + 2) * (cfg.free.len() + 1);
+        let ident = identify(&base, &log, &LogRequirements::default(), &cfg, &|n| {
             bar.set_position((1000 * n / most).min(999) as u64)
-        })?;
+        });
         bar.finish_and_clear();
-        let unc = uncertainty(&fitted);
-        let toml = identified_boat_toml(&base, &fitted, &unc, &self.name)?;
+        let ident =
+            ident.with_context(|| format!("{} cannot identify the boat", self.log.display()))?;
+        let toml = identified_boat_toml(&base, &ident, &self.name)?;
         let boat = Boat::from_toml(&toml, &self.out)?;
         if let Some(dir) = self.out.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir)?;
         }
         std::fs::write(&self.out, &toml)
             .with_context(|| format!("writing {}", self.out.display()))?;
-        let report = report_markdown(&fitted, &unc);
+        let report = report_markdown(&ident);
         let md = self.out.with_extension("md");
         std::fs::write(&md, &report).with_context(|| format!("writing {}", md.display()))?;
         let svg = self.out.with_extension("svg");

@@ -8,6 +8,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 
+use sailmpc::identify::{BaseBoat, Coefficient};
 use sailmpc::model::Boat;
 use sailmpc::sweep::{self, Gusts, Matrix, Sweep, WallClock};
 
@@ -63,6 +64,14 @@ pub struct SweepArgs {
     /// Threads to run on (default: every core).
     #[arg(long, value_name = "N")]
     jobs: Option<usize>,
+    /// Model mismatch: sail the matrix with the emulator's boat scaled in one coefficient at
+    /// a time by each of these factors (e.g. 0.7,1.3), the controllers' model unscaled; writes
+    /// mismatch.csv, MISMATCH.md and mismatch.svg instead of the sweep's outputs.
+    #[arg(long, value_delimiter = ',')]
+    mismatch: Vec<f64>,
+    /// Coefficients --mismatch scales, comma separated (default: all nine of `identify`).
+    #[arg(long, value_delimiter = ',')]
+    mismatch_coefficients: Vec<String>,
     #[command(flatten)]
     params: ParamArgs,
 }
@@ -81,6 +90,9 @@ impl SweepArgs {
         let threads = self.jobs.unwrap_or(cores);
         std::fs::create_dir_all(&self.out)
             .with_context(|| format!("creating {}", self.out.display()))?;
+        if !self.mismatch.is_empty() {
+            return self.run_mismatch(&sweep, &params, threads);
+        }
 
         let bar = progress::bar("sweep");
         let started = Instant::now();
@@ -123,6 +135,59 @@ impl SweepArgs {
                 sweep.controllers.len()
             ),
             ["SWEEP.md", "sweep.csv", "polar.svg"]
+                .map(|f| self.out.join(f).display().to_string())
+                .join(", ")
+        );
+        Ok(())
+    }
+
+    fn run_mismatch(
+        &self,
+        sweep: &Sweep,
+        params: &sailmpc::params::ParamStore,
+        threads: usize,
+    ) -> anyhow::Result<()> {
+        anyhow::ensure!(
+            self.mismatch.iter().all(|s| s.is_finite() && *s > 0.0),
+            "--mismatch: scale factors must be positive numbers (0.7 = 30 % less)"
+        );
+        let coefficients: Vec<Coefficient> = if self.mismatch_coefficients.is_empty() {
+            Coefficient::ALL.to_vec()
+        } else {
+            self.mismatch_coefficients
+                .iter()
+                .map(|s| {
+                    Coefficient::from_slug(s.trim())
+                        .with_context(|| format!("--mismatch-coefficients: no coefficient {s:?}"))
+                })
+                .collect::<anyhow::Result<_>>()?
+        };
+        let points = sweep::mismatch_points(&coefficients, &self.mismatch);
+        let bar = progress::bar("mismatch");
+        let started = Instant::now();
+        let outcomes =
+            sweep::run_mismatch(sweep, &BaseBoat::fujin(), &points, params, threads, &|f| {
+                bar.set_position((f.clamp(0.0, 1.0) * 1000.0) as u64)
+            })?;
+        bar.finish_and_clear();
+        let seconds = started.elapsed().as_secs_f64();
+        let md = sweep::mismatch_markdown(sweep, &outcomes);
+        write_all(
+            &self.out,
+            vec![
+                ("mismatch.csv".into(), sweep::mismatch_csv(&outcomes)),
+                ("MISMATCH.md".into(), md.clone()),
+                (
+                    "mismatch.svg".into(),
+                    sweep::mismatch_figure(sweep, &outcomes),
+                ),
+            ],
+        )?;
+        print!("{md}");
+        println!(
+            "{} runs in {seconds:.1} s wall on {threads} threads; wrote {}",
+            points.len() * sweep.jobs().len(),
+            ["MISMATCH.md", "mismatch.csv", "mismatch.svg"]
                 .map(|f| self.out.join(f).display().to_string())
                 .join(", ")
         );

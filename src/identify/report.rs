@@ -9,18 +9,19 @@ use crate::model::{wrap_pi, Boat};
 use crate::plot::{Figure, Panel, Series};
 
 use super::coefficients::{BaseBoat, ScaleError};
-use super::fit::{FitConfig, FitResult};
+use super::fit::FitConfig;
 use super::log::FitLog;
+use super::pipeline::Identification;
 use super::predict::predict;
-use super::uncertainty::{Uncertainty, CORRELATION_FLAG, IDENTIFIED_HALF_WIDTH};
+use super::uncertainty::{CORRELATION_FLAG, IDENTIFIED_HALF_WIDTH};
 
 /// The fitted boat file: the base boat's numbers scaled, with a header saying how.
 pub fn identified_boat_toml(
     base: &BaseBoat,
-    fit: &FitResult,
-    unc: &Uncertainty,
+    ident: &Identification,
     name: &str,
 ) -> Result<String, ScaleError> {
+    let (fit, unc) = (&ident.fit, &ident.uncertainty);
     let mut head = String::new();
     let _ = writeln!(
         head,
@@ -53,7 +54,8 @@ pub fn identified_boat_toml(
 }
 
 /// The Markdown report of a fit.
-pub fn report_markdown(fit: &FitResult, unc: &Uncertainty) -> String {
+pub fn report_markdown(ident: &Identification) -> String {
+    let (fit, unc) = (&ident.fit, &ident.uncertainty);
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -77,6 +79,21 @@ pub fn report_markdown(fit: &FitResult, unc: &Uncertainty) -> String {
             if e.identified { "yes" } else { "no" }
         );
     }
+    for c in &ident.held {
+        let first = ident
+            .first_pass
+            .estimates
+            .iter()
+            .find(|e| e.coefficient == *c)
+            .map(|e| format!("{:.3} - {:.3}", e.interval.0, e.interval.1))
+            .unwrap_or_default();
+        let _ = writeln!(
+            s,
+            "| {} | {:.3} (held) | first pass {first} | no |",
+            c.slug(),
+            fit.scales.get(*c)
+        );
+    }
     let _ = writeln!(
         s,
         "\nIdentified: the 95 % interval is within +-{:.0} % of the value. Intervals are from \
@@ -86,20 +103,28 @@ pub fn report_markdown(fit: &FitResult, unc: &Uncertainty) -> String {
         IDENTIFIED_HALF_WIDTH * 100.0,
         unc.inflation
     );
-    let unidentified: Vec<&str> = unc
-        .estimates
+    let unidentified: Vec<&str> = ident
+        .held
         .iter()
-        .filter(|e| !e.identified)
-        .map(|e| e.coefficient.slug())
+        .map(|c| c.slug())
+        .chain(
+            unc.estimates
+                .iter()
+                .filter(|e| !e.identified)
+                .map(|e| e.coefficient.slug()),
+        )
         .collect();
     if unidentified.is_empty() {
         let _ = writeln!(s, "Every fitted coefficient is identified by this log.\n");
     } else {
         let _ = writeln!(
             s,
-            "Not identified by this log (held near the base boat by the prior): {}. Sail more of \
-             the manoeuvre (more wind angles, wind speeds, larger zig-zags) to see them.\n",
-            unidentified.join(", ")
+            "Not identified by this log: {}. The first pass (every coefficient free) left their \
+             intervals wider than +-{:.0} %, so they are held at the base boat's value and the \
+             others fitted again. Sail more of the manoeuvre (more wind angles, wind speeds, \
+             larger zig-zags) to see them.\n",
+            unidentified.join(", "),
+            IDENTIFIED_HALF_WIDTH * 100.0
         );
     }
     if unc.confounded.is_empty() {

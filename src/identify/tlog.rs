@@ -3,8 +3,10 @@
 //! GLOBAL_POSITION_INT / LOCAL_POSITION_NED, WIND, NAMED_VALUE_FLOAT AppWndSpd / AppWndDir,
 //! SERVO_OUTPUT_RAW), so a log is read exactly as the companion reads the live link; the
 //! servo pulses become angles through the emulator's (ArduPilot sailboat SITL's) servo maps,
-//! SERVO1 the rudder and SERVO4 the mainsail. One sample is taken per ATTITUDE, at most one
-//! every `SAMPLE_INTERVAL_MS`; a channel not yet heard is NaN, which the log check reports.
+//! SERVO1 the rudder and SERVO4 the mainsail. A sample is taken when attitude and velocity have
+//! both been updated, at most one every `SAMPLE_INTERVAL_MS`, from the first instant every
+//! stream has been heard; a channel that stops or never comes is NaN, which the log check
+//! reports.
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 
@@ -93,14 +95,18 @@ pub fn parse_tlog(bytes: &[u8]) -> Result<FitLog, TlogError> {
         };
         let from = (system, h.component_id);
         view.fold(from, m);
-        if !matches!(m, MavMessage::ATTITUDE(_)) || !view.is_from_vehicle(from) {
+        if !view.is_from_vehicle(from) {
             continue;
         }
-        let Some(att) = view.attitude() else { continue };
-        let now = att.time_ms;
+        // A sample once both attitude and velocity are newer than the last sample's: sampling
+        // on one message alone would pair it with the other's previous report.
+        let Some(now) = view.state_time_ms() else {
+            continue;
+        };
         if last_ms.is_some_and(|l| now < l + SAMPLE_INTERVAL_MS) {
             continue;
         }
+        let Some(att) = view.attitude() else { continue };
         last_ms = Some(now);
         let nan = f64::NAN;
         let state = view.state().unwrap_or(State {
@@ -138,12 +144,26 @@ pub fn parse_tlog(bytes: &[u8]) -> Result<FitLog, TlogError> {
             speed: nan,
             from: nan,
         });
-        samples.push(LogSample {
+        let sample = LogSample {
             t: now as f64 / 1000.0,
             state,
             input,
             wind,
-        });
+        };
+        // Until every stream has been heard once the log has not started: a log opens with a
+        // few messages of one kind before the others, and that is not a sensor missing.
+        if samples.is_empty() && !complete(&sample) {
+            continue;
+        }
+        samples.push(sample);
     }
     Ok(FitLog { samples })
+}
+
+fn complete(s: &LogSample) -> bool {
+    s.state.is_finite()
+        && s.input.sail.is_finite()
+        && s.input.rudder.is_finite()
+        && s.wind.speed.is_finite()
+        && s.wind.from.is_finite()
 }

@@ -13,6 +13,7 @@ mod figure;
 pub mod leg;
 mod matrix;
 mod metrics;
+mod mismatch;
 mod parallel;
 mod report;
 mod run;
@@ -22,6 +23,10 @@ pub use csv::sweep_csv;
 pub use figure::polar_figure;
 pub use matrix::{format_deg, Cell, Gusts, Matrix, MatrixError, MAX_DIRECTIONS, MAX_WIND_SPEED};
 pub use metrics::{manoeuvres, RunMetrics, MANOEUVRE_HOLD_S, MANOEUVRE_HYSTERESIS};
+pub use mismatch::{
+    mismatch_csv, mismatch_figure, mismatch_markdown, mismatch_points, run_mismatch,
+    MismatchOutcome, MismatchPoint,
+};
 pub use parallel::{default_threads, map_in_parallel};
 pub use report::{run_count, sweep_markdown, WallClock};
 pub use run::{run_cell, Outcome};

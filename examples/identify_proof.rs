@@ -1,0 +1,117 @@
+//! The proof of `identify` on the hidden boats of `tests/data/boats/` (README "System
+//! identification"): for each boat, the identification manoeuvre is sailed on the emulator
+//! with sensor noise, `identify`'s fit recovers the scale factors from Fujin, and the
+//! collaborative MPC sails the paper's four-point mission and side-wind test three times, the
+//! emulator always on the true boat: with the true boat as its model, with the identified one,
+//! and with Fujin. Prints the README's tables.
+//!
+//! `cargo run --release --example identify_proof` (about a minute on two cores).
+
+use std::path::Path;
+
+use sailmpc::control::ControllerKind;
+use sailmpc::identify::{
+    add_noise, from_series, identify, manoeuvre_wind, sail_manoeuvre, score, BaseBoat, FitConfig,
+    ManoeuvreConfig, MissionScore, SensorNoise,
+};
+use sailmpc::model::Boat;
+use sailmpc::scenario::Scenario;
+
+fn main() -> anyhow::Result<()> {
+    let base = BaseBoat::fujin();
+    let truth: toml::Table =
+        toml::from_str(&std::fs::read_to_string("tests/data/boats/truth.toml")?)?;
+    // The paper's mission, with time enough for the slowest hidden boat (600 s is the file's).
+    let four = Scenario {
+        duration_s: 1200.0,
+        ..Scenario::load(Path::new("sitl/four_point.toml"))?
+    };
+    let side = Scenario::load(Path::new("sitl/sidewind.toml"))?;
+    let params = sailmpc::default_params();
+    let kind = ControllerKind::Collaborative;
+    let mut recovery = String::from(
+        "| boat | coefficient | truth | identified | error | 95 % interval |\n|---|---|---|---|---|---|\n",
+    );
+    let mut missions = String::from(
+        "| boat | MPC model | four-point reached | time (s) | mean roll (deg) | mean deviation (m) | side-wind steady roll (deg) | yaw error (deg) | lateral (m) | fallbacks |\n|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for k in 1..=3 {
+        let name = format!("hidden_{k}");
+        let boat = Boat::from_file(Path::new(&format!("tests/data/boats/{name}.toml")))?;
+        let cfg = ManoeuvreConfig::default();
+        let mut series =
+            sail_manoeuvre(&boat, &base.boat, &cfg, &manoeuvre_wind(&cfg), &mut |_| {});
+        add_noise(&mut series, &SensorNoise::default(), k);
+        let log = from_series(&series);
+        let ident = identify(
+            &base,
+            &log,
+            &Default::default(),
+            &FitConfig::default(),
+            &|_| {},
+        )?;
+        let (fitted, unc) = (&ident.fit, &ident.uncertainty);
+        let t = truth
+            .get(&name)
+            .and_then(|v| v.as_table())
+            .ok_or_else(|| anyhow::anyhow!("truth.toml has no [{name}]"))?;
+        for e in &unc.estimates {
+            let want = t
+                .get(e.coefficient.slug())
+                .and_then(|v| v.as_float())
+                .unwrap_or(f64::NAN);
+            recovery.push_str(&format!(
+                "| {name} | {} | {want:.3} | {:.3} | {:+.1} % | {:.3} - {:.3} |\n",
+                e.coefficient.slug(),
+                e.value,
+                100.0 * (e.value / want - 1.0),
+                e.interval.0,
+                e.interval.1
+            ));
+        }
+        let identified = base.scaled(&fitted.scales)?;
+        let models = [
+            ("true boat", &boat),
+            ("identified", &identified),
+            ("Fujin", &base.boat),
+        ];
+        let scores: Vec<MissionScore> = std::thread::scope(|s| {
+            let handles: Vec<_> = models
+                .iter()
+                .map(|(_, m)| {
+                    let (four, side, params, boat) = (&four, &side, &params, &boat);
+                    s.spawn(move || {
+                        let t4 = Scenario {
+                            boat: boat.clone(),
+                            ..four.clone()
+                        };
+                        let ts = Scenario {
+                            boat: boat.clone(),
+                            ..side.clone()
+                        };
+                        score(&t4, &ts, m, kind, params)
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().expect("a mission run panicked"))
+                .collect()
+        });
+        for ((label, _), sc) in models.iter().zip(&scores) {
+            missions.push_str(&format!(
+                "| {name} | {label} | {}/4 | {:.1} | {:.2} | {:.2} | {:.2} | {:.2} | {:.1} | {} |\n",
+                sc.four_point_reached,
+                sc.four_point_time_s,
+                sc.four_point_roll,
+                sc.four_point_deviation_m,
+                sc.sidewind_roll,
+                sc.sidewind_yaw_error,
+                sc.sidewind_lateral_m,
+                sc.fallbacks
+            ));
+        }
+    }
+    println!("{recovery}\n{missions}");
+    Ok(())
+}

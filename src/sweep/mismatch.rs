@@ -1,0 +1,271 @@
+//! Model mismatch (`sailmpc sweep --mismatch 0.7,1.3`): the sweep's matrix sailed with the
+//! emulator's boat scaled in one coefficient at a time (the scale factors of `identify`)
+//! while every controller keeps the model it was given. Completion, worst heel and fallbacks
+//! as the mismatch grows tell a user how far off a boat file may be before the MPC is worse
+//! than the ArduPilot-style controller, which uses no model. Time limits come from the true
+//! (scaled) boat's own polar, so a slower boat is not counted as a controller's failure.
+
+use std::fmt::Write as _;
+
+use crate::control::ControllerKind;
+use crate::identify::{run_with_model, BaseBoat, Coefficient, ScaleError, Scales};
+use crate::model::Boat;
+use crate::params::ParamStore;
+use crate::plot::{Figure, Panel, Series};
+
+use super::leg;
+use super::matrix::Cell;
+use super::metrics::RunMetrics;
+use super::parallel::map_in_parallel;
+use super::Sweep;
+
+/// One mismatched boat: a coefficient scaled (None: the model's own boat, the reference).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MismatchPoint {
+    /// The coefficient scaled, or None for no mismatch.
+    pub coefficient: Option<Coefficient>,
+    /// Its scale on the emulator's boat (1 for the reference).
+    pub scale: f64,
+}
+
+impl MismatchPoint {
+    /// Label for tables.
+    pub fn label(&self) -> String {
+        match self.coefficient {
+            Some(c) => format!("{} x{:.2}", c.slug(), self.scale),
+            None => "no mismatch".into(),
+        }
+    }
+}
+
+/// One controller on one mismatched boat, over the whole matrix.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MismatchOutcome {
+    /// The mismatched boat.
+    pub point: MismatchPoint,
+    /// The controller.
+    pub controller: ControllerKind,
+    /// Cells sailed.
+    pub cells: usize,
+    /// Cells in which the waypoint was reached.
+    pub completed: usize,
+    /// Worst |heel| over the cells, rad.
+    pub worst_heel: f64,
+    /// Fallbacks to the baseline, summed over the cells.
+    pub fallbacks: u64,
+    /// Cells in which the boat was knocked flat.
+    pub capsized: usize,
+}
+
+/// The reference and every coefficient at every scale.
+pub fn mismatch_points(coefficients: &[Coefficient], scales: &[f64]) -> Vec<MismatchPoint> {
+    let mut points = vec![MismatchPoint {
+        coefficient: None,
+        scale: 1.0,
+    }];
+    for &c in coefficients {
+        for &s in scales {
+            points.push(MismatchPoint {
+                coefficient: Some(c),
+                scale: s,
+            });
+        }
+    }
+    points
+}
+
+/// Sails `sweep`'s matrix for each point, the controllers on `sweep.boat`, the emulator on
+/// `base` scaled; results per point in `points` order, controllers in report order.
+pub fn run_mismatch(
+    sweep: &Sweep,
+    base: &BaseBoat,
+    points: &[MismatchPoint],
+    params: &ParamStore,
+    threads: usize,
+    progress: &(dyn Fn(f64) + Sync),
+) -> Result<Vec<MismatchOutcome>, ScaleError> {
+    // One planned sweep per true boat: its own polar gives its time limits.
+    let truths: Vec<Sweep> = points
+        .iter()
+        .map(|p| {
+            let mut scales = Scales::default();
+            if let Some(c) = p.coefficient {
+                scales.set(c, p.scale);
+            }
+            let boat = base.scaled(&scales)?;
+            Ok(
+                Sweep::new(&sweep.controllers, sweep.matrix.clone(), boat, params)
+                    .unwrap_or_else(|_| sweep.clone()),
+            )
+        })
+        .collect::<Result<_, ScaleError>>()?;
+    let jobs: Vec<(usize, Cell, ControllerKind)> = truths
+        .iter()
+        .enumerate()
+        .flat_map(|(i, t)| t.jobs().into_iter().map(move |(c, k)| (i, c, k)))
+        .collect();
+    let model: &Boat = &sweep.boat;
+    let metrics = map_in_parallel(
+        &jobs,
+        threads,
+        |(i, cell, kind), report| {
+            let truth = &truths[*i];
+            let scenario = leg::scenario(cell, &truth.boat, truth.time_limit_s(cell.tws));
+            let run = run_with_model(&scenario, model, *kind, params, report);
+            RunMetrics::compute(&run, leg::goal())
+        },
+        progress,
+    );
+    let mut out = Vec::new();
+    for (i, p) in points.iter().enumerate() {
+        for &k in &sweep.controllers {
+            let mine: Vec<&RunMetrics> = jobs
+                .iter()
+                .zip(&metrics)
+                .filter(|((j, _, kind), _)| *j == i && *kind == k)
+                .map(|(_, m)| m)
+                .collect();
+            out.push(MismatchOutcome {
+                point: *p,
+                controller: k,
+                cells: mine.len(),
+                completed: mine.iter().filter(|m| m.completed()).count(),
+                worst_heel: mine.iter().map(|m| m.max_heel).fold(0.0, f64::max),
+                fallbacks: mine.iter().map(|m| m.fallbacks).sum(),
+                capsized: mine.iter().filter(|m| m.capsized).count(),
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// The outcomes as CSV, one row per point and controller.
+pub fn mismatch_csv(outcomes: &[MismatchOutcome]) -> String {
+    let mut s = String::from(
+        "coefficient,scale,controller,cells,completed,worst_heel_deg,fallbacks,capsized\n",
+    );
+    for o in outcomes {
+        let _ = writeln!(
+            s,
+            "{},{:.3},{},{},{},{:.2},{},{}",
+            o.point.coefficient.map(|c| c.slug()).unwrap_or("none"),
+            o.point.scale,
+            o.controller.slug(),
+            o.cells,
+            o.completed,
+            o.worst_heel.to_degrees(),
+            o.fallbacks,
+            o.capsized
+        );
+    }
+    s
+}
+
+/// A Markdown table per controller: rows the points, with completion, worst heel, fallbacks.
+pub fn mismatch_markdown(sweep: &Sweep, outcomes: &[MismatchOutcome]) -> String {
+    let mut s = format!(
+        "# Model mismatch\n\nThe emulator's boat scaled in one coefficient at a time (`identify`'s \
+         scale factors), every controller on the unscaled {} model; {} cells each ({} directions, \
+         speeds {:?} m/s, gusts {:?}).\n",
+        sweep.boat.name,
+        sweep.matrix.cells().len(),
+        sweep.matrix.directions_deg.len(),
+        sweep.matrix.speeds,
+        sweep.matrix.gusts
+    );
+    for &k in &sweep.controllers {
+        let _ = writeln!(
+            s,
+            "\n## {}\n\n| emulator's boat | completed | worst heel (deg) | fallbacks | capsized |\n|---|---|---|---|---|",
+            k.label()
+        );
+        for o in outcomes.iter().filter(|o| o.controller == k) {
+            let _ = writeln!(
+                s,
+                "| {} | {} / {} | {:.1} | {} | {} |",
+                o.point.label(),
+                o.completed,
+                o.cells,
+                o.worst_heel.to_degrees(),
+                o.fallbacks,
+                o.capsized
+            );
+        }
+    }
+    s
+}
+
+/// Completion, worst heel and fallbacks against the mismatch (scale - 1, %), each controller's
+/// worst case over the coefficients at that mismatch.
+pub fn mismatch_figure(sweep: &Sweep, outcomes: &[MismatchOutcome]) -> String {
+    let mut levels: Vec<f64> = outcomes.iter().map(|o| o.point.scale).collect();
+    levels.sort_by(f64::total_cmp);
+    levels.dedup();
+    let worst = |k: ControllerKind, f: &dyn Fn(&[&MismatchOutcome]) -> f64| -> Vec<(f64, f64)> {
+        levels
+            .iter()
+            .map(|&l| {
+                let at: Vec<&MismatchOutcome> = outcomes
+                    .iter()
+                    .filter(|o| o.controller == k && o.point.scale == l)
+                    .collect();
+                (100.0 * (l - 1.0), f(&at))
+            })
+            .collect()
+    };
+    let mut completion = Panel::new(
+        "Cells completed (worst coefficient)",
+        "emulator's coefficient / model's - 1 (%)",
+        "% of cells",
+    );
+    let mut heel = Panel::new(
+        "Worst heel (worst coefficient)",
+        "emulator's coefficient / model's - 1 (%)",
+        "deg",
+    );
+    let mut fallbacks = Panel::new(
+        "Fallbacks to the baseline (worst coefficient)",
+        "emulator's coefficient / model's - 1 (%)",
+        "control periods",
+    );
+    for &k in &sweep.controllers {
+        completion = completion.series(
+            Series::line(
+                k.label(),
+                worst(k, &|at| {
+                    at.iter()
+                        .map(|o| 100.0 * o.completed as f64 / o.cells.max(1) as f64)
+                        .fold(100.0, f64::min)
+                }),
+            )
+            .with_markers(),
+        );
+        heel = heel.series(
+            Series::line(
+                k.label(),
+                worst(k, &|at| {
+                    at.iter()
+                        .map(|o| o.worst_heel.to_degrees())
+                        .fold(0.0, f64::max)
+                }),
+            )
+            .with_markers(),
+        );
+        fallbacks = fallbacks.series(
+            Series::line(
+                k.label(),
+                worst(k, &|at| {
+                    at.iter().map(|o| o.fallbacks as f64).fold(0.0, f64::max)
+                }),
+            )
+            .with_markers(),
+        );
+    }
+    Figure::new("How wrong is too wrong: the emulator's boat scaled, the controllers' not")
+        .panel(completion)
+        .panel(heel)
+        .panel(fallbacks)
+        .columns(1)
+        .size(760.0, 260.0)
+        .to_svg()
+}

@@ -1,0 +1,418 @@
+//! System identification (`identify`, issue 15): the fit recovers the hidden boats' scale
+//! factors from a noisy manoeuvre log, bad logs are refused with what they lack, the `.tlog`
+//! reader gives the same log as the CSV, and the command line writes a loadable boat file.
+
+use std::path::Path;
+use std::process::Command;
+
+use mavlink::dialects::ardupilotmega::{
+    MavMessage, ATTITUDE_DATA, GLOBAL_POSITION_INT_DATA, SERVO_OUTPUT_RAW_DATA, WIND_DATA,
+};
+use mavlink::MavHeader;
+use sailmpc::identify::{
+    add_noise, from_series, identify, manoeuvre_wind, parse_csv_log, parse_tlog, sail_manoeuvre,
+    BaseBoat, Coefficient, FitConfig, FitLog, IdentifyError, LogRequirements, ManoeuvreConfig,
+    SensorNoise,
+};
+use sailmpc::model::{wrap_pi, Boat, Input};
+use sailmpc::scenario::{simulate, Scenario, TimeSeries, Timing};
+use sailmpc::sitl::servo::ServoMap;
+
+fn hidden(k: usize) -> Boat {
+    Boat::from_file(Path::new(&format!(
+        "{}/tests/data/boats/hidden_{k}.toml",
+        env!("CARGO_MANIFEST_DIR")
+    )))
+    .expect("hidden boat")
+}
+
+fn truth(k: usize, c: Coefficient) -> f64 {
+    let text = std::fs::read_to_string(format!(
+        "{}/tests/data/boats/truth.toml",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .expect("truth.toml");
+    let t: toml::Table = toml::from_str(&text).expect("truth parses");
+    t[&format!("hidden_{k}")][c.slug()]
+        .as_float()
+        .expect("a scale")
+}
+
+fn noisy_manoeuvre(boat: &Boat, cfg: &ManoeuvreConfig, seed: u64) -> TimeSeries {
+    let mut s = sail_manoeuvre(boat, &Boat::fujin(), cfg, &manoeuvre_wind(cfg), &mut |_| {});
+    add_noise(&mut s, &SensorNoise::default(), seed);
+    s
+}
+
+fn refusal(log: &FitLog) -> String {
+    match identify(
+        &BaseBoat::fujin(),
+        log,
+        &LogRequirements::default(),
+        &FitConfig::default(),
+        &|_| {},
+    ) {
+        Ok(_) => panic!("a bad log was fitted"),
+        Err(e) => e.to_string(),
+    }
+}
+
+#[test]
+fn identify_recovers_every_hidden_boat_within_ten_percent() {
+    let base = BaseBoat::fujin();
+    for k in 1..=3 {
+        let boat = hidden(k);
+        let series = noisy_manoeuvre(&boat, &ManoeuvreConfig::default(), k as u64);
+        let ident = identify(
+            &base,
+            &from_series(&series),
+            &LogRequirements::default(),
+            &FitConfig::default(),
+            &|_| {},
+        )
+        .expect("the manoeuvre log identifies the boat");
+        assert!(
+            ident.held.is_empty(),
+            "hidden_{k}: {:?} not identified",
+            ident.held
+        );
+        for c in Coefficient::ALL {
+            let (got, want) = (ident.fit.scales.get(c), truth(k, c));
+            assert!(
+                (got / want - 1.0).abs() < 0.10,
+                "hidden_{k} {}: identified {got:.3}, truth {want:.3}",
+                c.slug()
+            );
+        }
+        // The base boat was far off; the fitted one predicts the log to its noise.
+        assert!(
+            ident.fit.rms_start > 5.0 && ident.fit.rms_end < 1.5,
+            "{:?}",
+            (ident.fit.rms_start, ident.fit.rms_end)
+        );
+    }
+}
+
+#[test]
+fn the_manoeuvre_zigzags_sweeps_the_sail_and_holds_the_heel_limit() {
+    let cfg = ManoeuvreConfig::default();
+    for boat in [Boat::fujin(), hidden(1), hidden(2)] {
+        let s = sail_manoeuvre(
+            &boat,
+            &Boat::fujin(),
+            &cfg,
+            &manoeuvre_wind(&cfg),
+            &mut |_| {},
+        );
+        let worst = s
+            .samples
+            .iter()
+            .map(|x| x.state.heel.abs().to_degrees())
+            .fold(0.0, f64::max);
+        assert!(
+            worst < cfg.heel_limit_deg + 3.0,
+            "{}: heel {worst:.1}",
+            boat.name
+        );
+        let full = cfg.zigzag_rudder_deg.to_radians() - 1e-9;
+        assert!(s.samples.iter().any(|x| x.input.rudder >= full));
+        assert!(s.samples.iter().any(|x| x.input.rudder <= -full));
+        let sail: Vec<f64> = s
+            .samples
+            .iter()
+            .map(|x| x.input.sail.to_degrees())
+            .collect();
+        let span = sail.iter().copied().fold(f64::MIN, f64::max)
+            - sail.iter().copied().fold(f64::MAX, f64::min);
+        assert!(span > 30.0, "sail span {span:.1}");
+        assert!((s.samples.last().map(|x| x.t).unwrap_or(0.0) - cfg.duration_s()).abs() < 0.2);
+    }
+}
+
+#[test]
+fn bad_logs_are_refused_with_what_they_lack() {
+    let cfg = ManoeuvreConfig {
+        wind_angles_deg: vec![90.0, 150.0, -150.0],
+        ..ManoeuvreConfig::default()
+    };
+    let good = from_series(&noisy_manoeuvre(&Boat::fujin(), &cfg, 7));
+    good.check(&LogRequirements::default())
+        .expect("the manoeuvre log is fine");
+
+    let short = FitLog {
+        samples: good
+            .samples
+            .iter()
+            .filter(|s| s.t < 60.0)
+            .copied()
+            .collect(),
+    };
+    let msg = refusal(&short);
+    assert!(msg.contains("too short") && msg.contains("60 s"), "{msg}");
+
+    let gap = FitLog {
+        samples: good
+            .samples
+            .iter()
+            .filter(|s| !(100.0..110.0).contains(&s.t))
+            .copied()
+            .collect(),
+    };
+    let msg = refusal(&gap);
+    assert!(
+        msg.contains("gap of 10.1 s") && msg.contains("t = 99.9 s"),
+        "{msg}"
+    );
+
+    let mut no_wind = good.clone();
+    for s in no_wind.samples.iter_mut().skip(500).take(20) {
+        s.wind.speed = f64::NAN;
+    }
+    let msg = refusal(&no_wind);
+    assert!(msg.contains("no wind speed in 20 of"), "{msg}");
+
+    // Sailing straight with the sail and rudder fixed: nothing to tell the effects apart.
+    let scenario = Scenario::load(Path::new("sitl/sidewind.toml")).expect("sidewind");
+    let straight = simulate(
+        &scenario,
+        &scenario.wind.field(),
+        Timing::default(),
+        150.0,
+        &mut sailmpc::scenario::FixedRun(Input::from_degrees(20.0, 0.0)),
+        &mut |_| {},
+    );
+    let msg = refusal(&from_series(&straight));
+    assert!(
+        msg.contains("no manoeuvres")
+            && msg.contains("rudder varies by 0.0 deg")
+            && msg.contains("sail spans 0.0 deg"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn a_csv_without_the_wind_sensor_is_refused_by_name() {
+    let mut csv = Vec::new();
+    noisy_manoeuvre(
+        &Boat::fujin(),
+        &ManoeuvreConfig {
+            wind_angles_deg: vec![90.0],
+            ..Default::default()
+        },
+        1,
+    )
+    .write_csv(&mut csv)
+    .expect("csv");
+    let text = String::from_utf8(csv).expect("utf8");
+    let log = parse_csv_log(&text).expect("the project's CSV reads");
+    assert_eq!(log.samples.len(), 751);
+    let cut: String = text
+        .lines()
+        .map(|l| {
+            let cols: Vec<&str> = l.split(',').collect();
+            // Drop the tws_m_s column (index 11).
+            [&cols[..11], &cols[12..]].concat().join(",") + "\n"
+        })
+        .collect();
+    let err = parse_csv_log(&cut)
+        .expect_err("no wind speed column")
+        .to_string();
+    assert!(
+        err.contains("tws_m_s") && err.contains("wind sensor is missing"),
+        "{err}"
+    );
+}
+
+/// Writes `series` as the emulator's telemetry would stream it (ATTITUDE, GLOBAL_POSITION_INT,
+/// SERVO_OUTPUT_RAW, WIND) into tlog records.
+fn tlog_of(series: &TimeSeries) -> Vec<u8> {
+    let mut out = Vec::new();
+    let header = MavHeader {
+        system_id: 1,
+        component_id: 1,
+        sequence: 0,
+    };
+    let (rudder, sail) = (ServoMap::rudder(), ServoMap::mainsail());
+    let (lat0, lon0) = (36.0664f64, 120.37f64);
+    for s in &series.samples {
+        let ms = (s.t * 1000.0).round() as u32;
+        let st = &s.state;
+        let (sp, cp) = st.heading.sin_cos();
+        let vn = st.surge * cp - st.sway * st.heel.cos() * sp;
+        let ve = st.surge * sp + st.sway * st.heel.cos() * cp;
+        let lat = lat0 + (st.north / 6_371_000.0).to_degrees();
+        let lon = lon0 + (st.east / (6_371_000.0 * lat0.to_radians().cos())).to_degrees();
+        // Servo and wind first, so that the sample taken when attitude and velocity are both
+        // fresh holds this instant's inputs.
+        let msgs = [
+            MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
+                time_usec: ms.wrapping_mul(1000),
+                servo1_raw: rudder.pwm(s.input.rudder),
+                servo4_raw: sail.pwm(s.input.sail),
+                ..Default::default()
+            }),
+            MavMessage::WIND(WIND_DATA {
+                direction: s.wind.from.to_degrees() as f32,
+                speed: s.wind.speed as f32,
+                speed_z: 0.0,
+            }),
+            MavMessage::ATTITUDE(ATTITUDE_DATA {
+                time_boot_ms: ms,
+                roll: st.heel as f32,
+                pitch: 0.0,
+                yaw: wrap_pi(st.heading) as f32,
+                rollspeed: st.roll_rate as f32,
+                pitchspeed: 0.0,
+                yawspeed: st.yaw_rate as f32,
+            }),
+            MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+                time_boot_ms: ms,
+                lat: (lat * 1e7).round() as i32,
+                lon: (lon * 1e7).round() as i32,
+                vx: (vn * 100.0).round() as i16,
+                vy: (ve * 100.0).round() as i16,
+                hdg: u16::MAX,
+                ..Default::default()
+            }),
+        ];
+        for m in msgs {
+            out.extend_from_slice(&(1_700_000_000_000_000u64 + u64::from(ms) * 1000).to_be_bytes());
+            mavlink::write_v2_msg(&mut out, header, &m).expect("encode");
+        }
+    }
+    out
+}
+
+#[test]
+fn a_tlog_reads_as_the_same_log_as_the_csv() {
+    let cfg = ManoeuvreConfig {
+        wind_angles_deg: vec![90.0, 150.0],
+        ..ManoeuvreConfig::default()
+    };
+    let series = noisy_manoeuvre(&hidden(1), &cfg, 3);
+    let bytes = tlog_of(&series);
+    let log = parse_tlog(&bytes).expect("tlog parses");
+    let csv = from_series(&series);
+    assert!(
+        log.samples.len() + 2 >= csv.samples.len(),
+        "{} of {}",
+        log.samples.len(),
+        csv.samples.len()
+    );
+    for s in &log.samples {
+        let c = csv
+            .samples
+            .iter()
+            .find(|c| (c.t - s.t).abs() < 1e-6)
+            .expect("a sample at the same time");
+        assert!(wrap_pi(s.state.heading - c.state.heading).abs() < 1e-5);
+        assert!((s.state.heel - c.state.heel).abs() < 1e-5);
+        assert!(
+            (s.state.surge - c.state.surge).abs() < 0.011,
+            "{} {}",
+            s.state.surge,
+            c.state.surge
+        );
+        assert!(
+            (s.state.sway - c.state.sway).abs() < 0.011,
+            "t {} sway {} {} heel {}",
+            s.t,
+            s.state.sway,
+            c.state.sway,
+            c.state.heel
+        );
+        assert!((s.input.rudder - c.input.rudder).abs() < 0.1f64.to_radians());
+        assert!((s.input.sail - c.input.sail).abs() < 0.1f64.to_radians());
+        assert!((s.wind.speed - c.wind.speed).abs() < 1e-4);
+    }
+    // A cut-off record is refused, not read past.
+    let err = parse_tlog(&bytes[..bytes.len() - 3])
+        .expect_err("truncated")
+        .to_string();
+    assert!(err.contains("cut short"), "{err}");
+    // Without WIND the log has no true wind: refused by name.
+    let no_wind: TimeSeries = TimeSeries {
+        samples: series
+            .samples
+            .iter()
+            .map(|s| {
+                let mut s = *s;
+                s.wind.speed = 0.0;
+                s
+            })
+            .collect(),
+    };
+    let err = parse_tlog(&tlog_of(&no_wind)).map(|l| refusal(&l));
+    assert!(
+        matches!(&err, Ok(m) if m.contains("too short") || m.contains("wind")),
+        "{err:?}"
+    );
+}
+
+#[test]
+fn the_command_line_sails_the_manoeuvre_and_writes_a_loadable_boat() {
+    let dir = std::env::temp_dir().join(format!("sailmpc-identify-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let csv = dir.join("log.csv");
+    let bin = env!("CARGO_BIN_EXE_sailmpc");
+    let root = env!("CARGO_MANIFEST_DIR");
+    let o = Command::new(bin)
+        .current_dir(root)
+        .args([
+            "manoeuvre",
+            "--boat",
+            "tests/data/boats/hidden_3.toml",
+            "--angles",
+            "90,150,-150,-90",
+            "--out",
+        ])
+        .arg(&csv)
+        .output()
+        .expect("run manoeuvre");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = dir.join("boat.toml");
+    let o = Command::new(bin)
+        .current_dir(root)
+        .arg("identify")
+        .arg(&csv)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("run identify");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("| rudder |"), "{stdout}");
+    let boat = Boat::from_file(&out).expect("the fitted boat file loads");
+    // hidden_3's rudder is 1.378 x Fujin's.
+    assert!((boat.rudder.c_nd / Boat::fujin().rudder.c_nd / 1.378 - 1.0).abs() < 0.1);
+    let svg = std::fs::read_to_string(dir.join("boat.svg")).expect("figure");
+    assert!(svg.starts_with("<svg") || svg.starts_with("<?xml"));
+    assert!(svg.contains("predicted, fitted"));
+    assert!(std::fs::read_to_string(dir.join("boat.md"))
+        .expect("report")
+        .contains("95 % interval"));
+
+    // A log without manoeuvres: refused with its reason, nothing written.
+    let flat = dir.join("flat.csv");
+    let o = Command::new(bin)
+        .current_dir(root)
+        .args(["scenario", "run", "sitl/sidewind.toml", "--out"])
+        .arg(&flat)
+        .output()
+        .expect("scenario run");
+    assert!(o.status.success());
+    let o = Command::new(bin)
+        .current_dir(root)
+        .arg("identify")
+        .arg(&flat)
+        .arg("--out")
+        .arg(dir.join("flat.toml"))
+        .output()
+        .expect("run identify");
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("no manoeuvres"), "{err}");
+    assert!(!dir.join("flat.toml").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = IdentifyError::NothingIdentified(String::new());
+}
