@@ -5,9 +5,6 @@
 use std::path::Path;
 use std::process::Command;
 
-use mavlink::dialects::ardupilotmega::{
-    MavMessage, ATTITUDE_DATA, GLOBAL_POSITION_INT_DATA, SERVO_OUTPUT_RAW_DATA, WIND_DATA,
-};
 use mavlink::MavHeader;
 use sailmpc::identify::{
     add_noise, from_series, identify, manoeuvre_wind, parse_csv_log, parse_tlog, sail_manoeuvre,
@@ -16,7 +13,10 @@ use sailmpc::identify::{
 };
 use sailmpc::model::{wrap_pi, Boat, Input};
 use sailmpc::scenario::{simulate, Scenario, TimeSeries, Timing};
+use sailmpc::sitl::sensors::{GeoOrigin, Noise, Sensors};
 use sailmpc::sitl::servo::ServoMap;
+use sailmpc::sitl::streams::Stream;
+use sailmpc::sitl::telemetry::{self, Truth};
 
 fn hidden(k: usize) -> Boat {
     Boat::from_file(Path::new(&format!(
@@ -223,8 +223,9 @@ fn a_csv_without_the_wind_sensor_is_refused_by_name() {
     );
 }
 
-/// Writes `series` as the emulator's telemetry would stream it (ATTITUDE, GLOBAL_POSITION_INT,
-/// SERVO_OUTPUT_RAW, WIND) into tlog records.
+/// Writes `series` as the emulator streams it (its own `telemetry::messages`, noise-free:
+/// the series carries its noise already): SERVO_OUTPUT_RAW, WIND, ATTITUDE and
+/// GLOBAL_POSITION_INT each sample, as tlog records.
 fn tlog_of(series: &TimeSeries) -> Vec<u8> {
     let mut out = Vec::new();
     let header = MavHeader {
@@ -233,51 +234,29 @@ fn tlog_of(series: &TimeSeries) -> Vec<u8> {
         sequence: 0,
     };
     let (rudder, sail) = (ServoMap::rudder(), ServoMap::mainsail());
-    let (lat0, lon0) = (36.0664f64, 120.37f64);
+    let origin = GeoOrigin::from_degrees(36.0664, 120.37);
+    let mut sensors = Sensors::new(1, Noise::default());
     for s in &series.samples {
-        let ms = (s.t * 1000.0).round() as u32;
-        let st = &s.state;
-        let (sp, cp) = st.heading.sin_cos();
-        let vn = st.surge * cp - st.sway * st.heel.cos() * sp;
-        let ve = st.surge * sp + st.sway * st.heel.cos() * cp;
-        let lat = lat0 + (st.north / 6_371_000.0).to_degrees();
-        let lon = lon0 + (st.east / (6_371_000.0 * lat0.to_radians().cos())).to_degrees();
+        let truth = Truth {
+            t_us: (s.t * 1e6).round() as u64,
+            state: s.state,
+            wind: s.wind,
+            rudder_pwm: rudder.pwm(s.input.rudder),
+            sail_pwm: sail.pwm(s.input.sail),
+            epoch_unix_us: 1_700_000_000_000_000,
+        };
         // Servo and wind first, so that the sample taken when attitude and velocity are both
         // fresh holds this instant's inputs.
-        let msgs = [
-            MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
-                time_usec: ms.wrapping_mul(1000),
-                servo1_raw: rudder.pwm(s.input.rudder),
-                servo4_raw: sail.pwm(s.input.sail),
-                ..Default::default()
-            }),
-            MavMessage::WIND(WIND_DATA {
-                direction: s.wind.from.to_degrees() as f32,
-                speed: s.wind.speed as f32,
-                speed_z: 0.0,
-            }),
-            MavMessage::ATTITUDE(ATTITUDE_DATA {
-                time_boot_ms: ms,
-                roll: st.heel as f32,
-                pitch: 0.0,
-                yaw: wrap_pi(st.heading) as f32,
-                rollspeed: st.roll_rate as f32,
-                pitchspeed: 0.0,
-                yawspeed: st.yaw_rate as f32,
-            }),
-            MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
-                time_boot_ms: ms,
-                lat: (lat * 1e7).round() as i32,
-                lon: (lon * 1e7).round() as i32,
-                vx: (vn * 100.0).round() as i16,
-                vy: (ve * 100.0).round() as i16,
-                hdg: u16::MAX,
-                ..Default::default()
-            }),
-        ];
-        for m in msgs {
-            out.extend_from_slice(&(1_700_000_000_000_000u64 + u64::from(ms) * 1000).to_be_bytes());
-            mavlink::write_v2_msg(&mut out, header, &m).expect("encode");
+        for stream in [
+            Stream::ServoOutputRaw,
+            Stream::Wind,
+            Stream::Attitude,
+            Stream::GlobalPositionInt,
+        ] {
+            for m in telemetry::messages(stream, &truth, &origin, &mut sensors) {
+                out.extend_from_slice(&(truth.epoch_unix_us + truth.t_us).to_be_bytes());
+                mavlink::write_v2_msg(&mut out, header, &m).expect("encode");
+            }
         }
     }
     out

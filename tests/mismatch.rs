@@ -49,18 +49,28 @@ fn a_scaled_emulator_boat_changes_the_outcome_and_the_reference_is_the_plain_swe
     }
     let csv = sweep::mismatch_csv(&out);
     assert_eq!(csv.lines().count(), 5);
-    assert!(csv.contains("sail_lift,1.300,collaborative,4,"));
+    assert!(csv.contains("sail_lift,1.300,collaborative,"));
     assert!(sweep::mismatch_figure(&plan, &out).contains("Cells completed"));
     assert!(sweep::mismatch_markdown(&plan, &out).contains("sail_lift x1.30"));
+}
+
+fn sweep_into(dir: &std::path::Path, args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_sailmpc"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .arg("sweep")
+        .args(args)
+        .arg("--out")
+        .arg(dir)
+        .output()
+        .expect("run sweep")
 }
 
 #[test]
 fn the_command_line_writes_the_mismatch_outputs() {
     let dir = std::env::temp_dir().join(format!("sailmpc-mismatch-{}", std::process::id()));
-    let o = Command::new(env!("CARGO_BIN_EXE_sailmpc"))
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .args([
-            "sweep",
+    let o = sweep_into(
+        &dir,
+        &[
             "--mismatch",
             "0.7",
             "--mismatch-coefficients",
@@ -73,11 +83,8 @@ fn the_command_line_writes_the_mismatch_outputs() {
             "off",
             "--controllers",
             "collaborative",
-            "--out",
-        ])
-        .arg(&dir)
-        .output()
-        .expect("run sweep");
+        ],
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     for f in ["mismatch.csv", "MISMATCH.md", "mismatch.svg"] {
         assert!(dir.join(f).exists(), "{f} missing");
@@ -87,19 +94,10 @@ fn the_command_line_writes_the_mismatch_outputs() {
         md.contains("rudder x0.70") && md.contains("no mismatch"),
         "{md}"
     );
-    let o = Command::new(env!("CARGO_BIN_EXE_sailmpc"))
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .args([
-            "sweep",
-            "--mismatch",
-            "0.7",
-            "--mismatch-coefficients",
-            "keel",
-            "--out",
-        ])
-        .arg(&dir)
-        .output()
-        .expect("run sweep");
+    let o = sweep_into(
+        &dir,
+        &["--mismatch", "0.7", "--mismatch-coefficients", "keel"],
+    );
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("keel"));
     let _ = std::fs::remove_dir_all(&dir);

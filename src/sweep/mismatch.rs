@@ -142,23 +142,31 @@ pub fn run_mismatch(
 /// The outcomes as CSV, one row per point and controller.
 pub fn mismatch_csv(outcomes: &[MismatchOutcome]) -> String {
     let mut s = String::from(
-        "coefficient,scale,controller,cells,completed,worst_heel_deg,fallbacks,capsized\n",
+        "coefficient,scale,controller,completed,cells,worst_heel_deg,fallbacks,capsized\n",
     );
     for o in outcomes {
         let _ = writeln!(
             s,
-            "{},{:.3},{},{},{},{:.2},{},{}",
+            "{},{:.3},{},{}",
             o.point.coefficient.map(|c| c.slug()).unwrap_or("none"),
             o.point.scale,
             o.controller.slug(),
-            o.cells,
-            o.completed,
-            o.worst_heel.to_degrees(),
-            o.fallbacks,
-            o.capsized
+            counts(o, ",")
         );
     }
     s
+}
+
+/// Completed, cells, worst heel (deg), fallbacks and capsizes, joined by `sep`.
+fn counts(o: &MismatchOutcome, sep: &str) -> String {
+    [
+        o.completed.to_string(),
+        o.cells.to_string(),
+        format!("{:.2}", o.worst_heel.to_degrees()),
+        o.fallbacks.to_string(),
+        o.capsized.to_string(),
+    ]
+    .join(sep)
 }
 
 /// A Markdown table per controller: rows the points, with completion, worst heel, fallbacks.
@@ -176,20 +184,11 @@ pub fn mismatch_markdown(sweep: &Sweep, outcomes: &[MismatchOutcome]) -> String 
     for &k in &sweep.controllers {
         let _ = writeln!(
             s,
-            "\n## {}\n\n| emulator's boat | completed | worst heel (deg) | fallbacks | capsized |\n|---|---|---|---|---|",
+            "\n## {}\n\n| emulator's boat | completed | of cells | worst heel (deg) | fallbacks | capsized |\n|---|---|---|---|---|---|",
             k.label()
         );
         for o in outcomes.iter().filter(|o| o.controller == k) {
-            let _ = writeln!(
-                s,
-                "| {} | {} / {} | {:.1} | {} | {} |",
-                o.point.label(),
-                o.completed,
-                o.cells,
-                o.worst_heel.to_degrees(),
-                o.fallbacks,
-                o.capsized
-            );
+            let _ = writeln!(s, "| {} | {} |", o.point.label(), counts(o, " | "));
         }
     }
     s
@@ -229,37 +228,23 @@ pub fn mismatch_figure(sweep: &Sweep, outcomes: &[MismatchOutcome]) -> String {
         "control periods",
     );
     for &k in &sweep.controllers {
-        completion = completion.series(
-            Series::line(
-                k.label(),
-                worst(k, &|at| {
-                    at.iter()
-                        .map(|o| 100.0 * o.completed as f64 / o.cells.max(1) as f64)
-                        .fold(100.0, f64::min)
-                }),
-            )
-            .with_markers(),
-        );
-        heel = heel.series(
-            Series::line(
-                k.label(),
-                worst(k, &|at| {
-                    at.iter()
-                        .map(|o| o.worst_heel.to_degrees())
-                        .fold(0.0, f64::max)
-                }),
-            )
-            .with_markers(),
-        );
-        fallbacks = fallbacks.series(
-            Series::line(
-                k.label(),
-                worst(k, &|at| {
-                    at.iter().map(|o| o.fallbacks as f64).fold(0.0, f64::max)
-                }),
-            )
-            .with_markers(),
-        );
+        let line = |f: &dyn Fn(&MismatchOutcome) -> f64, least: bool| {
+            let pick = |at: &[&MismatchOutcome]| {
+                let v = at.iter().map(|o| f(o));
+                if least {
+                    v.fold(f64::INFINITY, f64::min)
+                } else {
+                    v.fold(0.0, f64::max)
+                }
+            };
+            Series::line(k.label(), worst(k, &pick)).with_markers()
+        };
+        completion = completion.series(line(
+            &|o| 100.0 * o.completed as f64 / o.cells.max(1) as f64,
+            true,
+        ));
+        heel = heel.series(line(&|o| o.worst_heel.to_degrees(), false));
+        fallbacks = fallbacks.series(line(&|o| o.fallbacks as f64, false));
     }
     Figure::new("How wrong is too wrong: the emulator's boat scaled, the controllers' not")
         .panel(completion)
