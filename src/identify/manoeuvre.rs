@@ -76,7 +76,10 @@ const KD: f64 = 4.0;
 /// Largest rudder the heading hold uses, rad.
 const HOLD_RUDDER_MAX: f64 = 0.35;
 /// Sail eased per unit of excess heel (deg of boom per deg of heel).
-const EASE_PER_HEEL: f64 = 4.0;
+const EASE_PER_HEEL: f64 = 6.0;
+/// Easing starts this far below the limit, deg: the roll overshoots by a few degrees within
+/// one roll period after a sail step, before any easing can take effect.
+const EASE_MARGIN_DEG: f64 = 3.0;
 
 impl Manoeuvre {
     /// The manoeuvre for a boat believed to be `boat`.
@@ -138,7 +141,7 @@ impl ControlLaw for Manoeuvre {
             let offset = self.cfg.sweep_offsets_deg.get(i).copied().unwrap_or(0.0);
             (trim + offset, self.hold(target, state))
         };
-        let excess = state.heel.abs().to_degrees() - self.cfg.heel_limit_deg;
+        let excess = state.heel.abs().to_degrees() - (self.cfg.heel_limit_deg - EASE_MARGIN_DEG);
         if excess > 0.0 {
             sail_deg = sail_deg.max(trim) + EASE_PER_HEEL * excess;
         }

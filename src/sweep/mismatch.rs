@@ -49,7 +49,7 @@ pub struct MismatchOutcome {
     pub cells: usize,
     /// Cells in which the waypoint was reached.
     pub completed: usize,
-    /// Worst |heel| over the cells, rad.
+    /// Worst |heel| over the cells, rad (90 deg for a boat knocked flat).
     pub worst_heel: f64,
     /// Fallbacks to the baseline, summed over the cells.
     pub fallbacks: u64,
@@ -130,13 +130,23 @@ pub fn run_mismatch(
                 controller: k,
                 cells: mine.len(),
                 completed: mine.iter().filter(|m| m.completed()).count(),
-                worst_heel: mine.iter().map(|m| m.max_heel).fold(0.0, f64::max),
+                worst_heel: mine.iter().map(|m| heel_for_report(m)).fold(0.0, f64::max),
                 fallbacks: mine.iter().map(|m| m.fallbacks).sum(),
                 capsized: mine.iter().filter(|m| m.capsized).count(),
             });
         }
     }
     Ok(out)
+}
+
+/// A run's worst heel as the tables give it: a boat knocked flat counts as 90 deg (past that
+/// the model's state runs off to huge or infinite heel, which says nothing more).
+fn heel_for_report(m: &RunMetrics) -> f64 {
+    if m.capsized || !m.max_heel.is_finite() {
+        std::f64::consts::FRAC_PI_2
+    } else {
+        m.max_heel.min(std::f64::consts::FRAC_PI_2)
+    }
 }
 
 /// The outcomes as CSV, one row per point and controller.
