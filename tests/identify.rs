@@ -110,7 +110,7 @@ fn the_manoeuvre_zigzags_sweeps_the_sail_and_holds_the_heel_limit() {
             .map(|x| x.state.heel.abs().to_degrees())
             .fold(0.0, f64::max);
         assert!(
-            worst < cfg.heel_limit_deg + 3.0,
+            worst < cfg.heel_limit_deg + 1.0,
             "{}: heel {worst:.1}",
             boat.name
         );
