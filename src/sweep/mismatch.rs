@@ -264,3 +264,37 @@ pub fn mismatch_figure(sweep: &Sweep, outcomes: &[MismatchOutcome]) -> String {
         .size(760.0, 260.0)
         .to_svg()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn points_start_with_the_reference_and_a_capsize_counts_as_ninety_degrees() {
+        let p = mismatch_points(&[Coefficient::Gm, Coefficient::Rudder], &[0.7, 1.3]);
+        assert_eq!(p.len(), 5);
+        assert_eq!(p[0].coefficient, None);
+        assert_eq!(p[0].label(), "no mismatch");
+        assert_eq!(p[4].label(), "rudder x1.30");
+        let flat = RunMetrics {
+            arrival_s: None,
+            mean_cross_track_m: 0.0,
+            max_cross_track_m: 0.0,
+            max_heel: f64::INFINITY,
+            fallbacks: 0,
+            tacks: 0,
+            gybes: 0,
+            mean_speed_m_s: 0.0,
+            distance_left_m: 100.0,
+            duration_s: 10.0,
+            capsized: true,
+        };
+        assert_eq!(heel_for_report(&flat).to_degrees(), 90.0);
+        let upright = RunMetrics {
+            max_heel: 0.3,
+            capsized: false,
+            ..flat
+        };
+        assert_eq!(heel_for_report(&upright), 0.3);
+    }
+}
