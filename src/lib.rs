@@ -2,7 +2,8 @@
 //! controller that sets sail and rudder together, plus the boat model it is built on.
 //!
 //! Layers, top to bottom (each depends only on those below it): `sweep` (every controller on
-//! a matrix of winds), `experiment` (the paper's runs and report), `protocol` (MAVLink
+//! a matrix of winds, and on mismatched boats), `identify` (fit a boat file to a log),
+//! `experiment` (the paper's runs and report), `protocol` (MAVLink
 //! microservices as state machines), `scenario` (files and the in-process simulation loop),
 //! `control` (MPC and baselines), `guidance` (LOS and waypoints), `params` (parameter tables
 //! and `.parm` files), `model` (the 4-DOF boat).
