@@ -87,12 +87,13 @@ fn the_main_job_then_sim_in_real_time_and_sped_up_reach_a_gcs_on_14550() {
     // ground station listens on UDP 127.0.0.1:14550.
     let gcs = UdpSocket::bind("127.0.0.1:14550").expect("UDP 14550 free for the test");
     the_main_job_sails_the_mission_and_writes_its_outputs();
-    // Drain what the main job sent, so that only the next sims' heartbeats count.
-    gcs.set_nonblocking(true).expect("nonblocking");
-    let mut buf = vec![0u8; 65536];
-    while gcs.recv(&mut buf).is_ok() {}
-    gcs.set_nonblocking(false).expect("blocking");
     for args in [vec!["sim"], vec!["sim", "--speedup", "10"]] {
+        // Drain what the sim before sent, so that only this one's heartbeats count (a stale
+        // one would have the Ctrl-C sent before this process listens for it).
+        gcs.set_nonblocking(true).expect("nonblocking");
+        let mut buf = vec![0u8; 65536];
+        while gcs.recv(&mut buf).is_ok() {}
+        gcs.set_nonblocking(false).expect("blocking");
         let mut child = sailmpc()
             .args(&args)
             .stdout(Stdio::null())
