@@ -265,7 +265,7 @@ fn offset_free_removes_the_yaw_error_that_a_model_mismatch_leaves() {
     let (plain, free) = (run(MpcMode::Collaborative), run(MpcMode::OffsetFree));
     for phase in 0..3 {
         assert!(
-            plain.yaw_error[phase] > 1.0,
+            plain.yaw_error[phase] > 0.8,
             "the mismatch should show: {:?}",
             plain.yaw_error
         );

@@ -210,7 +210,7 @@ impl ArduPilotConfig {
             sail_heel_max: params.read_deg(&SAIL_HEEL_MAX),
             heading: HeadingPid::from_params(params),
             rudder_max: params.read_deg(&super::RUD_MAX),
-            period_s: params.read(&super::mpc::MPC_T),
+            period_s: params.read(&super::config::MPC_T),
             ..ArduPilotConfig::default()
         }
     }

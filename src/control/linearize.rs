@@ -1,69 +1,57 @@
 //! Jacobians of the model, `A_J = df/dx` and `B_J = df/du`, by central finite differences of
 //! the very `derivatives` function the simulator integrates (so the MPC predicts with the same
-//! physics). The sail polar is C1 (PCHIP), so the differences are well defined everywhere
-//! except at a gybe, where the boom flips: there the smooth side's one-sided difference is
-//! taken.
+//! physics), over the MPC's six motion states. The sail polar is C1 (PCHIP), so the
+//! differences are well defined everywhere except at a gybe, where the boom flips: there the
+//! smooth side's one-sided difference is taken.
 
-// Matrix code indexes rows and columns by number, as the equations in the docs do.
-#![allow(clippy::needless_range_loop)]
+use crate::model::{derivatives, Boat, Input, State, TrueWind};
 
-use crate::model::{derivatives, Boat, Input, State, TrueWind, NU, NX};
+use super::motion::{
+    input_of, input_vector, motion, with_motion, InputMatrix, InputVector, Motion, StateMatrix, NS,
+    RUDDER, SAIL,
+};
 
 /// The model linearised at one point.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Jacobians {
-    /// f(x0, u0).
-    pub f0: [f64; NX],
-    /// df/dx, row-major.
-    pub a: [[f64; NX]; NX],
-    /// df/du, row-major.
-    pub b: [[f64; NU]; NX],
+    /// f(x0, u0), the motion part.
+    pub f0: Motion,
+    /// df/dx.
+    pub a: StateMatrix,
+    /// df/du.
+    pub b: InputMatrix,
 }
 
-/// Perturbation sizes: about sqrt(machine epsilon) times the variable's typical scale.
-const STATE_STEP: [f64; NX] = [1e-3, 1e-3, 1e-6, 1e-6, 1e-6, 1e-6, 1e-7, 1e-7];
+/// Perturbation sizes: about sqrt(machine epsilon) times each state's typical scale.
+const STATE_STEP: [f64; NS] = [1e-6, 1e-6, 1e-6, 1e-6, 1e-7, 1e-7];
 const INPUT_STEP: f64 = 1e-6;
 
 /// Linearises `f` at `state`, `input` in `wind`.
 pub fn jacobians(boat: &Boat, state: &State, input: &Input, wind: &TrueWind) -> Jacobians {
-    let f =
-        |x: &[f64; NX], u: &Input| derivatives(boat, &State::from_array(*x), u, wind).to_array();
-    let x0 = state.to_array();
-    let f0 = f(&x0, input);
-    let mut a = [[0.0; NX]; NX];
-    for j in 0..NX {
-        let h = STATE_STEP[j];
-        let (mut xp, mut xm) = (x0, x0);
-        xp[j] += h;
-        xm[j] -= h;
-        let (fp, fm) = (f(&xp, input), f(&xm, input));
-        let column = difference(&f0, &fp, &fm, h);
-        for i in 0..NX {
-            a[i][j] = column[i];
-        }
+    let f = |x: &Motion, u: &InputVector| {
+        motion(&derivatives(
+            boat,
+            &with_motion(state, x),
+            &input_of(u),
+            wind,
+        ))
+    };
+    let (x0, u0) = (motion(state), input_vector(input));
+    let f0 = f(&x0, &u0);
+    let mut a = StateMatrix::zeros();
+    for (j, h) in STATE_STEP.into_iter().enumerate() {
+        let step = Motion::ith(j, h);
+        let column = difference(&f0, &f(&(x0 + step), &u0), &f(&(x0 - step), &u0), h);
+        a.set_column(j, &column);
     }
-    let mut b = [[0.0; NU]; NX];
-    for j in 0..NU {
-        let (mut up, mut um) = (*input, *input);
-        // Keep both sides inside the bounds where clamping would flatten the difference.
-        let (lo, hi) = if j == 0 {
-            (0.0, boat.sail_max)
-        } else {
-            (-boat.rudder_max, boat.rudder_max)
-        };
-        let v = if j == 0 { input.sail } else { input.rudder };
-        let (vp, vm) = ((v + INPUT_STEP).min(hi), (v - INPUT_STEP).max(lo));
-        if j == 0 {
-            up.sail = vp;
-            um.sail = vm;
-        } else {
-            up.rudder = vp;
-            um.rudder = vm;
-        }
-        let (fp, fm) = (f(&x0, &up), f(&x0, &um));
-        for i in 0..NX {
-            b[i][j] = (fp[i] - fm[i]) / (vp - vm);
-        }
+    // Keep both sides inside the bounds, where clamping would flatten the difference.
+    let lower = InputVector::new(0.0, -boat.rudder_max);
+    let upper = InputVector::new(boat.sail_max, boat.rudder_max);
+    let mut b = InputMatrix::zeros();
+    for j in [SAIL, RUDDER] {
+        let up = (u0 + InputVector::ith(j, INPUT_STEP)).inf(&upper);
+        let down = (u0 - InputVector::ith(j, INPUT_STEP)).sup(&lower);
+        b.set_column(j, &((f(&x0, &up) - f(&x0, &down)) / (up[j] - down[j])));
     }
     Jacobians { f0, a, b }
 }
@@ -75,30 +63,22 @@ const JUMP_RATIO: f64 = 10.0;
 /// unless the two sides disagree by more than JUMP_RATIO. Then a discontinuity lies within h
 /// (the boom flipping side with the apparent wind dead astern), and the smooth side's one-sided
 /// difference is the derivative of the branch the boat is on.
-fn difference(f0: &[f64; NX], fp: &[f64; NX], fm: &[f64; NX], h: f64) -> [f64; NX] {
-    let mut fwd = [0.0; NX];
-    let mut bwd = [0.0; NX];
-    for i in 0..NX {
-        fwd[i] = (fp[i] - f0[i]) / h;
-        bwd[i] = (f0[i] - fm[i]) / h;
-    }
-    let norm = |v: &[f64; NX]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
-    let (nf, nb) = (norm(&fwd), norm(&bwd));
+fn difference(f0: &Motion, fp: &Motion, fm: &Motion, h: f64) -> Motion {
+    let forward = (fp - f0) / h;
+    let backward = (f0 - fm) / h;
+    let (nf, nb) = (forward.norm(), backward.norm());
     if nf > JUMP_RATIO * nb + 1e-9 {
-        bwd
+        backward
     } else if nb > JUMP_RATIO * nf + 1e-9 {
-        fwd
+        forward
     } else {
-        let mut c = [0.0; NX];
-        for i in 0..NX {
-            c[i] = (fp[i] - fm[i]) / (2.0 * h);
-        }
-        c
+        (fp - fm) / (2.0 * h)
     }
 }
 
 #[cfg(test)]
 mod tests {
+    use super::super::motion::{HEADING, RUDDER, YAW_RATE};
     use super::*;
 
     #[test]
@@ -117,26 +97,21 @@ mod tests {
         let u = Input::from_degrees(20.0, -2.0);
         let j = jacobians(&boat, &s, &u, &wind);
         // Small enough that the second-order terms stay under 5 % of the first-order ones.
-        let dx = [0.0, 0.0, 0.002, 0.001, 0.004, 0.001, 0.0004, 0.0006];
-        let du = [0.002, 0.002];
-        let mut x = s.to_array();
-        for i in 0..NX {
-            x[i] += dx[i];
-        }
-        let u2 = Input {
-            sail: u.sail + du[0],
-            rudder: u.rudder + du[1],
-        };
-        let exact = derivatives(&boat, &State::from_array(x), &u2, &wind).to_array();
-        for i in 0..NX {
-            let lin: f64 = j.f0[i]
-                + (0..NX).map(|k| j.a[i][k] * dx[k]).sum::<f64>()
-                + (0..NU).map(|k| j.b[i][k] * du[k]).sum::<f64>();
-            let scale = exact[i].abs().max(j.f0[i].abs()).max(1e-3);
+        let dx = Motion::new(0.0, 0.002, 0.001, 0.004, 0.001, 0.0004);
+        let du = InputVector::new(0.002, 0.002);
+        let moved = with_motion(&s, &(motion(&s) + dx));
+        let exact = motion(&derivatives(
+            &boat,
+            &moved,
+            &input_of(&(input_vector(&u) + du)),
+            &wind,
+        ));
+        let linear = j.f0 + j.a * dx + j.b * du;
+        for (i, (lin, ex)) in linear.iter().zip(exact.iter()).enumerate() {
+            let scale = ex.abs().max(j.f0[i].abs()).max(1e-3);
             assert!(
-                (lin - exact[i]).abs() < 0.05 * scale,
-                "row {i}: linear {lin} vs exact {}",
-                exact[i]
+                (lin - ex).abs() < 0.05 * scale,
+                "row {i}: linear {lin} vs exact {ex}"
             );
         }
     }
@@ -155,7 +130,7 @@ mod tests {
             &TrueWind::default(),
         );
         assert!(
-            j.b[6][1] > 0.0,
+            j.b[(YAW_RATE, RUDDER)] > 0.0,
             "more rudder, more clockwise yaw acceleration"
         );
     }
@@ -176,9 +151,7 @@ mod tests {
             rudder: 0.0,
         };
         let j = jacobians(&boat, &s, &input, &wind);
-        for row in &j.a {
-            assert!(row[2].abs() < 10.0, "{row:?}");
-        }
+        assert!(j.a.column(HEADING).amax() < 10.0, "{}", j.a.column(HEADING));
         let mut mpc = crate::control::Mpc::new(
             boat,
             crate::control::MpcConfig::paper(crate::control::MpcMode::Collaborative),

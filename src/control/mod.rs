@@ -4,7 +4,11 @@
 //! today. All are pure code: time comes in as an argument, nothing reads a clock.
 
 mod baseline;
+mod condense;
+mod config;
+mod discretize;
 mod linearize;
+pub mod motion;
 mod mpc;
 mod qp;
 
@@ -12,11 +16,15 @@ pub use baseline::{
     ArduPilotConfig, ArduPilotController, HeadingPid, SAILBOAT_PARAMS, SAIL_ANGLE_MAX,
     SAIL_ANGLE_MIN, SAIL_HEEL_MAX,
 };
-pub use linearize::{jacobians, Jacobians};
-pub use mpc::{
-    Mpc, MpcConfig, MpcMode, MpcStep, MPC_PARAMS, MPC_QY_ROLL, MPC_ROLL_REF, MPC_T, MPC_TIME_MAX,
+pub use condense::{HeelBound, Layout, Output, Prediction, Targets};
+pub use config::{
+    MpcConfig, MpcMode, MPC_DISC, MPC_HEEL_MAX, MPC_HEEL_W, MPC_PARAMS, MPC_QD_RUD, MPC_QD_SAIL,
+    MPC_QY_ROLL, MPC_ROLL_REF, MPC_SLEW_RUD, MPC_SLEW_SAIL, MPC_T, MPC_TIME_MAX,
 };
-pub use qp::{solve_box_qp, BoxQp, QpLimits, QpSolution, QpStatus};
+pub use discretize::{discretise, DiscreteModel, Discretisation};
+pub use linearize::{jacobians, Jacobians};
+pub use mpc::{Mpc, MpcStep, Period};
+pub use qp::{solve_qp, Qp, QpLimits, QpPattern, QpSolution, QpSolver, QpStatus};
 
 use crate::model::{Boat, Input, State, TrueWind};
 use crate::params::{ParamDef, ParamStore};

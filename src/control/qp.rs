@@ -1,31 +1,45 @@
-//! The MPC's quadratic program, `min 1/2 x'Hx + f'x  s.t.  lo <= x <= hi`, solved by Clarabel
-//! (an interior-point conic solver). The condensed MPC has only box constraints on its inputs;
-//! they are passed as two nonnegative cones, `[I; -I] x + s = [hi; -lo]`, s >= 0.
+//! The MPC's quadratic program, `min 1/2 x'Px + q'x  s.t.  Ax <= b`, solved by Clarabel (an
+//! interior-point conic solver) as `Ax + s = b, s >= 0`.
+//!
+//! A controller solves one QP of the same shape every period, so [`QpSolver`] builds Clarabel
+//! once, on a fixed sparsity pattern (the upper triangle of P, the structurally nonzero entries
+//! of A), and afterwards only overwrites the numbers (Clarabel's data-updating API; presolve and
+//! zero-dropping are off so the pattern stays the one given). An answer counts only when
+//! Clarabel reports `Solved`, every inequality holds and the KKT residual is small; anything
+//! else is a failure the MPC falls back from.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
+use nalgebra::{DMatrix, DVector};
 
-/// A dense box-constrained QP.
+/// A dense QP `min 1/2 x'Px + q'x  s.t.  Ax <= b`.
 #[derive(Debug, Clone, PartialEq)]
-pub struct BoxQp {
-    /// Number of variables.
-    pub n: usize,
-    /// Hessian H (symmetric positive semidefinite), row-major n x n.
-    pub h: Vec<f64>,
-    /// Linear term f.
-    pub f: Vec<f64>,
-    /// Lower bounds.
-    pub lo: Vec<f64>,
-    /// Upper bounds.
-    pub hi: Vec<f64>,
+pub struct Qp {
+    /// Hessian (symmetric positive semidefinite).
+    pub p: DMatrix<f64>,
+    /// Linear term.
+    pub q: DVector<f64>,
+    /// Inequality rows.
+    pub a: DMatrix<f64>,
+    /// Their right-hand sides.
+    pub b: DVector<f64>,
+}
+
+/// Which entries of P and A may ever be nonzero (nonzero entries of the masks).
+#[derive(Debug, Clone, PartialEq)]
+pub struct QpPattern {
+    /// Mask of P (its upper triangle is used).
+    pub p: DMatrix<f64>,
+    /// Mask of A.
+    pub a: DMatrix<f64>,
 }
 
 /// How a solve ended.
 #[derive(Debug, Clone, PartialEq)]
 pub enum QpStatus {
-    /// Clarabel reported `Solved` and the answer respects every bound.
+    /// Clarabel reported `Solved` and the answer passes the feasibility and KKT checks.
     Solved,
-    /// Anything else, with Clarabel's status or the violated bound.
+    /// Anything else, with Clarabel's status or the failed check.
     Failed(String),
 }
 
@@ -33,9 +47,9 @@ pub enum QpStatus {
 #[derive(Debug, Clone, PartialEq)]
 pub struct QpSolution {
     /// The minimiser (meaningful only when Solved).
-    pub x: Vec<f64>,
-    /// Bound multipliers: `z[..n]` for the upper bounds, `z[n..]` for the lower ones.
-    pub z: Vec<f64>,
+    pub x: DVector<f64>,
+    /// Inequality multipliers (z >= 0).
+    pub z: DVector<f64>,
     /// Outcome.
     pub status: QpStatus,
     /// Interior-point iterations used.
@@ -60,107 +74,202 @@ impl Default for QpLimits {
     }
 }
 
-/// Slack allowed on the bounds when checking the answer (interior points sit just inside).
-const BOUND_TOLERANCE: f64 = 1e-6;
+/// Slack allowed on the inequalities when checking the answer (interior points sit just
+/// inside, and Clarabel's feasibility tolerance is relative).
+const FEASIBILITY_TOLERANCE: f64 = 1e-6;
+/// Largest KKT residual accepted, relative to the size of the data.
+const KKT_TOLERANCE: f64 = 1e-5;
 
-/// Solves the QP with Clarabel.
-pub fn solve_box_qp(qp: &BoxQp, limits: QpLimits) -> QpSolution {
-    let n = qp.n;
-    let failed = |why: String| QpSolution {
-        x: vec![0.0; n],
-        z: vec![0.0; 2 * n],
-        status: QpStatus::Failed(why),
-        iterations: 0,
-    };
-    if qp
-        .h
-        .iter()
-        .chain(&qp.f)
-        .chain(&qp.lo)
-        .chain(&qp.hi)
-        .any(|v| !v.is_finite())
-    {
-        return failed("non-finite problem data".into());
+/// A Clarabel solver kept across periods.
+pub struct QpSolver {
+    solver: DefaultSolver<f64>,
+    p: CscMatrix<f64>,
+    a: CscMatrix<f64>,
+}
+
+impl std::fmt::Debug for QpSolver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("QpSolver")
+            .field("variables", &self.p.n)
+            .field("inequalities", &self.a.m)
+            .finish()
     }
-    // Upper triangle of H, column by column (Clarabel's convention).
-    let (mut colptr, mut rowval, mut nzval) = (Vec::with_capacity(n + 1), Vec::new(), Vec::new());
-    colptr.push(0);
-    for j in 0..n {
-        for i in 0..=j {
-            let v = qp.h[i * n + j];
-            if v != 0.0 {
-                rowval.push(i);
-                nzval.push(v);
-            }
-        }
-        colptr.push(rowval.len());
-    }
-    let p = CscMatrix::new(n, n, colptr, rowval, nzval);
-    // [I; -I]: column j has +1 at row j and -1 at row n + j.
-    let a = CscMatrix::new(
-        2 * n,
-        n,
-        (0..=n).map(|j| 2 * j).collect(),
-        (0..n).flat_map(|j| [j, n + j]).collect(),
-        (0..n).flat_map(|_| [1.0, -1.0]).collect(),
-    );
-    let b: Vec<f64> = qp
-        .hi
-        .iter()
-        .copied()
-        .chain(qp.lo.iter().map(|l| -l))
-        .collect();
-    let settings = DefaultSettings {
+}
+
+/// The settings: a small dense problem solved to a tight tolerance in few iterations.
+fn settings(limits: QpLimits) -> DefaultSettings<f64> {
+    DefaultSettings {
         verbose: false,
         max_iter: limits.max_iter,
         time_limit: limits.time_limit_s,
+        // Data updates need the problem as given: no presolve, no dropped structural zeros.
+        presolve_enable: false,
+        input_sparse_dropzeros: false,
         ..DefaultSettings::default()
-    };
-    let mut solver =
-        match DefaultSolver::new(&p, &qp.f, &a, &b, &[NonnegativeConeT(2 * n)], settings) {
-            Ok(s) => s,
-            Err(e) => return failed(format!("setup: {e}")),
-        };
-    solver.solve();
-    let sol = &solver.solution;
-    let mut out = QpSolution {
-        x: sol.x.clone(),
-        z: sol.z.clone(),
-        status: QpStatus::Solved,
-        iterations: sol.iterations,
-    };
-    if sol.status != SolverStatus::Solved {
-        out.status = QpStatus::Failed(format!("{:?}", sol.status));
-    } else if let Some(i) = (0..n).find(|&i| {
-        !(out.x[i].is_finite()
-            && out.x[i] >= qp.lo[i] - BOUND_TOLERANCE
-            && out.x[i] <= qp.hi[i] + BOUND_TOLERANCE)
-    }) {
-        out.status = QpStatus::Failed(format!(
-            "x[{i}] = {} outside [{}, {}]",
-            out.x[i], qp.lo[i], qp.hi[i]
-        ));
     }
-    out
 }
 
-impl BoxQp {
-    /// The largest KKT residual of a candidate answer: stationarity `Hx + f + z_hi - z_lo`,
-    /// bound violation, multiplier sign and complementarity, each in the infinity norm.
-    pub fn kkt_residual(&self, x: &[f64], z: &[f64]) -> f64 {
-        let n = self.n;
-        let mut worst: f64 = 0.0;
-        for i in 0..n {
-            let hx: f64 = (0..n).map(|j| self.h[i * n + j] * x[j]).sum();
-            let (z_hi, z_lo) = (z[i], z[n + i]);
-            worst = worst.max((hx + self.f[i] + z_hi - z_lo).abs());
-            worst = worst.max((x[i] - self.hi[i]).max(self.lo[i] - x[i]).max(0.0));
-            worst = worst.max((-z_hi).max(-z_lo).max(0.0));
-            worst = worst
-                .max((z_hi * (self.hi[i] - x[i])).abs())
-                .max((z_lo * (x[i] - self.lo[i])).abs());
+/// The CSC pattern of a mask (its upper triangle for a Hessian).
+fn csc_pattern(mask: &DMatrix<f64>, upper: bool) -> CscMatrix<f64> {
+    let rows: Vec<Vec<f64>> = mask
+        .row_iter()
+        .map(|r| {
+            r.iter()
+                .map(|&v| if v != 0.0 { 1.0 } else { 0.0 })
+                .collect()
+        })
+        .collect();
+    let m = CscMatrix::from(rows.iter());
+    if upper {
+        m.to_triu()
+    } else {
+        m
+    }
+}
+
+/// The values of `dense` at the entries of `pattern`, in CSC order.
+fn gather(pattern: &CscMatrix<f64>, dense: &DMatrix<f64>) -> Vec<f64> {
+    (0..pattern.n)
+        .flat_map(|j| {
+            pattern.rowval[pattern.colptr[j]..pattern.colptr[j + 1]]
+                .iter()
+                .map(move |&i| dense[(i, j)])
+        })
+        .collect()
+}
+
+fn with_values(pattern: &CscMatrix<f64>, dense: &DMatrix<f64>) -> CscMatrix<f64> {
+    CscMatrix {
+        nzval: gather(pattern, dense),
+        ..pattern.clone()
+    }
+}
+
+fn failed(n: usize, m: usize, why: String) -> QpSolution {
+    QpSolution {
+        x: DVector::zeros(n),
+        z: DVector::zeros(m),
+        status: QpStatus::Failed(why),
+        iterations: 0,
+    }
+}
+
+fn finite(qp: &Qp) -> bool {
+    qp.p.iter()
+        .chain(qp.q.iter())
+        .chain(qp.a.iter())
+        .chain(qp.b.iter())
+        .all(|v| v.is_finite())
+}
+
+impl QpSolver {
+    /// A solver for QPs with `pattern`, set up with the data of `first`.
+    pub fn new(pattern: &QpPattern, first: &Qp, limits: QpLimits) -> Result<Self, String> {
+        if !finite(first) {
+            return Err("non-finite problem data".into());
         }
-        worst
+        let p = csc_pattern(&pattern.p, true);
+        let a = csc_pattern(&pattern.a, false);
+        let solver = DefaultSolver::new(
+            &with_values(&p, &first.p),
+            first.q.as_slice(),
+            &with_values(&a, &first.a),
+            first.b.as_slice(),
+            &[NonnegativeConeT(a.m)],
+            settings(limits),
+        )
+        .map_err(|e| format!("setup: {e}"))?;
+        Ok(QpSolver { solver, p, a })
+    }
+
+    /// Solves `qp`, which must have the pattern this solver was built with.
+    pub fn solve(&mut self, qp: &Qp) -> QpSolution {
+        let (n, m) = (qp.q.len(), qp.b.len());
+        if n != self.p.n || m != self.a.m {
+            return failed(n, m, "problem size changed".into());
+        }
+        if !finite(qp) {
+            return failed(n, m, "non-finite problem data".into());
+        }
+        let update = self
+            .solver
+            .update_P(&gather(&self.p, &qp.p))
+            .and_then(|_| self.solver.update_q(&qp.q.as_slice().to_vec()))
+            .and_then(|_| self.solver.update_A(&gather(&self.a, &qp.a)))
+            .and_then(|_| self.solver.update_b(&qp.b.as_slice().to_vec()));
+        if let Err(e) = update {
+            return failed(n, m, format!("data update: {e}"));
+        }
+        self.solver.solve();
+        let sol = &self.solver.solution;
+        let mut out = QpSolution {
+            x: DVector::from_column_slice(&sol.x),
+            z: DVector::from_column_slice(&sol.z),
+            status: QpStatus::Solved,
+            iterations: sol.iterations,
+        };
+        if sol.status != SolverStatus::Solved {
+            out.status = QpStatus::Failed(format!("{:?}", sol.status));
+        } else if let Some(why) = qp.check(&out.x, &out.z) {
+            out.status = QpStatus::Failed(why);
+        }
+        out
+    }
+}
+
+/// Solves one QP with a solver built for it alone.
+pub fn solve_qp(qp: &Qp, limits: QpLimits) -> QpSolution {
+    let pattern = QpPattern {
+        p: qp.p.map(|v| if v != 0.0 { 1.0 } else { 0.0 }),
+        a: qp.a.map(|v| if v != 0.0 { 1.0 } else { 0.0 }),
+    };
+    match QpSolver::new(&pattern, qp, limits) {
+        Ok(mut s) => s.solve(qp),
+        Err(why) => failed(qp.q.len(), qp.b.len(), why),
+    }
+}
+
+impl Qp {
+    /// The largest KKT residual of a candidate answer, in the infinity norm: stationarity
+    /// `Px + q + A'z`, inequality violation, multiplier sign and complementarity.
+    pub fn kkt_residual(&self, x: &DVector<f64>, z: &DVector<f64>) -> f64 {
+        let stationarity = (&self.p * x + &self.q + self.a.tr_mul(z)).amax();
+        let slack = &self.b - &self.a * x;
+        let violation = slack.map(|s| (-s).max(0.0)).amax();
+        let sign = z.map(|v| (-v).max(0.0)).amax();
+        let complementarity = slack.component_mul(z).amax();
+        stationarity.max(violation).max(sign).max(complementarity)
+    }
+
+    /// Why `x`, `z` is not an acceptable answer, or None when it is.
+    fn check(&self, x: &DVector<f64>, z: &DVector<f64>) -> Option<String> {
+        if !x.iter().all(|v| v.is_finite()) {
+            return Some("non-finite answer".into());
+        }
+        let slack = &self.b - &self.a * x;
+        if let Some((row, s)) = slack
+            .iter()
+            .enumerate()
+            .find(|(_, s)| **s < -FEASIBILITY_TOLERANCE)
+        {
+            return Some(format!("inequality {row} broken by {}", -s));
+        }
+        let scale = 1.0 + self.q.amax().max(self.b.amax());
+        let residual = self.kkt_residual(x, z);
+        (residual > KKT_TOLERANCE * scale).then(|| format!("KKT residual {residual}"))
+    }
+
+    /// A box-constrained QP, `lo <= x <= hi`, as inequality rows `[I; -I] x <= [hi; -lo]`.
+    pub fn boxed(p: DMatrix<f64>, q: DVector<f64>, lo: &DVector<f64>, hi: &DVector<f64>) -> Self {
+        let n = q.len();
+        let mut a = DMatrix::zeros(2 * n, n);
+        a.view_mut((0, 0), (n, n)).fill_with_identity();
+        a.view_mut((n, 0), (n, n)).fill_with_identity();
+        a.view_mut((n, 0), (n, n)).neg_mut();
+        let mut b = DVector::zeros(2 * n);
+        b.rows_mut(0, n).copy_from(hi);
+        b.rows_mut(n, n).copy_from(&(-lo));
+        Qp { p, q, a, b }
     }
 }
 
@@ -170,23 +279,14 @@ mod tests {
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
-    /// A random positive definite QP whose unconstrained minimum lies partly outside the box.
-    fn random_qp(rng: &mut ChaCha8Rng, n: usize) -> BoxQp {
-        let m: Vec<f64> = (0..n * n).map(|_| rng.gen_range(-1.0..1.0)).collect();
-        let mut h = vec![0.0; n * n];
-        for i in 0..n {
-            for j in 0..n {
-                h[i * n + j] = (0..n).map(|k| m[k * n + i] * m[k * n + j]).sum::<f64>()
-                    + if i == j { 0.1 } else { 0.0 };
-            }
-        }
-        BoxQp {
-            n,
-            h,
-            f: (0..n).map(|_| rng.gen_range(-5.0..5.0)).collect(),
-            lo: (0..n).map(|_| rng.gen_range(-1.0..0.0)).collect(),
-            hi: (0..n).map(|_| rng.gen_range(0.0..1.0)).collect(),
-        }
+    /// A random positive definite box QP whose unconstrained minimum lies partly outside.
+    fn random_qp(rng: &mut ChaCha8Rng, n: usize) -> (Qp, DVector<f64>, DVector<f64>) {
+        let m = DMatrix::from_fn(n, n, |_, _| rng.gen_range(-1.0..1.0));
+        let p = m.tr_mul(&m) + DMatrix::identity(n, n) * 0.1;
+        let q = DVector::from_fn(n, |_, _| rng.gen_range(-5.0..5.0));
+        let lo = DVector::from_fn(n, |_, _| rng.gen_range(-1.0..0.0));
+        let hi = DVector::from_fn(n, |_, _| rng.gen_range(0.0..1.0));
+        (Qp::boxed(p, q, &lo, &hi), lo, hi)
     }
 
     #[test]
@@ -194,12 +294,12 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let mut active = 0;
         for _ in 0..200 {
-            let qp = random_qp(&mut rng, 20);
-            let sol = solve_box_qp(&qp, QpLimits::default());
+            let (qp, lo, hi) = random_qp(&mut rng, 20);
+            let sol = solve_qp(&qp, QpLimits::default());
             assert_eq!(sol.status, QpStatus::Solved);
-            for i in 0..qp.n {
-                assert!(sol.x[i] >= qp.lo[i] - 1e-6 && sol.x[i] <= qp.hi[i] + 1e-6);
-                if sol.x[i] > qp.hi[i] - 1e-4 || sol.x[i] < qp.lo[i] + 1e-4 {
+            for ((x, l), h) in sol.x.iter().zip(lo.iter()).zip(hi.iter()) {
+                assert!(*x >= l - 1e-6 && *x <= h + 1e-6);
+                if *x > h - 1e-4 || *x < l + 1e-4 {
                     active += 1;
                 }
             }
@@ -213,18 +313,41 @@ mod tests {
     }
 
     #[test]
-    fn unconstrained_minimum_inside_the_box_is_found_exactly() {
-        let qp = BoxQp {
-            n: 2,
-            h: vec![2.0, 0.0, 0.0, 4.0],
-            f: vec![-1.0, 2.0],
-            lo: vec![-5.0; 2],
-            hi: vec![5.0; 2],
+    fn a_solver_built_once_solves_new_data_as_a_fresh_one_does() {
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let n = 12;
+        let pattern = QpPattern {
+            p: DMatrix::from_element(n, n, 1.0),
+            a: Qp::boxed(
+                DMatrix::zeros(n, n),
+                DVector::zeros(n),
+                &DVector::zeros(n),
+                &DVector::zeros(n),
+            )
+            .a,
         };
-        let sol = solve_box_qp(&qp, QpLimits::default());
+        let (first, _, _) = random_qp(&mut rng, n);
+        let mut solver = QpSolver::new(&pattern, &first, QpLimits::default()).expect("setup");
+        for _ in 0..20 {
+            let (qp, _, _) = random_qp(&mut rng, n);
+            let (kept, fresh) = (solver.solve(&qp), solve_qp(&qp, QpLimits::default()));
+            assert_eq!(kept.status, QpStatus::Solved);
+            assert!((kept.x - fresh.x).amax() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn unconstrained_minimum_inside_the_box_is_found_exactly() {
+        let qp = Qp::boxed(
+            DMatrix::from_diagonal(&DVector::from_vec(vec![2.0, 4.0])),
+            DVector::from_vec(vec![-1.0, 2.0]),
+            &DVector::from_element(2, -5.0),
+            &DVector::from_element(2, 5.0),
+        );
+        let sol = solve_qp(&qp, QpLimits::default());
         assert!(
             (sol.x[0] - 0.5).abs() < 1e-6 && (sol.x[1] + 0.5).abs() < 1e-6,
-            "{:?}",
+            "{}",
             sol.x
         );
     }
@@ -232,8 +355,8 @@ mod tests {
     #[test]
     fn failures_are_reported_not_hidden() {
         let mut rng = ChaCha8Rng::seed_from_u64(2);
-        let qp = random_qp(&mut rng, 20);
-        let sol = solve_box_qp(
+        let (qp, _, _) = random_qp(&mut rng, 20);
+        let sol = solve_qp(
             &qp,
             QpLimits {
                 max_iter: 1,
@@ -246,10 +369,12 @@ mod tests {
             sol.status
         );
         let mut bad = qp.clone();
-        bad.f[3] = f64::NAN;
+        bad.q[3] = f64::NAN;
         assert!(matches!(
-            solve_box_qp(&bad, QpLimits::default()).status,
+            solve_qp(&bad, QpLimits::default()).status,
             QpStatus::Failed(_)
         ));
+        // A wrong answer is caught by the checks.
+        assert!(qp.check(&DVector::from_element(20, 10.0), &sol.z).is_some());
     }
 }
