@@ -1,5 +1,9 @@
-//! Criterion benches: one MPC step at N = 10 (linearise, condense, solve) for each MPC form,
-//! and the whole four-point experiment for one controller.
+//! Criterion benches: one MPC step at N = 10 for each MPC form, in the default configuration
+//! (`default_params`) and the paper's (`MpcConfig::paper`), with the step's stages apart
+//! (linearise = Jacobians + zero-order hold, condense, solve); and the whole four-point
+//! experiment for one controller.
+
+use std::time::Duration;
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use sailmpc::control::{ControllerKind, Mpc, MpcConfig, MpcMode};
@@ -7,8 +11,8 @@ use sailmpc::experiment;
 use sailmpc::model::{Boat, State, TrueWind};
 use sailmpc::scenario::Scenario;
 
-fn mpc_step(c: &mut Criterion) {
-    let boat = Boat::fujin();
+/// A beam reach in 5 m/s, slightly off the reference: a typical period.
+fn situation() -> (State, TrueWind, f64) {
     let state = State {
         heading: 1.6,
         heel: -0.1,
@@ -18,16 +22,47 @@ fn mpc_step(c: &mut Criterion) {
         roll_rate: 0.01,
         ..Default::default()
     };
-    let wind = TrueWind::from_degrees(5.0, 180.0);
-    for (name, mode) in [
-        ("mpc_step_collaborative_n10", MpcMode::Collaborative),
-        ("mpc_step_separated_n10", MpcMode::Separated),
-        ("mpc_step_offset_free_n10", MpcMode::OffsetFree),
-    ] {
-        let mut mpc = Mpc::new(boat.clone(), MpcConfig::paper(mode));
-        c.bench_function(name, |b| {
-            b.iter(|| mpc.step(black_box(&state), black_box(&wind), black_box(1.57)))
+    (state, TrueWind::from_degrees(5.0, 180.0), 1.57)
+}
+
+fn configs() -> Vec<(&'static str, MpcMode, MpcConfig)> {
+    let params = sailmpc::default_params();
+    let modes = [
+        ("collaborative", MpcMode::Collaborative),
+        ("separated", MpcMode::Separated),
+        ("offset_free", MpcMode::OffsetFree),
+    ];
+    let mut out = Vec::new();
+    for (name, mode) in modes {
+        out.push((name, mode, MpcConfig::from_params(&params, mode)));
+    }
+    for (name, mode) in modes {
+        out.push((name, mode, MpcConfig::paper(mode)));
+    }
+    out
+}
+
+fn mpc_step(c: &mut Criterion) {
+    let boat = Boat::fujin();
+    let (state, wind, heading_ref) = situation();
+    for (i, (name, _, config)) in configs().into_iter().enumerate() {
+        let which = if i < 3 { "default" } else { "paper" };
+        let mut group = c.benchmark_group(format!("mpc_{which}_{name}_n10"));
+        let mut mpc = Mpc::new(boat.clone(), config);
+        group.bench_function("step", |b| {
+            b.iter(|| mpc.step(black_box(&state), black_box(&wind), black_box(heading_ref)))
         });
+        let period = mpc.prepare(&state, &wind, heading_ref);
+        group.bench_function("linearise", |b| {
+            b.iter(|| mpc.linearise(black_box(&period), black_box(&state), black_box(&wind)))
+        });
+        let model = mpc.linearise(&period, &state, &wind);
+        group.bench_function("condense", |b| {
+            b.iter(|| mpc.condense(black_box(&period), black_box(&model)))
+        });
+        let qp = mpc.condense(&period, &model);
+        group.bench_function("solve", |b| b.iter(|| mpc.solve(black_box(&qp))));
+        group.finish();
     }
 }
 
@@ -47,5 +82,9 @@ fn four_point(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, mpc_step, four_point);
+criterion_group! {
+    name = benches;
+    config = Criterion::default().measurement_time(Duration::from_secs(3)).warm_up_time(Duration::from_secs(1));
+    targets = mpc_step, four_point
+}
 criterion_main!(benches);

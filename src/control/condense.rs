@@ -6,8 +6,10 @@
 //! Cost: `sum_i ||y_i - y_ref||^2_Qy + ||u_i - u_d||^2_Qu + ||u_i - u_(i-1)||^2_Qd + w s_i^2`,
 //! with `u_(-1)` the input applied last period. Constraints: the input box; the servo slew,
 //! `|u_i - u_(i-1)| <= rate T`, on the channels that have one; and the soft heel bound
-//! `|phi_i| <= phi_max + s_i`, `s_i >= 0`. The structure (sizes, which entries can be nonzero)
-//! depends only on the settings, so the solver can be built once for it.
+//! `|phi_i| <= phi_max + s_i`. The slack needs no row `s_i >= 0`: with the penalty `w s_i^2`
+//! a negative slack only tightens the bound and costs more, so the optimum never has one (and
+//! each row saved is one less in every KKT factorisation). The structure (sizes, which entries
+//! can be nonzero) depends only on the settings, so the solver can be built once for it.
 
 use nalgebra::{DMatrix, DVector};
 
@@ -132,7 +134,7 @@ impl Layout {
     fn constraint_matrix(&self, roll: &DMatrix<f64>) -> DMatrix<f64> {
         let (nu, ns, nf) = (self.inputs(), self.slacks(), self.free.len());
         let slewed = self.slewed();
-        let rows = 2 * nu + 2 * self.horizon * slewed.len() + 3 * ns;
+        let rows = 2 * nu + 2 * self.horizon * slewed.len() + 2 * ns;
         let mut a = DMatrix::zeros(rows, nu + ns);
         let identity = DMatrix::<f64>::identity(nu, nu);
         a.view_mut((0, 0), (nu, nu)).copy_from(&identity);
@@ -153,7 +155,6 @@ impl Layout {
             a.view_mut((row, nu), (ns, ns)).copy_from(&minus);
             a.view_mut((row + ns, 0), (ns, nu)).copy_from(&-roll);
             a.view_mut((row + ns, nu), (ns, ns)).copy_from(&minus);
-            a.view_mut((row + 2 * ns, nu), (ns, ns)).copy_from(&minus);
         }
         a
     }

@@ -96,7 +96,11 @@ impl std::fmt::Debug for QpSolver {
     }
 }
 
-/// The settings: a small dense problem solved to a tight tolerance in few iterations.
+/// The settings for a small, dense, well-scaled problem (radians, weights near 1), solved to
+/// Clarabel's default tolerances. Equilibration would be computed once for the first period's
+/// data and reapplied to every later one, and buys nothing at this scale; iterative
+/// refinement of each KKT solve costs a third of the solve time (bench `mpc_*/solve`) and
+/// the answers still pass the KKT check below.
 fn settings(limits: QpLimits) -> DefaultSettings<f64> {
     DefaultSettings {
         verbose: false,
@@ -105,6 +109,8 @@ fn settings(limits: QpLimits) -> DefaultSettings<f64> {
         // Data updates need the problem as given: no presolve, no dropped structural zeros.
         presolve_enable: false,
         input_sparse_dropzeros: false,
+        equilibrate_enable: false,
+        iterative_refinement_enable: false,
         ..DefaultSettings::default()
     }
 }

@@ -12,6 +12,7 @@
 //! no point.
 
 use super::{apparent_wind, derivatives, Boat, Input, State, TrueWind};
+use nalgebra::{SMatrix, SVector};
 use std::f64::consts::PI;
 
 /// One steady state of the boat on a point of sail.
@@ -79,7 +80,7 @@ impl PolarCurve {
         let n = ((180.0 - TWA_MIN_DEG) / TWA_STEP_DEG).round() as usize;
         let angle = |i: usize| (TWA_MIN_DEG + i as f64 * TWA_STEP_DEG).to_radians();
         let start = ((90.0 - TWA_MIN_DEG) / TWA_STEP_DEG).round() as usize;
-        let guess = [(0.5 * tws).min(4.0), 0.0, 0.0, 0.0, 0.5];
+        let guess = Unknowns::new((0.5 * tws).min(4.0), 0.0, 0.0, 0.0, 0.5);
         let mut points = Vec::new();
         // From the beam out to a run, then from the beam up toward the wind: each solve starts
         // from its neighbour (the last one found, across angles with no steady state).
@@ -149,8 +150,15 @@ impl PolarCurve {
     }
 }
 
-/// Unknowns of a steady state: surge, sway, heel, rudder, sail.
-type Unknowns = [f64; 5];
+/// Unknowns of a steady state: surge, sway, heel, rudder, sail (indices below).
+type Unknowns = SVector<f64, 5>;
+const SURGE: usize = 0;
+const SWAY: usize = 1;
+const HEEL: usize = 2;
+const RUDDER: usize = 3;
+const SAIL: usize = 4;
+/// Typical scale of each unknown, for the finite-difference steps.
+const SCALE: [f64; 5] = [1.0, 1.0, 0.1, 0.1, 0.1];
 
 /// How the sail is trimmed in a steady state.
 #[derive(Debug, Clone, Copy)]
@@ -165,9 +173,9 @@ enum Trim {
 fn sailing_state(twa: f64, z: &Unknowns) -> State {
     State {
         heading: twa,
-        heel: z[2],
-        surge: z[0],
-        sway: z[1],
+        heel: z[HEEL],
+        surge: z[SURGE],
+        sway: z[SWAY],
         ..State::default()
     }
 }
@@ -182,20 +190,19 @@ fn north_wind(tws: f64) -> TrueWind {
 /// The four accelerations that vanish at a steady state, and the trim condition.
 fn residual(boat: &Boat, wind: &TrueWind, twa: f64, trim: Trim, z: &Unknowns) -> Unknowns {
     let s = sailing_state(twa, z);
-    let input = Input {
-        sail: z[4],
-        rudder: z[3],
-    };
-    let d = derivatives(boat, &s, &input, wind);
+    let d = derivatives(boat, &s, &input_of(z), wind);
     let trim_error = match trim {
-        Trim::Optimal => z[4] - boat.optimal_sail(apparent_wind(&s, wind).angle),
-        Trim::HeelCap(cap, side) => z[2] * side - cap,
+        Trim::Optimal => z[SAIL] - boat.optimal_sail(apparent_wind(&s, wind).angle),
+        Trim::HeelCap(cap, side) => z[HEEL] * side - cap,
     };
-    [d.surge, d.sway, d.roll_rate, d.yaw_rate, trim_error]
+    Unknowns::new(d.surge, d.sway, d.roll_rate, d.yaw_rate, trim_error)
 }
 
-fn norm(r: &Unknowns) -> f64 {
-    r.iter().map(|v| v * v).sum::<f64>().sqrt()
+fn input_of(z: &Unknowns) -> Input {
+    Input {
+        sail: z[SAIL],
+        rudder: z[RUDDER],
+    }
 }
 
 /// The steady state at `twa`, with the sail eased where the heel would pass `heel_max`.
@@ -212,7 +219,7 @@ fn steady_state(
         return free;
     };
     match free {
-        Some(z) if z[2].abs() <= cap => Some(z),
+        Some(z) if z[HEEL].abs() <= cap => Some(z),
         _ => {
             // Past the cap (or no upright optimum at all, in a strong wind close-hauled): ease
             // until the heel is the cap. The wind is from the north and the boat heads east of
@@ -220,8 +227,8 @@ fn steady_state(
             // in past the optimum is not a trim.
             let start = free.unwrap_or(seed);
             let capped = newton(boat, &wind, twa, Trim::HeelCap(cap, 1.0), start)?;
-            let optimum = free.map(|z| z[4]).unwrap_or(0.0);
-            (capped[4] >= optimum - 1e-9).then_some(capped)
+            let optimum = free.map(|z| z[SAIL]).unwrap_or(0.0);
+            (capped[SAIL] >= optimum - 1e-9).then_some(capped)
         }
     }
 }
@@ -232,101 +239,55 @@ fn newton(boat: &Boat, wind: &TrueWind, twa: f64, trim: Trim, seed: Unknowns) ->
     let mut z = seed;
     let mut r = residual(boat, wind, twa, trim, &z);
     for _ in 0..60 {
-        if norm(&r) < 1e-10 {
+        if r.norm() < 1e-10 {
             break;
         }
-        let mut jac = [[0.0; 5]; 5];
-        for (j, scale) in [1.0, 1.0, 0.1, 0.1, 0.1].into_iter().enumerate() {
-            let h = 1e-6 * scale;
-            let (mut zp, mut zm) = (z, z);
-            zp[j] += h;
-            zm[j] -= h;
-            let (rp, rm) = (
-                residual(boat, wind, twa, trim, &zp),
-                residual(boat, wind, twa, trim, &zm),
-            );
-            for i in 0..5 {
-                jac[i][j] = (rp[i] - rm[i]) / (2.0 * h);
-            }
+        let mut jac = SMatrix::<f64, 5, 5>::zeros();
+        for (j, scale) in SCALE.into_iter().enumerate() {
+            let h = Unknowns::ith(j, 1e-6 * scale);
+            let rp = residual(boat, wind, twa, trim, &(z + h));
+            let rm = residual(boat, wind, twa, trim, &(z - h));
+            jac.set_column(j, &((rp - rm) / (2.0 * h[j])));
         }
-        let step = solve(jac, r.map(|v| -v))?;
-        let mut lambda = 1.0;
-        let mut accepted = false;
-        for _ in 0..20 {
-            let mut trial = z;
-            for i in 0..5 {
-                trial[i] += lambda * step[i];
-            }
+        let step = jac.lu().solve(&(-r))?;
+        // Halve the step until the residual falls (at most 20 times).
+        let accepted = (0..20).map(|k| 0.5f64.powi(k)).find_map(|lambda| {
+            let trial = z + step * lambda;
             let rt = residual(boat, wind, twa, trim, &trial);
-            if norm(&rt) < norm(&r) {
-                z = trial;
-                r = rt;
-                accepted = true;
-                break;
-            }
-            lambda *= 0.5;
-        }
-        if !accepted {
-            break;
+            (rt.norm() < r.norm()).then_some((trial, rt))
+        });
+        match accepted {
+            Some((trial, rt)) => (z, r) = (trial, rt),
+            None => break,
         }
     }
-    let sailing = z[0] > MIN_SURGE
-        && z[2].abs() < 0.5 * PI
-        && z[3].abs() <= boat.rudder_max
-        && (0.0..=boat.sail_max + 1e-9).contains(&z[4]);
-    (norm(&r) < 1e-7 && sailing && z.iter().all(|v| v.is_finite())).then_some(z)
+    let sailing = z[SURGE] > MIN_SURGE
+        && z[HEEL].abs() < 0.5 * PI
+        && z[RUDDER].abs() <= boat.rudder_max
+        && (0.0..=boat.sail_max + 1e-9).contains(&z[SAIL]);
+    (r.norm() < 1e-7 && sailing && z.iter().all(|v| v.is_finite())).then_some(z)
 }
 
 fn unknowns(p: &PolarPoint) -> Unknowns {
     let sway = p.surge * p.leeway.tan() / p.heel.cos();
-    [p.surge, sway, p.heel, p.rudder, p.sail]
+    Unknowns::new(p.surge, sway, p.heel, p.rudder, p.sail)
 }
 
 fn point(boat: &Boat, tws: f64, twa: f64, z: Unknowns) -> PolarPoint {
     let wind = north_wind(tws);
     let s = sailing_state(twa, &z);
-    let input = Input {
-        sail: z[4],
-        rudder: z[3],
-    };
-    let d = derivatives(boat, &s, &input, &wind);
+    let d = derivatives(boat, &s, &input_of(&z), &wind);
     PolarPoint {
         twa,
         speed: d.north.hypot(d.east),
-        surge: z[0],
-        leeway: (z[1] * z[2].cos()).atan2(z[0]),
-        heel: z[2],
-        rudder: z[3],
-        sail: z[4],
+        surge: z[SURGE],
+        leeway: (z[SWAY] * z[HEEL].cos()).atan2(z[SURGE]),
+        heel: z[HEEL],
+        rudder: z[RUDDER],
+        sail: z[SAIL],
         // The wind comes from the north: progress toward it is northward.
         vmg: d.north,
     }
-}
-
-/// Gaussian elimination with partial pivoting; None when singular.
-#[allow(clippy::needless_range_loop)] // rows and columns by number, as in the algebra
-fn solve<const N: usize>(mut a: [[f64; N]; N], mut b: [f64; N]) -> Option<[f64; N]> {
-    for col in 0..N {
-        let pivot = (col..N).max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))?;
-        if a[pivot][col].abs() < 1e-14 {
-            return None;
-        }
-        a.swap(col, pivot);
-        b.swap(col, pivot);
-        for row in col + 1..N {
-            let f = a[row][col] / a[col][col];
-            for k in col..N {
-                a[row][k] -= f * a[col][k];
-            }
-            b[row] -= f * b[col];
-        }
-    }
-    let mut x = [0.0; N];
-    for row in (0..N).rev() {
-        let s: f64 = (row + 1..N).map(|k| a[row][k] * x[k]).sum();
-        x[row] = (b[row] - s) / a[row][row];
-    }
-    Some(x)
 }
 
 #[cfg(test)]
@@ -357,7 +318,7 @@ mod tests {
             Trim::Optimal,
             &unknowns(beam),
         );
-        assert!(norm(&r) < 1e-6, "{r:?}");
+        assert!(r.norm() < 1e-6, "{r:?}");
     }
 
     #[test]
