@@ -68,7 +68,8 @@ mod tests {
     #[test]
     fn parameter_defaults_are_the_papers_settings() {
         let mut store = default_params();
-        // The one departure by default: roll is steered to the capped max-thrust heel, not 0.
+        // The departures by default: heel is a soft bound at 12 deg instead of a roll weight
+        // (whose reference, if weighed, is the capped max-thrust heel).
         for mode in [
             control::MpcMode::Collaborative,
             control::MpcMode::Separated,
@@ -76,17 +77,28 @@ mod tests {
         ] {
             let ours = control::MpcConfig::from_params(&store, mode);
             assert_eq!(ours.roll_ref_cap, Some(15f64.to_radians()));
+            assert_eq!(ours.q_roll, 0.0);
+            let bound = ours.heel_bound.expect("a heel bound");
+            assert!((bound.max.to_degrees() - 12.0).abs() < 1e-9);
             assert_eq!(
                 control::MpcConfig {
                     roll_ref_cap: None,
+                    q_roll: 2.0,
+                    heel_bound: None,
                     ..ours
                 },
                 control::MpcConfig::paper(mode)
             );
         }
+        // The paper's form, as the experiments' scenarios set it.
         store
-            .apply_assignments(&["MPC_ROLL_REF=0".into()])
-            .expect("MPC_ROLL_REF");
+            .apply_assignments(&[
+                "MPC_ROLL_REF=0".into(),
+                "MPC_QY_ROLL=2".into(),
+                "MPC_HEEL_MAX=0".into(),
+                "MPC_QD_RUD=0".into(),
+            ])
+            .expect("the paper's MPC settings");
         for mode in [
             control::MpcMode::Collaborative,
             control::MpcMode::Separated,
@@ -118,7 +130,7 @@ mod tests {
             .apply_assignments(&["MPC_QY_ROLL=4".into(), "MPC_N=100".into()])
             .unwrap_err();
         assert!(err.contains("MPC_N") && err.contains("100"), "{err}");
-        assert_eq!(store.get("MPC_QY_ROLL"), Some(2.0), "nothing applied");
+        assert_eq!(store.get("MPC_QY_ROLL"), Some(0.0), "nothing applied");
         store
             .apply_assignments(&["MPC_QY_ROLL=4".into()])
             .expect("valid");

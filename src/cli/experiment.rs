@@ -1,5 +1,6 @@
 //! `sailmpc experiment sidewind | four-point | all --out DIR`: the paper's experiments for
-//! every controller, written as CSV time series, SVG figures and REPORT.md.
+//! every controller, written as CSV time series, SVG figures and REPORT.md; with `all`, also
+//! each controller's speed-against-heel trade-off as its main knob sweeps.
 
 use std::fs::File;
 use std::io::BufWriter;
@@ -47,6 +48,9 @@ pub struct ExperimentArgs {
     /// Four-point scenario file.
     #[arg(long, default_value = "sitl/four_point.toml")]
     four_point: PathBuf,
+    /// Skip the trade-off sweep of `all` (each controller's knob swept on both scenarios).
+    #[arg(long = "no-tradeoff", action = clap::ArgAction::SetFalse)]
+    tradeoff: bool,
     #[command(flatten)]
     params: ParamArgs,
 }
@@ -112,11 +116,48 @@ impl ExperimentArgs {
                     .map_err(|e| anyhow::anyhow!("integral LOS study: {e}"))?;
             leeway = experiment::integral_los_markdown(&pairs, INTEGRAL_LOS_GAIN);
         }
+        // Beyond the paper: each controller's speed-against-heel curve as its knob sweeps.
+        let mut tradeoff = String::new();
+        if self.which == Which::All && self.tradeoff {
+            let (side, four) = (
+                Scenario::load(&self.sidewind)?,
+                Scenario::load(&self.four_point)?,
+            );
+            let knobs: Vec<_> = experiment::knobs()
+                .into_iter()
+                .filter(|k| kinds.contains(&k.controller))
+                .collect();
+            let bar = progress::bar("trade-off");
+            let curves = experiment::tradeoff(
+                &side,
+                &four,
+                &self.params.store_for(&side)?,
+                &self.params.store_for(&four)?,
+                &knobs,
+            )
+            .map_err(|e| anyhow::anyhow!("trade-off sweep: {e}"))?;
+            bar.finish_and_clear();
+            let last = |v: &[f64]| v.last().copied().unwrap_or(f64::NAN);
+            let paper_point = (
+                last(&paper.sidewind.roll.collaborative),
+                last(&paper.sidewind.surge_converged.collaborative),
+            );
+            let targets = experiment::targets(&curves, paper_point, &side.boat);
+            tradeoff = experiment::tradeoff_markdown(&curves, &targets);
+            write_all(
+                &self.out,
+                vec![experiment::tradeoff_figure(&curves, &targets)],
+            )?;
+        }
         let runtime = started.elapsed().as_secs_f64();
         let mut report =
             experiment::report_markdown(&paper, &params, &sidewind, &four_point, runtime);
         report.push('\n');
         report.push_str(&leeway);
+        if !tradeoff.is_empty() {
+            report.push('\n');
+            report.push_str(&tradeoff);
+        }
         let path = self.out.join("REPORT.md");
         std::fs::write(&path, &report).with_context(|| format!("writing {}", path.display()))?;
         let comps = experiment::comparisons(&paper, &sidewind, &four_point);

@@ -32,11 +32,11 @@ pub const MPC_QY_YAW: ParamDef = ParamDef::real(
 /// MPC_QY_ROLL: roll weight.
 pub const MPC_QY_ROLL: ParamDef = ParamDef::real(
     "MPC_QY_ROLL",
-    2.0,
+    0.0,
     0.0,
     1000.0,
     "",
-    "MPC weight on the roll angle (collaborative forms)",
+    "MPC weight on the roll angle (collaborative forms; the paper's 2, the default 0 leaves heel to MPC_HEEL_MAX)",
 );
 /// MPC_ROLL_REF: what the roll output is steered toward (collaborative forms).
 pub const MPC_ROLL_REF: ParamDef = ParamDef::int(
@@ -120,7 +120,7 @@ pub const MPC_DISC: ParamDef = ParamDef::int(
 /// MPC_HEEL_MAX: the soft heel bound (collaborative forms).
 pub const MPC_HEEL_MAX: ParamDef = ParamDef::real(
     "MPC_HEEL_MAX",
-    0.0,
+    12.0,
     0.0,
     60.0,
     "deg",

@@ -169,7 +169,8 @@ impl Mpc {
             weight: c.q_yaw,
             reference: state.heading + wrap_pi(yaw_target - state.heading),
         }];
-        if c.mode != MpcMode::Separated {
+        // A roll weight of 0 (the default: heel is the heel bound's) needs no roll output.
+        if c.mode != MpcMode::Separated && c.q_roll > 0.0 {
             let roll_ref = match c.roll_ref_cap {
                 Some(cap) => static_heel(&self.boat, state, wind, desired).clamp(-cap, cap),
                 None => 0.0,

@@ -8,6 +8,7 @@ mod metrics;
 mod pilot;
 mod reference;
 mod report;
+mod tradeoff;
 
 pub use figures::{four_point_figures, sidewind_figures};
 pub use leeway::{integral_los_markdown, integral_los_study, LosPair};
@@ -17,6 +18,10 @@ pub use metrics::{
 pub use pilot::{Arrival, Pilot};
 pub use reference::PaperResults;
 pub use report::{comparisons, report_markdown, Comparison};
+pub use tradeoff::{
+    knobs, targets, tradeoff, tradeoff_figure, tradeoff_markdown, Curve, Knob, Targets,
+    TradeoffPoint,
+};
 
 use crate::control::ControllerKind;
 use crate::params::ParamStore;
