@@ -58,7 +58,7 @@ pub const MPC_QU_SAIL: ParamDef = ParamDef::real(
 /// MPC_QU_RUD: rudder deviation weight.
 pub const MPC_QU_RUD: ParamDef = ParamDef::real(
     "MPC_QU_RUD",
-    1.0,
+    0.3,
     0.001,
     1000.0,
     "",

@@ -160,7 +160,9 @@ impl Mpc {
         let desired = Input {
             sail: sail_opt,
             rudder: match c.mode {
-                MpcMode::OffsetFree => self.steady_rudder(state, wind, sail_opt),
+                // At the sail the boat carries: when heel eases it well off delta_s_opt, the
+                // helm at delta_s_opt is not the helm the boat needs.
+                MpcMode::OffsetFree => self.steady_rudder(state, wind, u_lin.sail),
                 _ => 0.0,
             },
         };
