@@ -328,39 +328,28 @@ mod tests {
         let (layout, mut t, pred) = setup(None, InputVector::zeros());
         t.rate_weight = InputVector::new(0.3, 0.5);
         let qp = layout.condense(&t, &pred);
-        let u = DVector::from_fn(20, |r, _| 0.1 + 0.01 * r as f64);
-        let x = &pred.free + &pred.gamma * (&u - DVector::from_fn(20, |r, _| t.u_lin[r % 2]));
-        // The cost summed term by term.
-        let mut direct = 0.0;
-        let mut last = t.u_lin;
-        for i in 0..10 {
-            let yaw = t.x0[HEADING] + x[i * NS + HEADING] - 1.57;
-            let ui = InputVector::new(u[2 * i], u[2 * i + 1]);
-            direct += yaw * yaw
-                + (ui - t.u_desired)
-                    .component_mul(&(ui - t.u_desired))
-                    .dot(&t.input_weight)
-                + (ui - last).component_mul(&(ui - last)).dot(&t.rate_weight);
-            last = ui;
-        }
-        let quadratic = 0.5 * u.dot(&(&qp.p * &u)) + qp.q.dot(&u);
+        // The cost summed term by term along the predicted trajectory, and the QP's objective.
+        let direct = |u: &DVector<f64>| {
+            let x = &pred.free + &pred.gamma * (u - DVector::from_fn(20, |r, _| t.u_lin[r % 2]));
+            let mut last = t.u_lin;
+            (0..10)
+                .map(|i| {
+                    let yaw = t.x0[HEADING] + x[i * NS + HEADING] - 1.57;
+                    let ui = InputVector::new(u[2 * i], u[2 * i + 1]);
+                    let off = ui - t.u_desired;
+                    let step = ui - last;
+                    last = ui;
+                    yaw * yaw
+                        + off.component_mul(&off).dot(&t.input_weight)
+                        + step.component_mul(&step).dot(&t.rate_weight)
+                })
+                .sum::<f64>()
+        };
+        let quadratic = |u: &DVector<f64>| 0.5 * u.dot(&(&qp.p * u)) + qp.q.dot(u);
         // They differ by a constant: compare differences between two input sequences.
+        let u = DVector::from_fn(20, |r, _| 0.1 + 0.01 * r as f64);
         let u2 = u.map(|v| v * 0.5);
-        let x2 = &pred.free + &pred.gamma * (&u2 - DVector::from_fn(20, |r, _| t.u_lin[r % 2]));
-        let mut direct2 = 0.0;
-        let mut last = t.u_lin;
-        for i in 0..10 {
-            let yaw = t.x0[HEADING] + x2[i * NS + HEADING] - 1.57;
-            let ui = InputVector::new(u2[2 * i], u2[2 * i + 1]);
-            direct2 += yaw * yaw
-                + (ui - t.u_desired)
-                    .component_mul(&(ui - t.u_desired))
-                    .dot(&t.input_weight)
-                + (ui - last).component_mul(&(ui - last)).dot(&t.rate_weight);
-            last = ui;
-        }
-        let quadratic2 = 0.5 * u2.dot(&(&qp.p * &u2)) + qp.q.dot(&u2);
-        let (a, b) = (direct - direct2, quadratic - quadratic2);
+        let (a, b) = (direct(&u) - direct(&u2), quadratic(&u) - quadratic(&u2));
         assert!((a - b).abs() < 1e-9 * a.abs().max(1.0), "{a} vs {b}");
     }
 

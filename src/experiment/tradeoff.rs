@@ -238,20 +238,27 @@ pub fn tradeoff(
     Ok(curves)
 }
 
+/// Collaborative settings, as (curve label, knob value).
+pub type Settings = Vec<(String, f64)>;
+
+/// A separated point (label, arrival s, max roll deg) and the collaborative settings that meet
+/// the four-point target against it.
+pub type Against = (String, f64, f64, Settings);
+
 /// The targets on our model, from the curves.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Targets {
     /// The paper's collaborative side-wind point at 8 m/s: roll (deg), surge (m/s).
     pub paper_point: (f64, f64),
     /// Collaborative settings that reach it: (curve label, value).
-    pub sidewind_met: Vec<(String, f64)>,
+    pub sidewind_met: Settings,
     /// Separated on the four points as the paper runs it: arrival (s), max roll (deg).
     pub separated: Option<(f64, f64)>,
     /// Separated's other settings (label, arrival, max roll) with the collaborative settings
     /// that meet the four-point target against each.
-    pub against_others: Vec<(String, f64, f64, Vec<(String, f64)>)>,
+    pub against_others: Vec<Against>,
     /// Collaborative settings as fast as separated with at most 80 % of its max roll.
-    pub four_point_met: Vec<(String, f64)>,
+    pub four_point_met: Settings,
     /// The model's limit: the steady surge on a beam reach in 8 m/s with the sail eased until
     /// the heel is the paper's (speed polar with a heel cap), m/s.
     pub frontier_surge: Option<f64>,
@@ -279,7 +286,7 @@ pub fn targets(curves: &[Curve], paper_point: (f64, f64), boat: &crate::model::B
         .filter(|(_, p)| p.sidewind_roll <= paper_point.0 && p.sidewind_surge >= paper_point.1)
         .map(|(l, p)| (l, p.value))
         .collect();
-    let meeting = |time: f64, roll: f64| -> Vec<(String, f64)> {
+    let meeting = |time: f64, roll: f64| -> Settings {
         collaborative()
             .filter(|(_, p)| p.arrival_s <= time && p.roll_max <= MAX_ROLL_FRACTION * roll)
             .map(|(l, p)| (l, p.value))
