@@ -69,9 +69,7 @@ mod tests {
     fn parameter_defaults_are_the_papers_settings() {
         let mut store = default_params();
         // The departures by default: heel is a soft bound at 12 deg instead of a roll weight
-        // (whose reference, if weighed, is the capped max-thrust heel), and a lighter rudder
-        // weight (0.3: with the exact prediction the offset-free MPC at 1 ends in irons
-        // close-hauled in 11 m/s, tests/sailing.rs).
+        // (whose reference, if weighed, is the capped max-thrust heel).
         for mode in [
             control::MpcMode::Collaborative,
             control::MpcMode::Separated,
@@ -80,14 +78,12 @@ mod tests {
             let ours = control::MpcConfig::from_params(&store, mode);
             assert_eq!(ours.roll_ref_cap, Some(15f64.to_radians()));
             assert_eq!(ours.q_roll, 0.0);
-            assert_eq!(ours.r_rudder, 0.3);
             let bound = ours.heel_bound.expect("a heel bound");
             assert!((bound.max.to_degrees() - 12.0).abs() < 1e-9);
             assert_eq!(
                 control::MpcConfig {
                     roll_ref_cap: None,
                     q_roll: 2.0,
-                    r_rudder: 1.0,
                     heel_bound: None,
                     ..ours
                 },
@@ -101,7 +97,6 @@ mod tests {
                 "MPC_QY_ROLL=2".into(),
                 "MPC_HEEL_MAX=0".into(),
                 "MPC_QD_RUD=0".into(),
-                "MPC_QU_RUD=1".into(),
             ])
             .expect("the paper's MPC settings");
         for mode in [

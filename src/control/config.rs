@@ -58,11 +58,20 @@ pub const MPC_QU_SAIL: ParamDef = ParamDef::real(
 /// MPC_QU_RUD: rudder deviation weight.
 pub const MPC_QU_RUD: ParamDef = ParamDef::real(
     "MPC_QU_RUD",
-    0.3,
+    1.0,
     0.001,
     1000.0,
     "",
     "MPC weight on the rudder's deviation from its reference",
+);
+/// MPC_OF_QU_RUD: the offset-free form's rudder weight.
+pub const MPC_OF_QU_RUD: ParamDef = ParamDef::real(
+    "MPC_OF_QU_RUD",
+    0.3,
+    0.001,
+    1000.0,
+    "",
+    "Offset-free MPC: weight on the rudder's deviation from the steady helm (MPC_QU_RUD in the other forms)",
 );
 /// MPC_MAX_ITER: solver iteration limit.
 pub const MPC_MAX_ITER: ParamDef = ParamDef::int(
@@ -188,6 +197,7 @@ pub const MPC_PARAMS: &[ParamDef] = &[
     MPC_QY_ROLL,
     MPC_QU_SAIL,
     MPC_QU_RUD,
+    MPC_OF_QU_RUD,
     MPC_MAX_ITER,
     MPC_TIME_MAX,
     MPC_DIST_GAIN,
@@ -221,7 +231,7 @@ pub struct MpcConfig {
     pub q_roll: f64,
     /// Sail deviation weight (MPC_QU_SAIL).
     pub r_sail: f64,
-    /// Rudder deviation weight (MPC_QU_RUD).
+    /// Rudder deviation weight (MPC_QU_RUD; MPC_OF_QU_RUD in the offset-free form).
     pub r_rudder: f64,
     /// Lowest sail angle, rad.
     pub sail_min: f64,
@@ -281,7 +291,10 @@ impl MpcConfig {
             q_yaw: params.read(&MPC_QY_YAW),
             q_roll: params.read(&MPC_QY_ROLL),
             r_sail: params.read(&MPC_QU_SAIL),
-            r_rudder: params.read(&MPC_QU_RUD),
+            r_rudder: match mode {
+                MpcMode::OffsetFree => params.read(&MPC_OF_QU_RUD),
+                _ => params.read(&MPC_QU_RUD),
+            },
             sail_min: params.read_deg(&SAIL_ANGLE_MIN),
             sail_max: params.read_deg(&SAIL_ANGLE_MAX),
             rudder_max: params.read_deg(&super::RUD_MAX),
@@ -321,7 +334,13 @@ impl MpcConfig {
             q_yaw: 1.0,
             q_roll: 2.0,
             r_sail: 0.1,
-            r_rudder: 1.0,
+            // The offset-free form (not the paper's) weighs the rudder about the steady helm,
+            // more lightly: at 1, with the exact prediction, it ended in irons close-hauled
+            // in 11 m/s (tests/sailing.rs).
+            r_rudder: match mode {
+                MpcMode::OffsetFree => 0.3,
+                _ => 1.0,
+            },
             sail_min: 0.0,
             sail_max: 90f64.to_radians(),
             rudder_max: 35f64.to_radians(),

@@ -76,6 +76,8 @@ pub struct Mpc {
     predicted_yaw_rate: Option<f64>,
     /// Yaw reference shift from the integrated yaw error, rad (OffsetFree).
     yaw_integral: f64,
+    /// Which side the apparent wind came from last period (the sign of its angle).
+    wind_side: f64,
 }
 
 /// Errors within which the offset-free estimates learn: in a fast turn what the one-period
@@ -107,6 +109,7 @@ impl Mpc {
             disturbance: 0.0,
             predicted_yaw_rate: None,
             yaw_integral: 0.0,
+            wind_side: 0.0,
         }
     }
 
@@ -142,6 +145,15 @@ impl Mpc {
             rudder: 0.0,
         });
         let mut yaw_target = heading_ref;
+        // A tack or gybe flips the weather helm, so what was learnt on one side is wrong on
+        // the other: start again.
+        let side = aw.angle.signum();
+        if side != self.wind_side {
+            self.wind_side = side;
+            self.disturbance = 0.0;
+            self.yaw_integral = 0.0;
+            self.predicted_yaw_rate = None;
+        }
         if c.mode == MpcMode::OffsetFree {
             let error = wrap_pi(heading_ref - state.heading);
             if error.abs() < LEARNING_BAND {
@@ -157,13 +169,19 @@ impl Mpc {
             }
             yaw_target = heading_ref + self.yaw_integral;
         }
+        // The steady helm is the target only when sailing steadily near the reference: in a
+        // tack, head to wind, the yaw moment hardly depends on the rudder and the "steady"
+        // rudder runs to a stop, which holds the boat in irons. And it is the helm at the sail
+        // the boat carries: when heel eases the sail well off delta_s_opt, the helm at
+        // delta_s_opt is not the helm the boat needs.
+        let steady = c.mode == MpcMode::OffsetFree
+            && wrap_pi(heading_ref - state.heading).abs() < LEARNING_BAND;
         let desired = Input {
             sail: sail_opt,
-            rudder: match c.mode {
-                // At the sail the boat carries: when heel eases it well off delta_s_opt, the
-                // helm at delta_s_opt is not the helm the boat needs.
-                MpcMode::OffsetFree => self.steady_rudder(state, wind, u_lin.sail),
-                _ => 0.0,
+            rudder: if steady {
+                self.steady_rudder(state, wind, u_lin.sail)
+            } else {
+                0.0
             },
         };
         let mut outputs = vec![Output {

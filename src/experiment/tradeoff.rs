@@ -416,7 +416,7 @@ fn defaults_note(curves: &[Curve]) -> String {
         return String::new();
     };
     format!(
-        "\nThe defaults, chosen from these curves: MPC_QY_ROLL = 0, MPC_HEEL_MAX = 12 deg, input-rate weights 0 (and MPC_QU_RUD = 0.3, not from these curves: with the exact prediction the offset-free MPC at the paper's 1 ends in irons close-hauled in 11 m/s, `tests/sailing.rs`). \
+        "\nThe defaults, chosen from these curves: MPC_QY_ROLL = 0, MPC_HEEL_MAX = 12 deg, input-rate weights 0. \
          On the roll-weight curve (the paper's form) every setting pays for less heel with speed even where the heel is small (the four points in 3 m/s, and the side wind at 3 and 5 m/s); \
          the heel bound costs nothing until the heel reaches it and then holds it on the model's speed-against-heel frontier (compare the 8 m/s surge with the polar's above). \
          12 deg is the paper's collaborative heel at 8 m/s, so the default keeps the paper's heel where it matters and sails as fast as the model allows there. \
