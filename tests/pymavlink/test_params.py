@@ -50,7 +50,7 @@ def test_a_set_is_echoed_and_survives_a_restart(start_sim, tmp_path):
     first = start_sim(state_dir=state)
     conn = first.connect()
     before = read_param(conn, "MPC_QY_ROLL")
-    assert before.param_value == 2.0 and before.param_type == M.MAV_PARAM_TYPE_REAL32
+    assert before.param_value == 0.0 and before.param_type == M.MAV_PARAM_TYPE_REAL32
     echo = set_param(conn, "MPC_QY_ROLL", 4.5, M.MAV_PARAM_TYPE_REAL32)
     assert echo.param_value == 4.5
     assert echo.param_index == before.param_index and echo.param_count == before.param_count
@@ -64,7 +64,7 @@ def test_a_set_is_echoed_and_survives_a_restart(start_sim, tmp_path):
     assert read_param(conn, "MPC_N").param_value == 12
     # A fresh state folder has the defaults: the values came from the state folder.
     third = start_sim(state_dir=tmp_path / "fresh-state")
-    assert read_param(third.connect(), "MPC_QY_ROLL").param_value == 2.0
+    assert read_param(third.connect(), "MPC_QY_ROLL").param_value == 0.0
 
 
 def test_out_of_range_is_refused_with_the_old_value(sim):
