@@ -17,7 +17,16 @@ url = sys.argv[1] if len(sys.argv) > 1 else "udpin:0.0.0.0:14550"
 mission_file = sys.argv[2] if len(sys.argv) > 2 else "sitl/four_point.waypoints"
 
 conn = mavutil.mavlink_connection(url, source_system=255, source_component=190)
-conn.wait_heartbeat(timeout=30)
+# The flight controller's HEARTBEAT: the companion's (component 191, an onboard controller,
+# not an autopilot) comes through it too and may come first.
+deadline = time.monotonic() + 30
+while True:
+    hb = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=max(0.1, deadline - time.monotonic()))
+    if hb is None or time.monotonic() > deadline:
+        sys.exit("no HEARTBEAT from a flight controller in 30 s")
+    if hb.autopilot != mavutil.mavlink.MAV_AUTOPILOT_INVALID:
+        break
+conn.target_system, conn.target_component = hb.get_srcSystem(), hb.get_srcComponent()
 print(f"boat: system {conn.target_system}, mode {conn.flightmode}")
 
 # Upload: MISSION_COUNT, then answer each MISSION_REQUEST(_INT) with MISSION_ITEM_INT.

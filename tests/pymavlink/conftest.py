@@ -105,7 +105,11 @@ class Sim:
             assert self.proc.poll() is None, f"sim exited with {self.proc.returncode}: {self.log_text()}"
             assert time.monotonic() < deadline, f"no HEARTBEAT from the sim: {self.log_text()}"
             gcs_heartbeat(conn)
-            if conn.wait_heartbeat(timeout=0.5) is not None:
+            # The flight controller's (1/1): the companion's HEARTBEAT (1/191, an onboard
+            # controller) comes through it too, and pymavlink takes its vehicle type and mode
+            # table only from an autopilot's.
+            hb = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+            if hb is not None and hb.get_srcComponent() == 1:
                 break
         # Address our messages to the vehicle that answered.
         conn.target_system, conn.target_component = 1, 1

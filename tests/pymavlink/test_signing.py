@@ -22,7 +22,11 @@ def connect(sim, sysid, timeout=20.0):
     )
     sim.conns.append(conn)
     deadline = time.monotonic() + timeout
-    while conn.wait_heartbeat(timeout=0.5) is None:
+    # The flight controller's HEARTBEAT (1/1), not the companion's that it routes (1/191).
+    while True:
+        hb = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+        if hb is not None and hb.get_srcComponent() == 1:
+            break
         assert time.monotonic() < deadline, f"no HEARTBEAT from the sim: {sim.log_text()}"
         gcs_heartbeat(conn)
     conn.target_system, conn.target_component = 1, 1
