@@ -145,24 +145,18 @@ pub fn stream(id: u32, snap: &Snapshot, ap: &Autopilot) -> Vec<MavMessage> {
             }
             _ => vec![],
         },
-        36 if snap.outputs_pwm.is_some() => snap
+        36 => snap
             .outputs_pwm
-            .map(|(rudder, sail)| {
-                MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
-                    time_usec: (snap.time_ms * 1000) as u32,
-                    servo1_raw: rudder,
-                    servo4_raw: sail,
-                    ..Default::default()
+            .or_else(|| {
+                // Without the pulses themselves, those the default servo mapping gives for the
+                // last command (SERVO1 rudder, SERVO4 mainsail).
+                snap.input.map(|u| {
+                    let rudder = (1500.0 + u.rudder.to_degrees() / 35.0 * 500.0).round() as u16;
+                    let sail = (1000.0 + u.sail.to_degrees() / 90.0 * 1000.0).round() as u16;
+                    (rudder, sail)
                 })
             })
-            .into_iter()
-            .collect(),
-        36 => snap
-            .input
-            .map(|u| {
-                // The PWM the default servo mapping gives (SERVO1 rudder, SERVO4 mainsail).
-                let rudder = (1500.0 + u.rudder.to_degrees() / 35.0 * 500.0).round() as u16;
-                let sail = (1000.0 + u.sail.to_degrees() / 90.0 * 1000.0).round() as u16;
+            .map(|(rudder, sail)| {
                 MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
                     time_usec: (snap.time_ms * 1000) as u32,
                     servo1_raw: rudder,

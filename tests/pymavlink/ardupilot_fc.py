@@ -206,6 +206,24 @@ class FcHelpers:
                 except Exception:
                     pass
 
+    def _connect_links(self, connect_companion, gcs_what, companion_what):
+        """The ground station's link (its HEARTBEAT thread, no streams but SERVO_OUTPUT_RAW at
+        20 Hz of the FC's clock: the outputs and the FC's time), then, when asked, a pymavlink
+        stand-in for the companion (without it the companion port is left for a real
+        `sailmpc companion --behind-fc`)."""
+        self.gcs = self._link(self.gcs_port, GCS_SYSID, GCS_COMPID)
+        self._hb_thread = threading.Thread(target=self._heartbeats, daemon=True)
+        self._hb_thread.start()
+        self.gcs.wait("HEARTBEAT", 20, lambda m: m.get_srcComponent() == FC_COMPID, what=gcs_what)
+        self._quiet_streams(self.gcs)
+        self.set_interval(self.gcs, M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, 20)
+        self.gcs.wait("SERVO_OUTPUT_RAW", 10, what="SERVO_OUTPUT_RAW after SET_MESSAGE_INTERVAL")
+        if connect_companion:
+            self.companion = self._link(self.companion_port, COMPANION_SYSID, COMPANION_COMPID)
+            self.companion.wait("HEARTBEAT", 20, lambda m: m.get_srcComponent() == FC_COMPID,
+                                what=companion_what)
+            self._quiet_streams(self.companion)
+
     def _quiet_streams(self, link):
         """No periodic streams but what a test asks for (HEARTBEAT always comes)."""
         link.send("request_data_stream_send", FC_SYSID, FC_COMPID, M.MAV_DATA_STREAM_ALL, 0, 0)
@@ -390,22 +408,8 @@ class FC(FcHelpers):
         self.gcs = None
         self.companion = None
         try:
-            self.gcs = self._link(self.gcs_port, GCS_SYSID, GCS_COMPID)
-            self._hb_thread = threading.Thread(target=self._heartbeats, daemon=True)
-            self._hb_thread.start()
-            self.gcs.wait("HEARTBEAT", 20, lambda m: m.get_srcComponent() == FC_COMPID,
-                          what="HEARTBEAT from the FC on SERIAL0")
-            self._quiet_streams(self.gcs)
-            # SERVO_OUTPUT_RAW at 20 Hz of the FC's clock: the outputs and the FC's time.
-            self.set_interval(self.gcs, M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, 20)
-            self.gcs.wait("SERVO_OUTPUT_RAW", 10, what="SERVO_OUTPUT_RAW after SET_MESSAGE_INTERVAL")
-            if connect_companion:
-                # A pymavlink stand-in for the companion; without it, SERIAL1 is left for a
-                # real `sailmpc companion --behind-fc`.
-                self.companion = self._link(self.companion_port, COMPANION_SYSID, COMPANION_COMPID)
-                self.companion.wait("HEARTBEAT", 20, lambda m: m.get_srcComponent() == FC_COMPID,
-                                    what="HEARTBEAT from the FC on SERIAL1")
-                self._quiet_streams(self.companion)
+            self._connect_links(connect_companion, "HEARTBEAT from the FC on SERIAL0",
+                                "HEARTBEAT from the FC on SERIAL1")
         except BaseException:
             self.stop()
             raise

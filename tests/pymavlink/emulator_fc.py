@@ -94,20 +94,9 @@ class EmulatorFC(FcHelpers):
         try:
             self.gcs_port = self._port("GCS link", timeout=20.0)
             self.companion_port = self._port("companion port", timeout=20.0)
-            self.gcs = self._link(self.gcs_port, GCS_SYSID, GCS_COMPID)
-            self._hb_thread = threading.Thread(target=self._heartbeats, daemon=True)
-            self._hb_thread.start()
-            self.gcs.wait("HEARTBEAT", 20, lambda m: m.get_srcComponent() == FC_COMPID,
-                          what="HEARTBEAT from the emulator on the ground station link")
-            # As the ArduPilot harness: no streams but what a test asks for, SERVO_OUTPUT_RAW at
-            # 20 Hz of the FC's clock (the outputs and the FC's time).
-            self._quiet_streams(self.gcs)
-            self.set_interval(self.gcs, M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, 20)
-            self.gcs.wait("SERVO_OUTPUT_RAW", 10, what="SERVO_OUTPUT_RAW after SET_MESSAGE_INTERVAL")
-            if connect_companion:
-                self.companion = self._link(self.companion_port, COMPANION_SYSID, COMPANION_COMPID)
-                self.companion.wait("HEARTBEAT", 20, lambda m: m.get_srcComponent() == FC_COMPID,
-                                    what="HEARTBEAT from the emulator on the companion link")
+            self._connect_links(connect_companion,
+                                "HEARTBEAT from the emulator on the ground station link",
+                                "HEARTBEAT from the emulator on the companion link")
         except BaseException:
             self.stop()
             raise
