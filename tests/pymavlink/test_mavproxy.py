@@ -14,8 +14,8 @@ Why these options: `--target-system=1` makes `wp load` address its loader to veh
 the start (MAVProxy keeps one waypoint loader per target, and with the default target 0 the
 loader is replaced by an empty one when the vehicle is detected, so the vehicle's requests
 get "Request for bad ..."); `set param_ftp 0` fetches parameters with the parameter protocol
-at once (the vehicle NAKs MAVLink FTP, and MAVProxy falls back on its next 1 s tick; the form
-without it is test_gcs_clients.py's);
+(the vehicle also serves them over MAVLink FTP as @PARAM/param.pck; the form without it is
+test_gcs_clients.py's);
 `--master=udpout` lets the first commands reach the vehicle before MAVProxy has heard from it.
 
 The test clears the vehicle's mission first (pymavlink), so the AUTO that MAVProxy asks for
