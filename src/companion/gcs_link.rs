@@ -21,7 +21,7 @@ use tokio::net::UdpSocket;
 
 use super::gcs_signing::{GcsSigning, SigningCounters, SigningOptions};
 use crate::link::{Decoder, Endpoint, Frame, Framer, RawFrame};
-use crate::protocol::{Address, Outgoing, BROADCAST};
+use crate::protocol::{Address, Outgoing};
 
 /// How long a peer may be silent before it stops receiving telemetry.
 pub const PEER_TIMEOUT: Duration = Duration::from_secs(30);
@@ -129,32 +129,14 @@ impl GcsLink {
     /// signing is on): a targeted one to the peers that have its target system (or the fixed
     /// target when none has), the others to every peer.
     pub async fn forward(&mut self, msgs: &[(MavHeader, MavMessage)]) -> io::Result<Vec<Vec<u8>>> {
-        let now = Instant::now();
-        self.peers
-            .retain(|_, p| now.duration_since(p.last_heard) < PEER_TIMEOUT);
-        let mut frames = Vec::with_capacity(msgs.len());
-        self.signing.before_send(msgs.len());
-        for (header, msg) in msgs {
-            let mut bytes = Framer::frame_as(*header, msg);
-            self.signing.sign(&mut bytes);
-            let target = super::routing::target_of(msg).map(|(s, _)| s).unwrap_or(0);
-            let mut targets: Vec<SocketAddr> = self
-                .peers
-                .iter()
-                .filter(|(_, p)| target == 0 || p.ids.iter().any(|id| id.0 == target))
-                .map(|(a, _)| *a)
-                .collect();
-            if let Some(f) = self.fixed {
-                if !targets.contains(&f) && (target == 0 || targets.is_empty()) {
-                    targets.push(f);
-                }
-            }
-            for t in targets {
-                let _ = self.socket.send_to(&bytes, t).await;
-            }
-            frames.push(bytes);
-        }
-        Ok(frames)
+        let frames = msgs
+            .iter()
+            .map(|(header, msg)| {
+                let target = super::routing::target_of(msg).map_or(0, |(s, _)| s);
+                (Framer::frame_as(*header, msg), target)
+            })
+            .collect();
+        Ok(self.send_frames(frames).await)
     }
 
     /// Number of live peers (not counting a fixed udpout target that has not spoken).
@@ -247,22 +229,32 @@ impl GcsLink {
     /// Sends each message: to the peers that have the target address, or to every live peer
     /// (and the fixed target) when it is broadcast. Returns the encoded frames, for the tlog.
     pub async fn send(&mut self, out: &[Outgoing]) -> io::Result<Vec<Vec<u8>>> {
+        let frames = out
+            .iter()
+            .map(|o| (self.framer.frame(&o.msg), o.target.0))
+            .collect();
+        Ok(self.send_frames(frames).await)
+    }
+
+    /// Signs and sends each frame to the live peers that have its target system (0: every
+    /// peer), or to the fixed target when it is for everyone or no peer has it. Returns the
+    /// frames as sent.
+    async fn send_frames(&mut self, frames: Vec<(Vec<u8>, u8)>) -> Vec<Vec<u8>> {
         let now = Instant::now();
         self.peers
             .retain(|_, p| now.duration_since(p.last_heard) < PEER_TIMEOUT);
-        let mut frames = Vec::with_capacity(out.len());
-        self.signing.before_send(out.len());
-        for o in out {
-            let mut bytes = self.framer.frame(&o.msg);
+        self.signing.before_send(frames.len());
+        let mut sent = Vec::with_capacity(frames.len());
+        for (mut bytes, target) in frames {
             self.signing.sign(&mut bytes);
             let mut targets: Vec<SocketAddr> = self
                 .peers
                 .iter()
-                .filter(|(_, p)| o.target == BROADCAST || p.ids.iter().any(|id| id.0 == o.target.0))
+                .filter(|(_, p)| target == 0 || p.ids.iter().any(|id| id.0 == target))
                 .map(|(a, _)| *a)
                 .collect();
             if let Some(f) = self.fixed {
-                if !targets.contains(&f) && (o.target == BROADCAST || targets.is_empty()) {
+                if !targets.contains(&f) && (target == 0 || targets.is_empty()) {
                     targets.push(f);
                 }
             }
@@ -271,8 +263,8 @@ impl GcsLink {
                 // not stop the telemetry to the others.
                 let _ = self.socket.send_to(&bytes, t).await;
             }
-            frames.push(bytes);
+            sent.push(bytes);
         }
-        Ok(frames)
+        sent
     }
 }
