@@ -1,5 +1,5 @@
 //! Physics checks of the boat model: periods, balances and signs, each of which fails if a
-//! term of MODEL.md is missing or has the wrong sign.
+//! term of the model (docs/model.md) is missing or has the wrong sign.
 
 use sailmpc::model::{apparent_wind, forces, rk4_step, wrap_pi, Boat, Input, State, TrueWind};
 
@@ -184,7 +184,7 @@ fn wind_on_the_other_side_gives_the_mirror_image() {
 
 #[test]
 fn beam_reach_lands_near_the_check_values() {
-    // MODEL.md section 7: 2.6 / 3.5 / 4.25 m/s and 4.3 / 9.9 / 21 deg heel in 3 / 5 / 8 m/s.
+    // docs/model.md, reference values: 2.6 / 3.5 / 4.25 m/s and 4.3 / 9.9 / 21 deg heel in 3 / 5 / 8 m/s.
     for (tws, u, heel) in [(3.0, 2.6, 4.3), (5.0, 3.5, 9.9), (8.0, 4.25, 21.0)] {
         let (s, _, _) = beam_reach(180.0, tws);
         assert!((s.surge - u).abs() < 0.15, "{tws} m/s: surge {}", s.surge);

@@ -482,7 +482,7 @@ fn discussion(
                 "- **Steady yaw error and settling.** Both of our MPCs hold the heading within {worst:.2} deg in every phase \
                  (the paper: 6-31 deg) and settle in {:.1} and {:.1} s (the paper: 24 and 47 s), so the paper's comparison \
                  is here between numbers under a degree. Our MPC linearises at the measured state and keeps the affine \
-                 drift term (MODEL.md section 4). The paper linearised about a target state with zero speed, where every \
+                 drift term (docs/mpc.md). The paper linearised about a target state with zero speed, where every \
                  force vanishes and the Jacobian is of no use, so we cannot run its formulation to confirm that its \
                  offset comes from there; a prediction that cannot represent the weather helm the rudder must hold is \
                  the likely cause. What remains in ours is the cost's compromise: the collaborative cost trades yaw error also against roll and \
@@ -569,7 +569,7 @@ fn discussion(
         md,
         "- **Absolute values.** Our boat is slower on the four-point course than the paper's (mean surge {} against \
          2.35-2.65 m/s): two of the four legs are close-hauled (45 deg off the wind) in every reading of the paper's wind \
-         direction, and the MODEL.md sail table and resistance curve give this speed there. We did not tune the model \
+         direction, and the model's sail table and resistance curve (docs/model.md) give this speed there. We did not tune the model \
          toward the paper's numbers.\n",
         fp(ControllerKind::Collaborative).map(|m| format!("{:.2}", m.mean_surge)).unwrap_or_else(|| "-".into())
     );

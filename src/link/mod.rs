@@ -2,7 +2,7 @@
 //! MAVLink 2 message signing.
 //!
 //! The `mavlink` crate is used for framing only (its `udpin` mixes peers and answers whoever
-//! sent last, see DESIGN.md), so each server owns its sockets and feeds bytes through
+//! sent last), so each server owns its sockets and feeds bytes through
 //! [`framing::Decoder`].
 
 pub mod endpoint;

@@ -1,5 +1,5 @@
 //! The equations of motion, `x_dot = f(x, u, wind)`: kinematics (paper eq. 1) and the
-//! horizontal-body MMG dynamics with added mass (MODEL.md section 3).
+//! horizontal-body MMG dynamics with added mass (docs/model.md).
 
 use super::boat::Boat;
 use super::forces::forces;

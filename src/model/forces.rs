@@ -1,11 +1,11 @@
-//! Every force and moment of MODEL.md section 3, grouped as the model builds them: hull
+//! Every force and moment of the model (docs/model.md), grouped as the model builds them: hull
 //! lift/drag with damping, residuary resistance, rudder, sail, hydrostatic restoring moment and
 //! still-water damping. Each group is returned separately so that logs and tests can check the
 //! balances (hull and rudder side force against the sail's, for instance).
 //!
 //! Sign choices (pinned by tests here and in `tests/physics.rs`):
 //! - Rudder angle of attack `a_R = delta_r + gamma_R beta`, beta = atan2(v, u). The paper writes
-//!   `a_R = delta + beta`; MODEL.md writes `delta_r - gamma_R beta`, which would make a drifting
+//!   `a_R = delta + beta`; the opposite sign, `delta_r - gamma_R beta`, would make a drifting
 //!   boat's rudder push it further sideways. With `+`, a centred rudder on a boat drifting to
 //!   starboard makes a side force to port (it resists the drift), as a keel-like foil must.
 //! - Sail side force and heeling moment point to leeward (`side = sign(awa)`), the centre of
@@ -216,7 +216,7 @@ mod tests {
         let boat = Boat::fujin();
         let r2 = -resistance(&boat, &ahead(2.0)).x;
         let r3 = -resistance(&boat, &ahead(3.0)).x;
-        // MODEL.md: about 230 N at 2 m/s and 590 N at 3 m/s (227 and 585 by its own numbers).
+        // docs/model.md, reference values: about 230 N at 2 m/s and 590 N at 3 m/s (227 and 585 by its own numbers).
         assert!((r2 - 227.0).abs() < 5.0, "{r2}");
         assert!((r3 - 585.0).abs() < 10.0, "{r3}");
         assert!(

@@ -1,4 +1,4 @@
-//! The 4-DOF sailboat model of MODEL.md: state, inputs, forces, equations of motion and a
+//! The 4-DOF sailboat model (docs/model.md): state, inputs, forces, equations of motion and a
 //! fixed-step integrator. Everything here is a pure function of its arguments (time included),
 //! so the experiment runner, the emulator, the MPC and the benches share one model.
 //!
@@ -29,7 +29,7 @@ pub const NX: usize = 8;
 /// Number of inputs.
 pub const NU: usize = 2;
 
-/// Boat state `[x, y, psi, phi, u, v, r, p]` (MODEL.md section 1).
+/// Boat state `[x, y, psi, phi, u, v, r, p]` (docs/model.md, conventions).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct State {
     /// North position, m.

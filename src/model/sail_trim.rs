@@ -106,7 +106,7 @@ mod tests {
     #[test]
     fn matches_the_check_values_and_eases_as_the_wind_goes_aft() {
         let boat = Boat::fujin();
-        // MODEL.md section 7: 14, 19 and 23 deg of sail at 49, 54 and 58 deg apparent wind.
+        // docs/model.md, reference values: 14, 19 and 23 deg of sail at 49, 54 and 58 deg apparent wind.
         for (awa, sail) in [(49.0, 14.0), (54.0, 19.0), (58.0, 23.0)] {
             let got = boat.trim.optimal_sail(f64::to_radians(awa)).to_degrees();
             assert!((got - sail).abs() < 2.0, "awa {awa}: {got} deg");

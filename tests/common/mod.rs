@@ -21,7 +21,7 @@ use sailmpc::sitl::{params, Marker, Server, TimeMode, Vehicle, VehicleConfig};
 /// Longest wait for any one message; generous, since test machines are shared.
 pub const WAIT: Duration = Duration::from_secs(20);
 
-/// The companion's ids on the vehicle link (DESIGN.md).
+/// The companion's ids on the vehicle link (docs/architecture.md).
 pub const COMPANION: (u8, u8) = (1, 191);
 
 /// The four-point scenario of the repository.
