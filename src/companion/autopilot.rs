@@ -195,9 +195,9 @@ pub struct Autopilot {
     pending: Vec<Event>,
     /// The mission's opaque_id, so that a checkpoint names the mission it belongs to.
     mission_id: u32,
-    /// Behind a flight controller: the last item is reached when the flight controller says
-    /// so (its radius and its finish line), not by this autopilot's own rule.
-    fc_ends_mission: bool,
+    /// Behind a flight controller: marks are reached when the flight controller says so (see
+    /// [`Autopilot::leave_arrivals_to_the_fc`]), not by this autopilot's own rule.
+    fc_sequences: bool,
     /// DO_JUMPs taken in this run of the mission.
     jumps: JumpCounts,
     /// The timed station hold AUTO is in, if any.
@@ -251,29 +251,39 @@ impl Autopilot {
             position: Point::default(),
             pending: Vec::new(),
             mission_id: Mission::default().opaque_id(),
-            fc_ends_mission: false,
+            fc_sequences: false,
             jumps: JumpCounts::default(),
             hold: None,
         }
     }
 
-    /// Behind a flight controller, whose sequencing is the one that counts: on the last item
-    /// the boat sails on along the leg, past the mark, until the flight controller's own rule
-    /// (inside its WP_RADIUS, or past the finish line) ends the mission. Stopping at this
-    /// autopilot's radius would leave the boat short of the flight controller's.
-    pub fn leave_the_last_arrival_to_the_fc(&mut self, on: bool) {
-        self.fc_ends_mission = on;
+    /// Behind a flight controller, whose sequencing is the one that counts: a mark the boat
+    /// sails through (a waypoint without a hold, and the last item) is reached when the flight
+    /// controller says so (MISSION_CURRENT moves on); until then the boat sails on along the
+    /// leg, past the mark if need be. Turning at this autopilot's own radius would leave the
+    /// boat up to a radius off the next leg's line, on a course the flight controller does not
+    /// sail yet: on ArduPilot's SITL boat, whose S-curve target reaches a mark about 1.5 m from
+    /// it, a turn at 10 m put the boat 7.5 m off a close-hauled leg that it could not point
+    /// back to (results/ardupilot/SIDE_BY_SIDE.md, ct0_zoh). Items that hold or loiter still
+    /// start their hold at this autopilot's radius.
+    pub fn leave_arrivals_to_the_fc(&mut self, on: bool) {
+        self.fc_sequences = on;
     }
 
-    fn last_item_is_the_fcs(&self) -> bool {
-        self.fc_ends_mission
-            && self.mode == Mode::Auto
-            && next_sailed(
-                &self.mission.items,
-                self.current + 1,
-                &mut self.jumps.clone(),
-            )
-            .is_none()
+    fn arrival_is_the_fcs(&self) -> bool {
+        if !self.fc_sequences || self.mode != Mode::Auto {
+            return false;
+        }
+        let last = next_sailed(
+            &self.mission.items,
+            self.current + 1,
+            &mut self.jumps.clone(),
+        )
+        .is_none();
+        let passes_through = self.item(self.current).is_some_and(|i| {
+            i.command == MavCmd::MAV_CMD_NAV_WAYPOINT && hold_on_arrival(i.command, i.param1) == 0.0
+        });
+        last || passes_through
     }
 
     /// Replaces the parameters; the controller is rebuilt with them (its memory starts afresh).
@@ -647,7 +657,7 @@ impl Autopilot {
             let pos = target.leg.locate(&self.position);
             let distance = self.position.distance(&target.leg.to);
             let arrived = crate::guidance::reached(&target.leg, &self.position, target.radius);
-            if arrived && !self.last_item_is_the_fcs() {
+            if arrived && !self.arrival_is_the_fcs() {
                 self.arrive();
                 continue;
             }

@@ -8,11 +8,11 @@
 //! - **Mode and arming** are the flight controller's (HEARTBEAT). The companion commands only
 //!   in [`COMPANION_MODES`] (AUTO: the Lua script accepts the companion there and nowhere
 //!   else), armed, with a mission downloaded from the flight controller.
-//! - **The current item** is the flight controller's (MISSION_CURRENT). The companion's own
-//!   arrival rule may reach a mark first (its WP_RADIUS can be larger than the flight
-//!   controller's): it then sails the next leg until MISSION_CURRENT catches up. Only a
-//!   *change* of MISSION_CURRENT moves the companion's item, so a flight controller that is
-//!   one item behind does not pull the boat back.
+//! - **The current item** is the flight controller's (MISSION_CURRENT). A mark the boat sails
+//!   through is reached when MISSION_CURRENT moves on, not at the companion's own radius: the
+//!   boat sails on along the leg until then (see [`Autopilot::leave_arrivals_to_the_fc`]).
+//!   Only a *change* of MISSION_CURRENT moves the companion's item, so a flight controller
+//!   that is one item behind does not pull the boat back.
 //! - **Taking control** needs a fresh flight-controller heartbeat ([`FC_HEARTBEAT_TIMEOUT_MS`]),
 //!   a fresh state and wind (FS_SENS_TIMEOUT), and a rudder that is not driven stop to stop
 //!   ([`super::rudder_watch`]). Otherwise the companion sends nothing and the flight
@@ -105,7 +105,7 @@ impl Follower {
     pub fn new(boat: Boat, params: ParamStore) -> Self {
         let rudder_max = params.read_deg(&crate::control::RUD_MAX);
         let mut ap = Autopilot::new(boat, params.clone());
-        ap.leave_the_last_arrival_to_the_fc(true);
+        ap.leave_arrivals_to_the_fc(true);
         Follower {
             ap,
             failsafe: Failsafe::new(&params),
@@ -506,6 +506,38 @@ mod tests {
         telemetry(&mut view, 1500);
         let s = f.step(1500, &view);
         assert_eq!((s.input, s.standby), (None, Some(Standby::MissionComplete)));
+    }
+
+    #[test]
+    fn a_mark_on_the_way_is_left_when_the_flight_controller_moves_on() {
+        let mut f = follower();
+        let origin = GeoOrigin::from_degrees(HOME.0, HOME.1);
+        let mark = |seq, n, e| {
+            let (lat, lon) = origin.to_global(n, e);
+            let mut it = MissionItem::waypoint(seq, to_deg_e7(lat), to_deg_e7(lon));
+            it.frame = MavFrame::MAV_FRAME_GLOBAL;
+            it
+        };
+        // Mark 1 is 42 m away, inside the companion's 50 m radius; mark 2 beyond it.
+        let (m, _) = mission();
+        let items = vec![m.items[0].clone(), mark(1, 30.0, 30.0), mark(2, 200.0, 0.0)];
+        f.set_mission(Mission::new(items), vec![0, 1, 2]);
+        let mut params = crate::default_params();
+        params.set("WP_RADIUS", 50.0).expect("in range");
+        f.set_params(params);
+        let mut view = VehicleView::new(1);
+        view.fold(FC, &heartbeat(Mode::Auto, true));
+        view.fold(FC, &mission_current(1));
+        telemetry(&mut view, 1000);
+        let s = f.step(1000, &view);
+        assert!(s.input.is_some(), "{:?}", s.standby);
+        assert_eq!(f.autopilot().current_item(), 1, "{:?}", s.events);
+        assert!(!s.events.contains(&Event::ItemReached(1)), "{:?}", s.events);
+        // The flight controller reaches the mark by its own rule: now the companion turns.
+        view.fold(FC, &mission_current(2));
+        telemetry(&mut view, 1500);
+        f.step(1500, &view);
+        assert_eq!(f.autopilot().current_item(), 2);
     }
 
     #[test]
