@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# The project's one test command (README, .ci/run): formatting, lints, then every test in
-# release mode (the tests run simulations, and a release build is built once and reused), the
-# cargo fuzz targets of fuzz/ for a bounded time, then the pymavlink and MAVProxy tests of
+# The project's one test command (README, .ci/run): formatting, lints, then every test of
+# the workspace's two crates in release mode (the tests run simulations, and a release build
+# is built once and reused), the cargo fuzz targets of fuzz/ for a bounded time, then the pymavlink and MAVProxy tests of
 # tests/pymavlink against that release binary, in a Python virtual environment .venv with the
 # pinned versions of tests/pymavlink/requirements.txt (created on first use, reinstalled only
 # when the requirements change).
@@ -11,10 +11,10 @@ cd "$(dirname "$0")"
 echo "== cargo fmt --check (the crate and the fuzz crate)"
 cargo fmt --all -- --check
 cargo fmt --all --manifest-path fuzz/Cargo.toml -- --check
-echo "== cargo clippy (all targets, warnings are errors)"
-cargo clippy --release --all-targets -- -D warnings
-echo "== cargo test --release"
-cargo test --release
+echo "== cargo clippy (both crates, all targets, warnings are errors)"
+cargo clippy --release --workspace --all-targets -- -D warnings
+echo "== cargo test --release (both crates: sailmpc-core and sailmpc)"
+cargo test --release --workspace
 echo "== the criterion benches, each run once as a test (cargo test --release --benches)"
 cargo test --release --benches
 # The fuzz crate is a workspace of its own (fuzz/Cargo.toml): built here, on stable, with

@@ -1,43 +1,39 @@
 //! sailmpc: a MAVLink sailing companion with line-of-sight guidance and a model-predictive
-//! controller that sets sail and rudder together, plus the boat model it is built on.
+//! controller that sets sail and rudder together, its flight controller and boat emulator for
+//! the laptop, and the experiments.
 //!
-//! Layers, top to bottom (each depends only on those below it): `sweep` (every controller on
-//! a matrix of winds, and on mismatched boats), `identify` (fit a boat file to a log),
-//! `experiment` (the paper's runs and report), `protocol` (MAVLink
-//! microservices as state machines), `scenario` (files and the in-process simulation loop),
-//! `control` (MPC and baselines), `guidance` (LOS and waypoints), `params` (parameter tables
-//! and `.parm` files), `model` (the 4-DOF boat).
-//! Control, guidance and model are pure functions; time is an argument.
+//! Two crates. `sailmpc-core` (crates/sailmpc-core: model, params, control, guidance,
+//! scenario) is free of I/O and depends on neither tokio nor mavlink; it is re-exported here
+//! under the same paths. This crate adds, top to bottom (each depends only on those below
+//! it): `sweep` (every controller on a matrix of winds, and on mismatched boats), `identify`
+//! (fit a boat file to a log), `experiment` (the paper's runs and report), `companion` (the
+//! flight controller's services and the companion), `sitl` (the physics' MAVLink face),
+//! `protocol` (MAVLink microservices as state machines), `link` (endpoints, framing,
+//! signing), `plot` (SVG figures). `tests/layers.rs` checks the directions.
 
 pub mod companion;
-pub mod control;
 pub mod experiment;
-pub mod guidance;
 pub mod identify;
 pub mod link;
-pub mod model;
-pub mod params;
 pub mod plot;
 pub mod protocol;
-pub mod scenario;
 pub mod sitl;
 pub mod sweep;
 
+// The core crate's modules, at the paths the rest of the program has always used them by.
+pub use sailmpc_core::{control, guidance, model, params, scenario};
+
 /// Every parameter table of the program, in the order the parameters are served.
 pub fn param_tables() -> Vec<&'static [params::ParamDef]> {
-    vec![
-        companion::run::COMPANION_PARAMS,
-        control::PARAMS,
-        control::MPC_PARAMS,
-        control::SAILBOAT_PARAMS,
-        guidance::GUIDANCE_PARAMS,
-        guidance::NAVIGATOR_PARAMS,
-        guidance::SAILING_PARAMS,
+    let mut tables = vec![companion::run::COMPANION_PARAMS];
+    tables.extend(sailmpc_core::core_param_tables());
+    tables.extend([
         companion::autopilot::AUTOPILOT_PARAMS,
         companion::resume::RESUME_PARAMS,
         companion::failsafe::FAILSAFE_PARAMS,
         companion::vehicle_link::VEHICLE_LINK_PARAMS,
-    ]
+    ]);
+    tables
 }
 
 /// The parameters of `sailmpc sim`'s flight controller: the program's, and the output and

@@ -108,7 +108,7 @@ mod tests {
     /// A boat that turns instantly and slips `leeway` rad to starboard of its heading, on an
     /// east-going leg with the wind on the beam (so no beating): the steady cross-track error.
     fn steady_offset(kappa: f64, leeway: f64) -> f64 {
-        let mut params = crate::default_params();
+        let mut params = crate::core_params();
         params
             .apply_assignments(&[format!("LOS_INTEGRAL={kappa}")])
             .expect("gain");

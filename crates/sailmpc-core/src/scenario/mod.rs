@@ -165,7 +165,8 @@ pub struct Scenario {
     pub fixed_input: Option<FixedInput>,
     /// Geographic origin, if given.
     pub home: Option<Home>,
-    /// Parameter settings the scenario is defined with (its `[params]` table), as
+    /// Guidance and controller parameter settings the scenario is defined with (its
+    /// `[params]` table; only the core's parameters, [`crate::core_params`]), as
     /// `NAME=VALUE`: the paper's experiments fix the paper's guidance and roll reference here.
     pub params: Vec<String>,
     /// Whether the emulated wind vane has a wind speed sensor (`wind_speed_sensor`, default
@@ -207,13 +208,16 @@ pub enum ScenarioError {
 const BUILT_IN: &[(&str, &str)] = &[
     (
         "sitl/four_point.toml",
-        include_str!("../../sitl/four_point.toml"),
+        include_str!("../../../../sitl/four_point.toml"),
     ),
     (
         "sitl/sidewind.toml",
-        include_str!("../../sitl/sidewind.toml"),
+        include_str!("../../../../sitl/sidewind.toml"),
     ),
-    ("sitl/upwind.toml", include_str!("../../sitl/upwind.toml")),
+    (
+        "sitl/upwind.toml",
+        include_str!("../../../../sitl/upwind.toml"),
+    ),
 ];
 
 impl Scenario {
@@ -247,7 +251,8 @@ impl Scenario {
         let f: ScenarioFile = toml::from_str(text).map_err(|e| invalid(e.to_string()))?;
         validate(&f).map_err(invalid)?;
         let params: Vec<String> = f.params.iter().map(|(k, v)| format!("{k}={v}")).collect();
-        crate::default_params()
+        // The guidance and controller parameters a scenario is defined with: the core's.
+        crate::core_params()
             .apply_assignments(&params)
             .map_err(|e| invalid(format!("[params]: {e}")))?;
         let boat = match &f.boat {
@@ -363,8 +368,8 @@ fn validate(f: &ScenarioFile) -> Result<(), String> {
 mod tests {
     use super::*;
 
-    const SIDEWIND: &str = include_str!("../../sitl/sidewind.toml");
-    const FOUR_POINT: &str = include_str!("../../sitl/four_point.toml");
+    const SIDEWIND: &str = include_str!("../../../../sitl/sidewind.toml");
+    const FOUR_POINT: &str = include_str!("../../../../sitl/four_point.toml");
 
     fn refuse(text: &str) -> String {
         match Scenario::from_toml(text, Path::new("sitl/x.toml")) {

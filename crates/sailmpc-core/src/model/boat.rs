@@ -295,7 +295,7 @@ impl Boat {
 
     /// The project's reference boat, `params/fujin.toml`, compiled in.
     pub fn fujin() -> Self {
-        const FUJIN: &str = include_str!("../../params/fujin.toml");
+        const FUJIN: &str = include_str!("../../../../params/fujin.toml");
         match Self::from_toml(FUJIN, Path::new(FUJIN_PATH)) {
             Ok(boat) => boat,
             // The file is part of the source tree and covered by tests; failing here is a build bug.
@@ -495,7 +495,7 @@ fn violation(field: &str, value: &str, reason: &str) -> Violation {
 mod tests {
     use super::*;
 
-    const FUJIN: &str = include_str!("../../params/fujin.toml");
+    const FUJIN: &str = include_str!("../../../../params/fujin.toml");
 
     fn refuse(text: &str) -> String {
         match Boat::from_toml(text, Path::new("test.toml")) {
