@@ -1,4 +1,6 @@
-//! MAVLink microservices of the vehicle side as explicit state machines.
+//! MAVLink microservices of the vehicle side as explicit state machines, and the conventions
+//! the emulator, the flight controller and the companion share (servo map, output rules and
+//! the servo contract, the lockstep handshake, NAMED_VALUE_FLOAT names).
 //!
 //! Nothing here touches sockets, clocks or tasks: inputs are decoded messages with the sender's
 //! `(system, component)` id and the time as `now_ms`, outputs are [`Outgoing`] messages for the
@@ -8,12 +10,16 @@ use mavlink::dialects::ardupilotmega::{MavMessage, MavSeverity, STATUSTEXT_DATA}
 
 pub mod commands;
 pub mod ftp;
+pub mod lockstep;
 pub mod mission;
 pub mod mission_client;
 pub mod mission_commands;
 pub mod mission_sequence;
+pub mod named_value;
+pub mod outputs;
 pub mod param_pack;
 pub mod params;
+pub mod servo;
 pub mod text_limit;
 pub use crate::params::parm_file;
 

@@ -2,12 +2,15 @@
 //! protocol and loadable from `.parm` files: servo slew limits and sensor noise levels; and
 //! the few ArduPilot parameters the emulator obeys as ArduPilot does: the SERVOn_FUNCTION of
 //! its outputs (stock sailboat: SERVO1 GroundSteering, SERVO3 Throttle, SERVO4 MainSail) and
-//! SYSID_MYGCS, the one system RC_CHANNELS_OVERRIDE is taken from.
+//! SYSID_MYGCS, the one system RC_CHANNELS_OVERRIDE is taken from (those are the flight
+//! controller's, in [`crate::protocol::outputs`]).
 
 use crate::protocol::params::{ParamDef, ParamKind, ParamStore};
 
-use super::outputs::function;
 use super::sensors::Noise;
+pub use crate::protocol::outputs::{
+    servo_functions, sysid_mygcs, OUTPUT_PARAMS, SERVO_FUNCTIONS, SYSID_MYGCS,
+};
 
 /// Rudder servo slew limit.
 pub const RUD_SLEW: &str = "SIM_RUD_SLEW";
@@ -23,16 +26,6 @@ pub const GPS_NOISE: &str = "SIM_GPS_NOISE";
 pub const WSPD_NOISE: &str = "SIM_WSPD_NOISE";
 /// Wind direction noise.
 pub const WDIR_NOISE: &str = "SIM_WDIR_NOISE";
-
-/// SERVO1..SERVO4 output functions (ArduPilot's names; the emulator has four outputs).
-pub const SERVO_FUNCTIONS: [&str; 4] = [
-    "SERVO1_FUNCTION",
-    "SERVO2_FUNCTION",
-    "SERVO3_FUNCTION",
-    "SERVO4_FUNCTION",
-];
-/// The ground station's system id: RC_CHANNELS_OVERRIDE from any other system is dropped.
-pub const SYSID_MYGCS: &str = "SYSID_MYGCS";
 
 const fn real(
     name: &'static str,
@@ -105,48 +98,6 @@ pub const PARAMS: &[ParamDef] = &[
     ),
 ];
 
-/// The flight controller's output and ground-station parameters, ArduPilot's own defaults for
-/// a sailboat (Rover's firmware defaults plus the SITL sailboat.parm): the rudder on SERVO1,
-/// the mainsail on SERVO4. Both stand-ins for ArduPilot hold them: the emulator's physics
-/// (`sailmpc sitl`) and `sailmpc sim`'s flight controller.
-pub const OUTPUT_PARAMS: &[ParamDef] = &[
-    ParamDef::int(
-        SERVO_FUNCTIONS[0],
-        function::GROUND_STEERING as f32,
-        -1.0,
-        255.0,
-        "SERVO1 output function (26 GroundSteering = rudder, 0 = free for DO_SET_SERVO)",
-    ),
-    ParamDef::int(
-        SERVO_FUNCTIONS[1],
-        function::NONE as f32,
-        -1.0,
-        255.0,
-        "SERVO2 output function (drives nothing on this boat)",
-    ),
-    ParamDef::int(
-        SERVO_FUNCTIONS[2],
-        function::THROTTLE as f32,
-        -1.0,
-        255.0,
-        "SERVO3 output function (70 Throttle; drives nothing on this boat)",
-    ),
-    ParamDef::int(
-        SERVO_FUNCTIONS[3],
-        function::MAINSAIL as f32,
-        -1.0,
-        255.0,
-        "SERVO4 output function (89 MainSail = sail, 0 = free for DO_SET_SERVO)",
-    ),
-    ParamDef::int(
-        SYSID_MYGCS,
-        255.0,
-        1.0,
-        255.0,
-        "Ground station system id; RC_CHANNELS_OVERRIDE from others is ignored",
-    ),
-];
-
 /// A store holding the table at its defaults.
 pub fn store() -> ParamStore {
     match ParamStore::new(&[PARAMS, OUTPUT_PARAMS]) {
@@ -180,23 +131,6 @@ pub fn noise(store: &ParamStore) -> Noise {
 pub fn slew(store: &ParamStore) -> (f64, f64) {
     let get = |name| f64::from(store.get(name).unwrap_or(0.0)).to_radians();
     (get(RUD_SLEW), get(SAIL_SLEW))
-}
-
-/// The function of every output, SERVO1 first; outputs past the table have function 0, as an
-/// unassigned ArduPilot output.
-pub fn servo_functions(store: &ParamStore) -> [i32; super::outputs::NUM_SERVO_CHANNELS as usize] {
-    let mut out = [function::NONE; super::outputs::NUM_SERVO_CHANNELS as usize];
-    for (slot, name) in out.iter_mut().zip(SERVO_FUNCTIONS) {
-        // Int parameters hold whole numbers within -1..255, so the cast is exact.
-        *slot = store.get(name).map_or(function::NONE, |v| v as i32);
-    }
-    out
-}
-
-/// The ground station's system id.
-pub fn sysid_mygcs(store: &ParamStore) -> u8 {
-    // Within 1..255 by the table's range.
-    store.get(SYSID_MYGCS).map_or(255, |v| v as u8)
 }
 
 #[cfg(test)]

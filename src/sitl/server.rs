@@ -23,7 +23,7 @@ use tokio::time::{Instant, MissedTickBehavior};
 use crate::link::{Decoder, Endpoint, Framer};
 use crate::protocol::{Address, Outgoing, BROADCAST};
 
-use super::lockstep::{emulator_marker, Decision, Lockstep, Marker};
+use crate::protocol::lockstep::{emulator_marker, Decision, Lockstep, Marker};
 use super::telemetry::status_text;
 use super::vehicle::Vehicle;
 
@@ -35,7 +35,7 @@ pub enum TimeMode {
         /// Ratio of simulated to wall time, > 0.
         speedup: f64,
     },
-    /// Simulated time advances only on the companion's markers (see [`super::lockstep`]).
+    /// Simulated time advances only on the companion's markers (see [`crate::protocol::lockstep`]).
     Lockstep {
         /// Default advance per marker, s.
         period_s: f64,

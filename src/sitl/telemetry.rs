@@ -8,11 +8,12 @@ use mavlink::dialects::ardupilotmega::{
     GpsFixType, MavAutopilot, MavMessage, MavModeFlag, MavProtocolCapability, MavState,
     MavSysStatusSensor, MavType, ATTITUDE_DATA, AUTOPILOT_VERSION_DATA, GLOBAL_POSITION_INT_DATA,
     GPS_RAW_INT_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA,
-    NAMED_VALUE_FLOAT_DATA, SERVO_OUTPUT_RAW_DATA, SYSTEM_TIME_DATA, SYS_STATUS_DATA, WIND_DATA,
+    SERVO_OUTPUT_RAW_DATA, SYSTEM_TIME_DATA, SYS_STATUS_DATA, WIND_DATA,
 };
-use mavlink::types::CharArray;
 
 use crate::model::{apparent_wind, wrap_2pi, wrap_pi, State, TrueWind};
+
+pub use crate::protocol::named_value::{float_name, named_float};
 
 use super::sensors::{to_deg_e7, GeoOrigin, Sensors};
 use super::streams::Stream;
@@ -64,25 +65,6 @@ pub fn heartbeat() -> MavMessage {
         system_status: MavState::MAV_STATE_ACTIVE,
         mavlink_version: 3,
     })
-}
-
-/// A NAMED_VALUE_FLOAT; `name` is cut to the 10 bytes the field holds.
-pub fn named_float(time_boot_ms: u32, name: &str, value: f32) -> MavMessage {
-    let mut bytes = [0u8; 10];
-    let len = name.len().min(10);
-    bytes[..len].copy_from_slice(&name.as_bytes()[..len]);
-    MavMessage::NAMED_VALUE_FLOAT(NAMED_VALUE_FLOAT_DATA {
-        time_boot_ms,
-        value,
-        name: CharArray::new(bytes),
-    })
-}
-
-/// The name of a NAMED_VALUE_FLOAT, up to the first NUL.
-pub fn float_name(name: &CharArray<10>) -> &str {
-    let bytes: &[u8; 10] = name;
-    let end = bytes.iter().position(|&b| b == 0).unwrap_or(10);
-    std::str::from_utf8(&bytes[..end]).unwrap_or("")
 }
 
 /// Centidegrees 0..35999 of a compass angle.

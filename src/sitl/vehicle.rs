@@ -7,7 +7,7 @@
 //! Where it stands in for ArduPilot it refuses what ArduPilot refuses: DO_SET_SERVO on an
 //! output a SERVOn_FUNCTION drives, RC_CHANNELS_OVERRIDE from anyone but SYSID_MYGCS, an
 //! interval for NAMED_VALUE_FLOAT, a reboot while armed. The companion steers through
-//! MAV_CMD_USER_1 ([`super::outputs`]), as a Lua script lets it on the real one.
+//! MAV_CMD_USER_1 ([`crate::protocol::outputs`]), as a Lua script lets it on the real one.
 
 use mavlink::dialects::ardupilotmega::{
     MavCmd, MavMessage, MavResult, COMMAND_ACK_DATA, MESSAGE_INTERVAL_DATA,
@@ -18,10 +18,10 @@ use crate::protocol::params::{Pacing, ParamServer, ParamStore};
 use crate::protocol::{addressed_to, Address, Outgoing};
 use crate::scenario::{Scenario, WindField};
 
-use super::outputs::{self, function, Holds};
+use crate::protocol::outputs::{self, function, Holds};
 use super::params;
 use super::sensors::{GeoOrigin, Sensors};
-use super::servo::{Servo, ServoMap, RUDDER_CHANNEL, SAIL_CHANNEL};
+use crate::protocol::servo::{Servo, ServoMap, RUDDER_CHANNEL, SAIL_CHANNEL};
 use super::streams::{Interval, Stream, Streams};
 use super::telemetry::{self, info_text, Truth};
 

@@ -6,6 +6,8 @@
 
 use mavlink::dialects::ardupilotmega::MavResult;
 
+use crate::protocol::params::{ParamDef, ParamStore};
+
 /// Outputs a SITL build has (`NUM_SERVO_CHANNELS` is 32 on boards with more than 1 MB of
 /// flash, SITL among them); DO_SET_SERVO on a channel beyond it fails without a text.
 pub const NUM_SERVO_CHANNELS: u8 = 32;
@@ -244,6 +246,75 @@ impl Holds {
     pub fn is_empty(&self) -> bool {
         self.holds.is_empty()
     }
+}
+
+/// SERVO1..SERVO4 output functions (ArduPilot's names; the emulator has four outputs).
+pub const SERVO_FUNCTIONS: [&str; 4] = [
+    "SERVO1_FUNCTION",
+    "SERVO2_FUNCTION",
+    "SERVO3_FUNCTION",
+    "SERVO4_FUNCTION",
+];
+/// The ground station's system id: RC_CHANNELS_OVERRIDE from any other system is dropped.
+pub const SYSID_MYGCS: &str = "SYSID_MYGCS";
+
+/// The flight controller's output and ground-station parameters, ArduPilot's own defaults for
+/// a sailboat (Rover's firmware defaults plus the SITL sailboat.parm): the rudder on SERVO1,
+/// the mainsail on SERVO4. Both stand-ins for ArduPilot hold them: the emulator's physics
+/// (`sailmpc sitl`) and `sailmpc sim`'s flight controller.
+pub const OUTPUT_PARAMS: &[ParamDef] = &[
+    ParamDef::int(
+        SERVO_FUNCTIONS[0],
+        function::GROUND_STEERING as f32,
+        -1.0,
+        255.0,
+        "SERVO1 output function (26 GroundSteering = rudder, 0 = free for DO_SET_SERVO)",
+    ),
+    ParamDef::int(
+        SERVO_FUNCTIONS[1],
+        function::NONE as f32,
+        -1.0,
+        255.0,
+        "SERVO2 output function (drives nothing on this boat)",
+    ),
+    ParamDef::int(
+        SERVO_FUNCTIONS[2],
+        function::THROTTLE as f32,
+        -1.0,
+        255.0,
+        "SERVO3 output function (70 Throttle; drives nothing on this boat)",
+    ),
+    ParamDef::int(
+        SERVO_FUNCTIONS[3],
+        function::MAINSAIL as f32,
+        -1.0,
+        255.0,
+        "SERVO4 output function (89 MainSail = sail, 0 = free for DO_SET_SERVO)",
+    ),
+    ParamDef::int(
+        SYSID_MYGCS,
+        255.0,
+        1.0,
+        255.0,
+        "Ground station system id; RC_CHANNELS_OVERRIDE from others is ignored",
+    ),
+];
+
+/// The function of every output, SERVO1 first; outputs past the table have function 0, as an
+/// unassigned ArduPilot output.
+pub fn servo_functions(store: &ParamStore) -> [i32; NUM_SERVO_CHANNELS as usize] {
+    let mut out = [function::NONE; NUM_SERVO_CHANNELS as usize];
+    for (slot, name) in out.iter_mut().zip(SERVO_FUNCTIONS) {
+        // Int parameters hold whole numbers within -1..255, so the cast is exact.
+        *slot = store.get(name).map_or(function::NONE, |v| v as i32);
+    }
+    out
+}
+
+/// The ground station's system id.
+pub fn sysid_mygcs(store: &ParamStore) -> u8 {
+    // Within 1..255 by the table's range.
+    store.get(SYSID_MYGCS).map_or(255, |v| v as u8)
 }
 
 #[cfg(test)]

@@ -23,7 +23,7 @@
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 
-use super::telemetry::{float_name, named_float};
+use super::named_value::{float_name, named_float};
 
 /// Name of the marker NAMED_VALUE_FLOAT.
 pub const MARKER_NAME: &str = "LOCKSTEP";
