@@ -23,9 +23,9 @@ use tokio::time::{Instant, MissedTickBehavior};
 use crate::link::{Decoder, Endpoint, Framer};
 use crate::protocol::{Address, Outgoing, BROADCAST};
 
-use crate::protocol::lockstep::{emulator_marker, Decision, Lockstep, Marker};
 use super::telemetry::status_text;
 use super::vehicle::Vehicle;
+use crate::protocol::lockstep::{emulator_marker, Decision, Lockstep, Marker};
 
 /// How simulated time relates to wall time.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -43,13 +43,7 @@ impl Truth {
 
     /// Velocity over ground (north, east), m/s, from the model's kinematics.
     pub fn ground_velocity(&self) -> (f64, f64) {
-        let s = &self.state;
-        let (sin_psi, cos_psi) = s.heading.sin_cos();
-        let sway = s.sway * s.heel.cos();
-        (
-            s.surge * cos_psi - sway * sin_psi,
-            s.surge * sin_psi + sway * cos_psi,
-        )
+        self.state.ground_velocity()
     }
 }
 

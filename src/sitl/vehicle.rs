@@ -18,12 +18,12 @@ use crate::protocol::params::{Pacing, ParamServer, ParamStore};
 use crate::protocol::{addressed_to, Address, Outgoing};
 use crate::scenario::{Scenario, WindField};
 
-use crate::protocol::outputs::{self, function, Holds};
 use super::params;
 use super::sensors::{GeoOrigin, Sensors};
-use crate::protocol::servo::{Servo, ServoMap, RUDDER_CHANNEL, SAIL_CHANNEL};
 use super::streams::{Interval, Stream, Streams};
 use super::telemetry::{self, info_text, Truth};
+use crate::protocol::outputs::{self, function, Holds};
+use crate::protocol::servo::{Servo, ServoMap, RUDDER_CHANNEL, SAIL_CHANNEL};
 
 /// ArduPilot SITL's default home (Canberra Model Aircraft Club), used when nothing else says.
 pub const DEFAULT_HOME: (f64, f64) = (-35.363261, 149.165230);

@@ -13,7 +13,7 @@ pub fn derivatives(boat: &Boat, state: &State, input: &Input, wind: &TrueWind) -
     let m = boat.hull.mass;
     let (u, v, r, p) = (state.surge, state.sway, state.yaw_rate, state.roll_rate);
     let (sin_phi, cos_phi) = state.heel.sin_cos();
-    let (sin_psi, cos_psi) = state.heading.sin_cos();
+    let ground = state.ground_velocity();
     let (s2, c2, sc) = (sin_phi * sin_phi, cos_phi * cos_phi, sin_phi * cos_phi);
 
     let m_surge = m + i.added_mass_x;
@@ -24,8 +24,8 @@ pub fn derivatives(boat: &Boat, state: &State, input: &Input, wind: &TrueWind) -
     let i_yaw_heeled = i_pitch * s2 + i_yaw * c2;
 
     State {
-        north: u * cos_psi - v * cos_phi * sin_psi,
-        east: u * sin_psi + v * cos_phi * cos_psi,
+        north: ground.0,
+        east: ground.1,
         heading: r * cos_phi,
         heel: p,
         surge: (f.x + m_sway * v * r) / m_surge,

@@ -79,6 +79,19 @@ impl State {
         }
     }
 
+    /// Velocity over ground (north, east), m/s: the surge along the heading and the sway seen
+    /// level (heel tilts it out of the horizontal, `v cos phi`), as the kinematics move the
+    /// boat. The one place this is written: the equations of motion, the emulator's telemetry
+    /// and the flight controller's all use it.
+    pub fn ground_velocity(&self) -> (f64, f64) {
+        let (sin_psi, cos_psi) = self.heading.sin_cos();
+        let sway = self.sway * self.heel.cos();
+        (
+            self.surge * cos_psi - sway * sin_psi,
+            self.surge * sin_psi + sway * cos_psi,
+        )
+    }
+
     /// True when every component is a finite number.
     pub fn is_finite(&self) -> bool {
         self.to_array().iter().all(|v| v.is_finite())
