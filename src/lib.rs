@@ -8,10 +8,15 @@
 //! `control` (MPC and baselines), `guidance` (LOS and waypoints), `params` (parameter tables
 //! and `.parm` files), `model` (the 4-DOF boat).
 //! Control, guidance and model are pure functions; time is an argument.
+//! On board, `flight_controller` (ArduPilot Rover's role) and `companion` (component 191 behind
+//! it) neither import the other; both stand on `vehicle_link` (a MAVLink link to a vehicle and
+//! the view folded from it) and `autopilot` (modes, mission execution, failsafe rules).
 
+pub mod autopilot;
 pub mod companion;
 pub mod control;
 pub mod experiment;
+pub mod flight_controller;
 pub mod guidance;
 pub mod identify;
 pub mod link;
@@ -22,21 +27,22 @@ pub mod protocol;
 pub mod scenario;
 pub mod sitl;
 pub mod sweep;
+pub mod vehicle_link;
 
 /// Every parameter table of the program, in the order the parameters are served.
 pub fn param_tables() -> Vec<&'static [params::ParamDef]> {
     vec![
-        companion::run::COMPANION_PARAMS,
+        flight_controller::run::COMPANION_PARAMS,
         control::PARAMS,
         control::MPC_PARAMS,
         control::SAILBOAT_PARAMS,
         guidance::GUIDANCE_PARAMS,
         guidance::NAVIGATOR_PARAMS,
         guidance::SAILING_PARAMS,
-        companion::autopilot::AUTOPILOT_PARAMS,
-        companion::resume::RESUME_PARAMS,
-        companion::failsafe::FAILSAFE_PARAMS,
-        companion::vehicle_link::VEHICLE_LINK_PARAMS,
+        autopilot::AUTOPILOT_PARAMS,
+        flight_controller::resume::RESUME_PARAMS,
+        autopilot::failsafe::FAILSAFE_PARAMS,
+        vehicle_link::VEHICLE_LINK_PARAMS,
     ]
 }
 

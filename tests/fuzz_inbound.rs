@@ -10,9 +10,9 @@ use mavlink::dialects::ardupilotmega::{
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use sailmpc::companion::autopilot::Autopilot;
-use sailmpc::companion::gcs::GcsSession;
-use sailmpc::companion::telemetry::Snapshot;
+use sailmpc::autopilot::Autopilot;
+use sailmpc::flight_controller::gcs::GcsSession;
+use sailmpc::flight_controller::telemetry::Snapshot;
 use sailmpc::link::{Decoder, Frame, Framer};
 use sailmpc::model::Boat;
 use sailmpc::protocol::mission::Mission;

@@ -4,7 +4,7 @@
 use mavlink::dialects::ardupilotmega::{MavMessage, HEARTBEAT_DATA, SETUP_SIGNING_DATA};
 use mavlink::MavHeader;
 
-use sailmpc::companion::gcs_signing::{GcsSigning, SigningOptions};
+use sailmpc::flight_controller::gcs_signing::{GcsSigning, SigningOptions};
 use sailmpc::link::signing::{check, SecretKey, TIMESTAMP_MAX};
 use sailmpc::link::Framer;
 
@@ -98,7 +98,7 @@ fn the_gcs_fuzz_dictionary_names_every_parameter() {
 // used the boat's whole 35 deg.
 #[test]
 fn every_controller_keeps_the_rudder_within_rud_max() {
-    use sailmpc::companion::autopilot::{Autopilot, Mode};
+    use sailmpc::autopilot::{Autopilot, Mode};
     use sailmpc::model::{Boat, State, TrueWind};
     use sailmpc::protocol::mission::Mission;
 

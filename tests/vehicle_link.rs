@@ -12,17 +12,17 @@ use std::time::{Duration, Instant};
 use mavlink::dialects::ardupilotmega::{MavAutopilot, MavCmd, MavMessage, MavType};
 
 use common::*;
-use sailmpc::companion::estimator::VehicleView;
-use sailmpc::companion::vehicle_link::{
-    LinkConfig, LinkFrame, Notice, ServoConfig, ServoPath, VehicleLink, VehicleLinkError,
-    SERVO_HOLD_MS, VEHICLE_LINK_PARAMS,
-};
 use sailmpc::control::ControllerKind;
 use sailmpc::link::{Decoder, Endpoint};
 use sailmpc::model::{wrap_pi, Input, State};
 use sailmpc::params::ParamStore;
 use sailmpc::scenario::{simulate, Scenario, Timing};
 use sailmpc::sitl::{TimeMode, Vehicle};
+use sailmpc::vehicle_link::view::VehicleView;
+use sailmpc::vehicle_link::{
+    LinkConfig, LinkFrame, Notice, ServoConfig, ServoPath, VehicleLink, VehicleLinkError,
+    SERVO_HOLD_MS, VEHICLE_LINK_PARAMS,
+};
 
 const PERIOD_MS: u64 = 500;
 const LOCKSTEP: TimeMode = TimeMode::Lockstep { period_s: 0.5 };
@@ -173,7 +173,7 @@ async fn lockstep_ticks_are_one_period_apart_and_the_estimate_is_the_emulators_t
     let home = last.view.home_point().expect("home");
     assert_eq!(
         home.source,
-        sailmpc::companion::estimator::HomeSource::HomePosition
+        sailmpc::vehicle_link::view::HomeSource::HomePosition
     );
     // Positive rudder turns the bow to starboard: the truth and the estimate agree it did.
     let turned = wrap_pi(shadow.at(3000).heading - shadow.at(0).heading);
@@ -202,7 +202,7 @@ async fn lockstep_ticks_are_one_period_apart_and_the_estimate_is_the_emulators_t
         }
         out
     };
-    use sailmpc::companion::vehicle_link::Direction;
+    use sailmpc::vehicle_link::Direction;
     let inbound = decode(Direction::Inbound);
     let attitudes = inbound
         .iter()
@@ -438,7 +438,7 @@ impl sailmpc::scenario::ControlLaw for Hold<'_> {
 #[allow(deprecated)]
 #[tokio::test]
 async fn legacy_data_streams_set_the_rates_on_old_firmware() {
-    use sailmpc::companion::vehicle_link::{Direction, StreamRequest};
+    use sailmpc::vehicle_link::{Direction, StreamRequest};
     let addr = start_tcp(vehicle(&four_point(), None), LOCKSTEP).await;
     let cfg = LinkConfig {
         streams: StreamRequest::DataStream,
@@ -521,7 +521,7 @@ async fn after_a_flight_controller_reboot_the_streams_are_asked_for_again() {
         let mut d = Decoder::new();
         let mut n = 0;
         while let Ok(f) = tap.try_recv() {
-            if f.direction == sailmpc::companion::vehicle_link::Direction::Inbound {
+            if f.direction == sailmpc::vehicle_link::Direction::Inbound {
                 d.push(&f.tlog_record()[8..]);
                 while let Some((_, m)) = d.next_message() {
                     n += usize::from(matches!(m, MavMessage::LOCAL_POSITION_NED(_)));

@@ -9,8 +9,8 @@
 
 use libfuzzer_sys::fuzz_target;
 
-use sailmpc::companion::gcs::GcsSession;
-use sailmpc::companion::telemetry::Snapshot;
+use sailmpc::flight_controller::gcs::GcsSession;
+use sailmpc::flight_controller::telemetry::Snapshot;
 use sailmpc::guidance::geo::GeoOrigin;
 use sailmpc::link::Frame;
 use sailmpc::model::{State, TrueWind};

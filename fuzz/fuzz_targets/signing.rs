@@ -15,7 +15,7 @@
 use libfuzzer_sys::fuzz_target;
 
 use mavlink::dialects::ardupilotmega::{MavMessage, HEARTBEAT_DATA};
-use sailmpc::companion::gcs_signing::{GcsSigning, SigningOptions};
+use sailmpc::flight_controller::gcs_signing::{GcsSigning, SigningOptions};
 use sailmpc::link::signing::{self, check, SecretKey, Signer, Timestamps, Verdict, TIMESTAMP_MAX};
 use sailmpc::link::{Decoder, Frame, Framer};
 use sailmpc_fuzz::{for_each_frame, GCS_IDS};

@@ -1,5 +1,5 @@
 //! Fuzz target: whatever the flight controller sends. The input's bytes (see `sailmpc_fuzz`)
-//! go through the link's Decoder into the estimator (VehicleView::fold, which the vehicle link
+//! go through the link's Decoder into the vehicle view (VehicleView::fold, which the vehicle link
 //! calls for every message: ATTITUDE, GLOBAL_POSITION_INT, LOCAL_POSITION_NED, WIND,
 //! NAMED_VALUE_FLOAT, HOME_POSITION, ...). After every frame: no panic, the vehicle clock never
 //! runs backwards, and the state, true wind and apparent wind it yields are finite (heading in
@@ -12,8 +12,8 @@ use std::f64::consts::TAU;
 
 use libfuzzer_sys::fuzz_target;
 
-use sailmpc::companion::autopilot::Mode;
-use sailmpc::companion::estimator::VehicleView;
+use sailmpc::autopilot::Mode;
+use sailmpc::vehicle_link::view::VehicleView;
 use sailmpc::guidance::geo::GeoOrigin;
 use sailmpc::link::Frame;
 use sailmpc::protocol::mission::Mission;

@@ -40,7 +40,7 @@ pub const GCS_IDS: &[u32] = &[
     256, // SETUP_SIGNING
 ];
 
-/// The message ids for the vehicle side: the flight controller's telemetry the estimator
+/// The message ids for the vehicle side: the flight controller's telemetry the vehicle view
 /// folds, and what the vehicle link forwards.
 pub const VEHICLE_IDS: &[u32] = &[
     0,   // HEARTBEAT
@@ -126,7 +126,7 @@ pub fn sender(header: &mavlink::MavHeader) -> (u8, u8) {
 
 /// Panics unless `input` is one the servos may be given: finite, the sail within its 0-90 deg
 /// travel, the rudder within RUD_MAX of the autopilot's parameters.
-pub fn check_input(ap: &sailmpc::companion::autopilot::Autopilot, input: sailmpc::model::Input) {
+pub fn check_input(ap: &sailmpc::autopilot::Autopilot, input: sailmpc::model::Input) {
     let rudder_max = ap.params().read_deg(&sailmpc::control::RUD_MAX);
     let ok = input.sail.is_finite()
         && input.rudder.is_finite()
@@ -142,8 +142,8 @@ pub fn check_input(ap: &sailmpc::companion::autopilot::Autopilot, input: sailmpc
 
 /// A fresh autopilot with every parameter at its default, sailing the Fujin boat (parsed once:
 /// parsing its TOML would otherwise cost most of a run).
-pub fn autopilot() -> sailmpc::companion::autopilot::Autopilot {
+pub fn autopilot() -> sailmpc::autopilot::Autopilot {
     static BOAT: std::sync::OnceLock<sailmpc::model::Boat> = std::sync::OnceLock::new();
     let boat = BOAT.get_or_init(sailmpc::model::Boat::fujin).clone();
-    sailmpc::companion::autopilot::Autopilot::new(boat, sailmpc::default_params())
+    sailmpc::autopilot::Autopilot::new(boat, sailmpc::default_params())
 }

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use clap::Args;
 
 use sailmpc::companion::behind;
-use sailmpc::companion::run::{run, CompanionConfig, StopWhen};
+use sailmpc::flight_controller::run::{run, CompanionConfig, StopWhen};
 use sailmpc::link::Endpoint;
 use sailmpc::model::Boat;
 

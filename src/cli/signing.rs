@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use sailmpc::companion::gcs_signing::SigningOptions;
+use sailmpc::flight_controller::gcs_signing::SigningOptions;
 use sailmpc::link::signing::SecretKey;
 
 /// MAVLink 2 signing on the GCS link (off unless a key is given or stored).

@@ -11,8 +11,8 @@ use clap::Args;
 use mavlink::dialects::ardupilotmega::{MavCmd, MavFrame};
 
 use sailmpc::companion::behind::{self, BehindConfig};
-use sailmpc::companion::run::{run, CompanionConfig, CompanionPort, RunSummary, StopWhen};
-use sailmpc::companion::summary;
+use sailmpc::flight_controller::run::{run, CompanionConfig, CompanionPort, RunSummary, StopWhen};
+use sailmpc::flight_controller::summary;
 use sailmpc::guidance::geo::{to_deg_e7, GeoOrigin};
 use sailmpc::link::Endpoint;
 use sailmpc::protocol::mission::{Mission, MissionItem};

@@ -23,11 +23,11 @@ use crate::protocol::{status_text, Outgoing};
 // The emulator's message builder; it belongs below both (issue 13 moves it).
 use crate::sitl::telemetry::named_float;
 
-use super::autopilot::Event;
-use super::failsafe::FS_SENS_TIMEOUT;
 use super::follow::Follower;
-use super::run::{listen_for_ctrl_c, SYSID_THISMAV};
-use super::vehicle_link::{LinkConfig, VehicleLink, VehicleLinkError, COMPANION_COMPONENT};
+use crate::autopilot::failsafe::FS_SENS_TIMEOUT;
+use crate::autopilot::Event;
+use crate::vehicle_link::{listen_for_ctrl_c, SYSID_THISMAV};
+use crate::vehicle_link::{LinkConfig, VehicleLink, VehicleLinkError, COMPANION_COMPONENT};
 
 /// NAMED_VALUE_FLOAT with the rudder pulse the companion commands, us.
 pub const COMMANDED_RUDDER: &str = "SmpcRud";

@@ -26,10 +26,10 @@ use crate::params::ParamStore;
 use crate::protocol::mission::Mission;
 use crate::protocol::{status_text, Outgoing};
 
-use super::autopilot::{Autopilot, Event, Mode};
-use super::estimator::VehicleView;
-use super::failsafe::{Change, Failsafe};
 use super::rudder_watch::RudderWatch;
+use crate::autopilot::failsafe::{Change, Failsafe};
+use crate::autopilot::{Autopilot, Event, Mode};
+use crate::vehicle_link::view::VehicleView;
 
 /// The flight controller's modes in which the companion sails (its Lua script's `SAIL_MODES`).
 pub const COMPANION_MODES: &[Mode] = &[Mode::Auto];

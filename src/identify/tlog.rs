@@ -10,10 +10,10 @@
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 
-use crate::companion::estimator::{VehicleView, AUTOPILOT_COMPONENT};
 use crate::link::Decoder;
 use crate::model::{Input, State, TrueWind};
 use crate::sitl::servo::{ServoMap, RUDDER_CHANNEL, SAIL_CHANNEL};
+use crate::vehicle_link::view::{VehicleView, AUTOPILOT_COMPONENT};
 
 use super::log::{FitLog, LogSample};
 

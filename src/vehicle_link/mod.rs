@@ -67,8 +67,44 @@ use crate::params::{ParamDef, ParamKind, ParamStore};
 use crate::sitl::lockstep::Marker;
 use crate::sitl::servo::ServoMap;
 
-use super::estimator::VehicleView;
-pub use super::estimator::AUTOPILOT_COMPONENT;
+pub mod view;
+
+use view::VehicleView;
+pub use view::AUTOPILOT_COMPONENT;
+
+/// SYSID_THISMAV: this vehicle's MAVLink system id (the flight controller's and
+/// its companion's: one vehicle, one system).
+pub const SYSID_THISMAV: ParamDef = ParamDef::int(
+    "SYSID_THISMAV",
+    1.0,
+    1.0,
+    255.0,
+    "MAVLink system id of this vehicle",
+);
+
+/// Notifies `interrupted` at Ctrl-C (SIGINT): how the loops that hold a vehicle link (the
+/// flight controller's and the companion's) stop, and what [`VehicleLink::reconnect`] waits on. On Unix the handler is installed here and now;
+/// `tokio::signal::ctrl_c()` would install it only when its task is first polled, and a SIGINT
+/// before that would kill the process instead of stopping it cleanly.
+pub fn listen_for_ctrl_c(interrupted: Arc<tokio::sync::Notify>) -> std::io::Result<()> {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        let mut sigint = signal(SignalKind::interrupt())?;
+        tokio::spawn(async move {
+            if sigint.recv().await.is_some() {
+                interrupted.notify_one();
+            }
+        });
+    }
+    #[cfg(not(unix))]
+    tokio::spawn(async move {
+        if tokio::signal::ctrl_c().await.is_ok() {
+            interrupted.notify_one();
+        }
+    });
+    Ok(())
+}
 
 /// The companion's component id on the vehicle link (MAV_COMP_ID_ONBOARD_COMPUTER).
 pub const COMPANION_COMPONENT: u8 = 191;
@@ -235,7 +271,7 @@ const HOME_POSITION_ID: u32 = 242;
 /// Vehicle time between HOME_POSITION requests until one arrives, ms.
 const HOME_RETRY_MS: u64 = 5_000;
 /// Vehicle time between repeated stream requests in real time, ms. ArduPilot forgets the
-/// intervals at a reboot, and a reboot quicker than [`super::estimator::REBOOT_BACKSTEP_MS`]
+/// intervals at a reboot, and a reboot quicker than [`view::REBOOT_BACKSTEP_MS`]
 /// does not show on the clock; asking again now and then costs six or seven small commands.
 pub const STREAM_REFRESH_MS: u64 = 30_000;
 /// HOME_POSITION requests before giving up (the first fix stays home).
@@ -1031,7 +1067,7 @@ impl VehicleLink {
         let home_known = self
             .view
             .home_point()
-            .is_some_and(|h| h.source == super::estimator::HomeSource::HomePosition);
+            .is_some_and(|h| h.source == view::HomeSource::HomePosition);
         if !home_known && self.home_requests < HOME_ATTEMPTS && t >= self.next_home_request_ms {
             self.request_home()?;
         }

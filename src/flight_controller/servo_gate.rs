@@ -13,7 +13,7 @@ use mavlink::dialects::ardupilotmega::MavResult;
 
 use crate::sitl::outputs::{self, Holds};
 
-use super::autopilot::Mode;
+use crate::autopilot::Mode;
 
 /// Output slots of the table (the rudder and mainsail outputs are found by the caller).
 const RUDDER: u8 = 1;

@@ -13,7 +13,7 @@ use mavlink::dialects::ardupilotmega::{
 use crate::guidance::geo::{to_deg_e7, GeoOrigin};
 use crate::model::{apparent_wind, wrap_2pi, wrap_pi, Input, State, TrueWind};
 
-use super::autopilot::{Autopilot, NavStatus};
+use crate::autopilot::{Autopilot, NavStatus};
 
 /// What the control loop knows at one instant, for the messages to report.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -27,7 +27,7 @@ pub struct Snapshot {
     /// True wind.
     pub wind: Option<TrueWind>,
     /// The vehicle's GPS receiver status, from its GPS_RAW_INT.
-    pub gps: Option<super::estimator::GpsReceiver>,
+    pub gps: Option<crate::vehicle_link::view::GpsReceiver>,
     /// Sail and rudder last commanded.
     pub input: Option<Input>,
     /// What the navigator steers for.
@@ -50,7 +50,7 @@ pub fn heartbeat(ap: &Autopilot) -> MavMessage {
     if ap.armed() {
         base |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
     }
-    if ap.mode() != super::autopilot::Mode::Manual {
+    if ap.mode() != crate::autopilot::Mode::Manual {
         base |= MavModeFlag::MAV_MODE_FLAG_AUTO_ENABLED | MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED;
     }
     MavMessage::HEARTBEAT(HEARTBEAT_DATA {

@@ -13,6 +13,8 @@
 //! - RTL: sail home, then loiter there. GUIDED: sail to the DO_REPOSITION target, then loiter.
 //! - Disarmed: no servo commands in any mode.
 
+pub mod failsafe;
+
 use crate::control::{Controller, ControllerKind};
 use crate::guidance::geo::GeoOrigin;
 use crate::guidance::{Leg, Navigator, Point, SailEvent, Situation, WP_RADIUS};

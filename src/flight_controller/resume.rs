@@ -17,8 +17,8 @@ use crate::guidance::Point;
 use crate::params::{ParamDef, ParamStore};
 use crate::protocol::{status_text, Outgoing};
 
-use super::autopilot::{Autopilot, Checkpoint, Mode, Progress};
 use super::persist::StateDir;
+use crate::autopilot::{Autopilot, Checkpoint, Mode, Progress};
 
 /// BOOT_RESUME: whether a restart carries on an interrupted run.
 ///
@@ -273,7 +273,7 @@ pub fn at_boot(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::companion::autopilot::Event;
+    use crate::autopilot::Event;
     use crate::guidance::geo::to_deg_e7;
     use crate::model::{rk4_step, Boat, Input, State, TrueWind};
     use crate::protocol::mission::Mission;

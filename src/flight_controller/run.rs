@@ -24,9 +24,8 @@ use crate::model::{wrap_pi, Boat};
 use crate::params::{ParamDef, ParamStore};
 use crate::protocol::mission::Mission;
 use crate::protocol::{status_text, Outgoing};
+use crate::vehicle_link::{listen_for_ctrl_c, SYSID_THISMAV};
 
-use super::autopilot::{Autopilot, Event, Mode};
-use super::failsafe::{Change, Failsafe, GcsAction, FS_SENS_TIMEOUT};
 use super::gcs::{GcsSession, Link, Undecodable};
 use super::gcs_link::GcsLink;
 use super::gcs_signing::SigningOptions;
@@ -36,16 +35,10 @@ use super::routing::{route, target_of};
 use super::servo_gate::may_steer;
 use super::telemetry::{self, Snapshot};
 use super::tlog::Tlog;
-use super::vehicle_link::{LinkConfig, ServoMode, VehicleLink, VehicleLinkError};
+use crate::autopilot::failsafe::{Change, Failsafe, GcsAction, FS_SENS_TIMEOUT};
+use crate::autopilot::{Autopilot, Event, Mode};
+use crate::vehicle_link::{LinkConfig, ServoMode, VehicleLink, VehicleLinkError};
 
-/// SYSID_THISMAV: this vehicle's MAVLink system id.
-pub const SYSID_THISMAV: ParamDef = ParamDef::int(
-    "SYSID_THISMAV",
-    1.0,
-    1.0,
-    255.0,
-    "MAVLink system id of this vehicle",
-);
 /// GCS_COMP_ID: the companion's component id on the GCS link.
 pub const GCS_COMP_ID: ParamDef = ParamDef::int(
     "GCS_COMP_ID",
@@ -369,7 +362,7 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
 
     let mut link_cfg = LinkConfig::from_params(
         &params,
-        (sysid, super::vehicle_link::COMPANION_COMPONENT),
+        (sysid, crate::vehicle_link::COMPANION_COMPONENT),
         cfg.lockstep,
     )?;
     if !cfg.lockstep {
@@ -476,7 +469,7 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
             c.snap.wind_speed_measured = tick
                 .view
                 .wind_with_source()
-                .is_some_and(|w| w.1 == super::estimator::WindSource::Sensor);
+                .is_some_and(|w| w.1 == crate::vehicle_link::view::WindSource::Sensor);
             c.snap.gps = tick.view.gps().map(|g| g.value);
             c.snap.rejected = tick.view.rejected();
             c.snap.unix_us = tick
@@ -754,29 +747,6 @@ async fn reconnect(
     Some(link)
 }
 
-/// Notifies `interrupted` at Ctrl-C (SIGINT). On Unix the handler is installed here and now;
-/// `tokio::signal::ctrl_c()` would install it only when its task is first polled, and a SIGINT
-/// before that would kill the process instead of stopping it cleanly.
-pub(crate) fn listen_for_ctrl_c(interrupted: Arc<tokio::sync::Notify>) -> std::io::Result<()> {
-    #[cfg(unix)]
-    {
-        use tokio::signal::unix::{signal, SignalKind};
-        let mut sigint = signal(SignalKind::interrupt())?;
-        tokio::spawn(async move {
-            if sigint.recv().await.is_some() {
-                interrupted.notify_one();
-            }
-        });
-    }
-    #[cfg(not(unix))]
-    tokio::spawn(async move {
-        if tokio::signal::ctrl_c().await.is_ok() {
-            interrupted.notify_one();
-        }
-    });
-    Ok(())
-}
-
 /// In lockstep, keeps simulated time to `speed` times the wall clock (None: as fast as the CPU
 /// allows). `sim --lockstep` paces at 1 while the boat is disarmed, so that a script's or a
 /// person's set-up (connect, upload, arm) costs the boat seconds of drifting, not the hundreds
@@ -943,7 +913,7 @@ impl Links {
         };
         let (mut to_gcs, mut to_port) = (Vec::new(), Vec::new());
         for (via, o) in out {
-            let companion = o.target.1 == super::vehicle_link::COMPANION_COMPONENT
+            let companion = o.target.1 == crate::vehicle_link::COMPANION_COMPONENT
                 || (o.target != crate::protocol::BROADCAST && port.has_heard(o.target));
             if *via == Via::Port {
                 to_port.push(o.clone());
@@ -1208,7 +1178,7 @@ impl CompanionClock {
 fn fc_output(
     own: Option<crate::model::Input>,
     pulses: super::servo_gate::Pulses,
-    servos: &super::vehicle_link::ServoConfig,
+    servos: &crate::vehicle_link::ServoConfig,
 ) -> Option<crate::model::Input> {
     let own = own?;
     Some(crate::model::Input {

@@ -13,10 +13,10 @@ use crate::protocol::mission::{Mission, MissionEvent, MissionMode, MissionServer
 use crate::protocol::params::ParamServer;
 use crate::protocol::{status_text, Address, Outgoing};
 
-use super::autopilot::{Autopilot, Event, Mode, Progress};
 use super::servo_gate::{may_steer, ServoGate};
 use super::streams::Schedule;
 use super::telemetry::{self, Snapshot};
+use crate::autopilot::{Autopilot, Event, Mode, Progress};
 
 /// The links of the vehicle, each with its own stream rates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -414,7 +414,7 @@ impl GcsSession {
     /// The stream rates of the link `from` is on: the companion's (component 191 of this
     /// system) or the ground stations'.
     fn schedule_for(&mut self, from: Address) -> &mut Schedule {
-        if from == (self.own.0, super::vehicle_link::COMPANION_COMPONENT) {
+        if from == (self.own.0, crate::vehicle_link::COMPANION_COMPONENT) {
             &mut self.port_schedule
         } else {
             &mut self.schedule
@@ -1180,7 +1180,7 @@ mod tests {
         use mavlink::dialects::ardupilotmega::GpsFixType;
         let (mut gcs, mut ap, mut snap) = setup();
         at_sea(&mut snap);
-        snap.gps = Some(crate::companion::estimator::GpsReceiver {
+        snap.gps = Some(crate::vehicle_link::view::GpsReceiver {
             fix_type: 3,
             satellites: 12,
             eph: 100,
@@ -1264,7 +1264,7 @@ mod tests {
         ap.set_home(GeoOrigin::from_degrees(36.0664, 120.37));
         let s = status(&snap, &ap);
         assert!(s.onboard_control_sensors_health.contains(needed), "{s:?}");
-        snap.gps = Some(crate::companion::estimator::GpsReceiver {
+        snap.gps = Some(crate::vehicle_link::view::GpsReceiver {
             fix_type: 1,
             ..Default::default()
         });

@@ -90,8 +90,8 @@ pub fn track_svg(summary: &RunSummary, title: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::companion::autopilot::Mode;
-    use crate::companion::run::TrackPoint;
+    use crate::autopilot::Mode;
+    use crate::flight_controller::run::TrackPoint;
 
     fn summary() -> RunSummary {
         let p = |t: f64, xt: f64| TrackPoint {

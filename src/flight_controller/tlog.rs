@@ -64,7 +64,7 @@ mod tests {
     fn records_are_a_timestamp_then_a_frame() {
         let path = std::env::temp_dir().join(format!("sailmpc-tlog-{}.tlog", std::process::id()));
         let mut log = Tlog::create(&path, 1_700_000_000_000_000).expect("create");
-        let hb = crate::companion::telemetry::named_float(5, "X", 1.5);
+        let hb = crate::flight_controller::telemetry::named_float(5, "X", 1.5);
         let header = MavHeader {
             system_id: 1,
             component_id: 1,
