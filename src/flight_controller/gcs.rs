@@ -5,7 +5,11 @@
 //! GCS's, in wall time); the control loop hands it the vehicle time and the autopilot's events
 //! (telemetry rates are the vehicle's, so they hold in lockstep).
 
-use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage, MavResult, MavSeverity, MissionState};
+use mavlink::dialects::ardupilotmega::{
+    MavCmd, MavMessage, MavResult, MavSeverity, MissionState, AUTOPILOT_VERSION_DATA,
+    HEARTBEAT_DATA, HOME_POSITION_DATA, MISSION_CURRENT_DATA,
+};
+use mavlink::MessageData;
 
 use crate::params::ParamStore;
 use crate::protocol::commands::{self, Request};
@@ -424,10 +428,10 @@ impl GcsSession {
     /// The messages REQUEST_MESSAGE `id` asks for, if this vehicle has them.
     fn one_message(&self, id: u32, ap: &Autopilot, snap: &Snapshot) -> Option<Vec<Outgoing>> {
         let msgs = match id {
-            0 => vec![telemetry::heartbeat(ap)],
-            148 => vec![telemetry::autopilot_version()],
-            242 => vec![telemetry::home_position(&ap.home()?, snap.time_ms)],
-            42 => return Some(vec![self.missions.mission_current()]),
+            HEARTBEAT_DATA::ID => vec![telemetry::heartbeat(ap)],
+            AUTOPILOT_VERSION_DATA::ID => vec![telemetry::autopilot_version()],
+            HOME_POSITION_DATA::ID => vec![telemetry::home_position(&ap.home()?, snap.time_ms)],
+            MISSION_CURRENT_DATA::ID => return Some(vec![self.missions.mission_current()]),
             id if self.schedule.streams(id) => telemetry::stream(id, snap, ap),
             _ => return None,
         };
@@ -540,9 +544,9 @@ impl GcsSession {
             Link::Companion => &mut self.port_schedule,
         };
         for id in schedule.due(snap.time_ms) {
-            if id == 42 {
+            if id == MISSION_CURRENT_DATA::ID {
                 out.push(self.missions.mission_current());
-            } else if id == 242 {
+            } else if id == HOME_POSITION_DATA::ID {
                 // Streamed once asked for (SET_MESSAGE_INTERVAL), and only once home is set.
                 if let Some(h) = ap.home() {
                     out.push(Outgoing::broadcast(telemetry::home_position(
@@ -631,8 +635,8 @@ mod tests {
     use crate::guidance::geo::GeoOrigin;
     use crate::model::{Boat, State};
     use mavlink::dialects::ardupilotmega::{
-        MavCmd, MavFrame, MavMissionResult, MavMissionType, MISSION_COUNT_DATA,
-        MISSION_ITEM_INT_DATA, PARAM_SET_DATA,
+        MavCmd, MavFrame, MavMissionResult, MavMissionType, GPS_RAW_INT_DATA, MISSION_COUNT_DATA,
+        MISSION_ITEM_INT_DATA, PARAM_SET_DATA, SYS_STATUS_DATA,
     };
 
     const GCS: Address = (255, 190);
@@ -1214,13 +1218,17 @@ mod tests {
         assert_eq!((gps.vel, gps.cog), (200, 0), "2 m/s heading north");
         // No receiver report yet: a position is a 3D fix, the rest unknown.
         snap.gps = None;
-        let MavMessage::GPS_RAW_INT(g) = telemetry::stream(24, &snap, &ap).remove(0) else {
+        let MavMessage::GPS_RAW_INT(g) =
+            telemetry::stream(GPS_RAW_INT_DATA::ID, &snap, &ap).remove(0)
+        else {
             panic!("not GPS_RAW_INT")
         };
         assert_eq!(g.fix_type, GpsFixType::GPS_FIX_TYPE_3D_FIX);
         assert_eq!((g.satellites_visible, g.eph), (u8::MAX, u16::MAX));
         snap.lat_lon = None;
-        let MavMessage::GPS_RAW_INT(g) = telemetry::stream(24, &snap, &ap).remove(0) else {
+        let MavMessage::GPS_RAW_INT(g) =
+            telemetry::stream(GPS_RAW_INT_DATA::ID, &snap, &ap).remove(0)
+        else {
             panic!("not GPS_RAW_INT")
         };
         assert_eq!(
@@ -1233,11 +1241,16 @@ mod tests {
     fn sys_status_says_what_the_boat_has_and_mavsdks_checks_pass_at_sea() {
         use mavlink::dialects::ardupilotmega::MavSysStatusSensor as S;
         let (_, mut ap, mut snap) = setup();
-        let status =
-            |snap: &Snapshot, ap: &Autopilot| match telemetry::stream(1, snap, ap).remove(0) {
-                MavMessage::SYS_STATUS(s) => s,
-                _ => panic!("not SYS_STATUS"),
-            };
+        let status = |snap: &Snapshot, ap: &Autopilot| match telemetry::stream(
+            SYS_STATUS_DATA::ID,
+            snap,
+            ap,
+        )
+        .remove(0)
+        {
+            MavMessage::SYS_STATUS(s) => s,
+            _ => panic!("not SYS_STATUS"),
+        };
         // What MAVSDK's health_all_ok and is_armable read.
         let needed = S::MAV_SYS_STATUS_SENSOR_3D_GYRO
             | S::MAV_SYS_STATUS_SENSOR_3D_ACCEL

@@ -19,7 +19,7 @@ use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::MavHeader;
 use tokio::net::UdpSocket;
 
-use super::gcs_signing::{GcsSigning, SigningCounters, SigningOptions};
+use super::gcs_signing::{GcsSigning, SigningOptions};
 use crate::link::{Decoder, Endpoint, Frame, Framer, RawFrame};
 use crate::protocol::{Address, Outgoing};
 
@@ -108,16 +108,6 @@ impl GcsLink {
     /// The local address the socket is bound to.
     pub fn local_addr(&self) -> io::Result<SocketAddr> {
         self.socket.local_addr()
-    }
-
-    /// Whether signing is on.
-    pub fn signing_enabled(&self) -> bool {
-        self.signing.enabled()
-    }
-
-    /// What the signing policy refused and set up so far.
-    pub fn signing_counters(&self) -> SigningCounters {
-        self.signing.counters()
     }
 
     /// Whether a live peer has sent as `id` (system, component).

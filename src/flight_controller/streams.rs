@@ -13,7 +13,12 @@
 
 use std::collections::BTreeMap;
 
-use mavlink::dialects::ardupilotmega::MavDataStream;
+use mavlink::dialects::ardupilotmega::{
+    MavDataStream, ATTITUDE_DATA, GLOBAL_POSITION_INT_DATA, GPS_RAW_INT_DATA, HOME_POSITION_DATA,
+    LOCAL_POSITION_NED_DATA, MISSION_CURRENT_DATA, NAV_CONTROLLER_OUTPUT_DATA,
+    SERVO_OUTPUT_RAW_DATA, SYSTEM_TIME_DATA, SYS_STATUS_DATA, VFR_HUD_DATA, WIND_DATA,
+};
+use mavlink::MessageData;
 
 /// One streamed message.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -29,15 +34,11 @@ pub struct StreamDef {
     pub group: Option<MavDataStream>,
 }
 
-const fn def(
-    id: u32,
-    name: &'static str,
-    default_ms: Option<u64>,
-    group: Option<MavDataStream>,
-) -> StreamDef {
+/// The entry of message `M`: its id and name are the `mavlink` crate's.
+const fn def<M: MessageData>(default_ms: Option<u64>, group: Option<MavDataStream>) -> StreamDef {
     StreamDef {
-        id,
-        name,
+        id: M::ID,
+        name: M::NAME,
         default_ms,
         group,
     }
@@ -51,21 +52,21 @@ use MavDataStream::{
 
 /// The streamed messages, with ArduPilot Rover's group of each.
 pub const STREAMS: &[StreamDef] = &[
-    def(1, "SYS_STATUS", Some(1000), Some(EXT_STAT)),
-    def(2, "SYSTEM_TIME", Some(1000), Some(EXTRA3)),
-    def(24, "GPS_RAW_INT", Some(1000), Some(EXT_STAT)),
-    def(30, "ATTITUDE", Some(250), Some(EXTRA1)),
-    def(33, "GLOBAL_POSITION_INT", Some(500), Some(POSITION)),
-    def(32, "LOCAL_POSITION_NED", Some(500), Some(POSITION)),
-    def(36, "SERVO_OUTPUT_RAW", Some(1000), Some(RC_CHAN)),
+    def::<SYS_STATUS_DATA>(Some(1000), Some(EXT_STAT)),
+    def::<SYSTEM_TIME_DATA>(Some(1000), Some(EXTRA3)),
+    def::<GPS_RAW_INT_DATA>(Some(1000), Some(EXT_STAT)),
+    def::<ATTITUDE_DATA>(Some(250), Some(EXTRA1)),
+    def::<GLOBAL_POSITION_INT_DATA>(Some(500), Some(POSITION)),
+    def::<LOCAL_POSITION_NED_DATA>(Some(500), Some(POSITION)),
+    def::<SERVO_OUTPUT_RAW_DATA>(Some(1000), Some(RC_CHAN)),
     // MSG_CURRENT_WAYPOINT.
-    def(42, "MISSION_CURRENT", Some(1000), Some(EXT_STAT)),
-    def(62, "NAV_CONTROLLER_OUTPUT", Some(500), Some(EXT_STAT)),
-    def(74, "VFR_HUD", Some(500), Some(EXTRA2)),
-    def(168, "WIND", Some(1000), Some(EXTRA3)),
+    def::<MISSION_CURRENT_DATA>(Some(1000), Some(EXT_STAT)),
+    def::<NAV_CONTROLLER_OUTPUT_DATA>(Some(500), Some(EXT_STAT)),
+    def::<VFR_HUD_DATA>(Some(500), Some(EXTRA2)),
+    def::<WIND_DATA>(Some(1000), Some(EXTRA3)),
     // ArduPilot sends HOME_POSITION when home is set and when asked; MSG_HOME is in no group,
     // but SET_MESSAGE_INTERVAL streams it (MAVSDK's set_rate_home, QGC's re-requests).
-    def(242, "HOME_POSITION", None, None),
+    def::<HOME_POSITION_DATA>(None, None),
     // No NAMED_VALUE_FLOAT stream: ArduPilot has no ap_message for it (SET_MESSAGE_INTERVAL
     // 251 is DENIED); the apparent wind pair goes out with every WIND (AP_WindVane::send_wind).
 ];

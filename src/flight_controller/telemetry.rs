@@ -10,6 +10,8 @@ use mavlink::dialects::ardupilotmega::{
     SYS_STATUS_DATA, VFR_HUD_DATA, WIND_DATA,
 };
 
+use mavlink::MessageData;
+
 use crate::guidance::geo::{to_deg_e7, GeoOrigin};
 use crate::model::{apparent_wind, wrap_2pi, wrap_pi, Input, State, TrueWind};
 
@@ -85,9 +87,9 @@ pub fn stream(id: u32, snap: &Snapshot, ap: &Autopilot) -> Vec<MavMessage> {
     let ms = snap.time_ms as u32;
     let s = snap.state;
     match id {
-        1 => vec![sys_status(snap, ap)],
-        24 => vec![gps_raw_int(snap)],
-        30 => s
+        SYS_STATUS_DATA::ID => vec![sys_status(snap, ap)],
+        GPS_RAW_INT_DATA::ID => vec![gps_raw_int(snap)],
+        ATTITUDE_DATA::ID => s
             .map(|s| {
                 MavMessage::ATTITUDE(ATTITUDE_DATA {
                     time_boot_ms: ms,
@@ -101,7 +103,7 @@ pub fn stream(id: u32, snap: &Snapshot, ap: &Autopilot) -> Vec<MavMessage> {
             })
             .into_iter()
             .collect(),
-        33 => match (s, snap.lat_lon) {
+        GLOBAL_POSITION_INT_DATA::ID => match (s, snap.lat_lon) {
             (Some(s), Some((lat, lon))) => {
                 let (vn, ve) = ground_velocity(&s);
                 vec![MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
@@ -118,7 +120,7 @@ pub fn stream(id: u32, snap: &Snapshot, ap: &Autopilot) -> Vec<MavMessage> {
             }
             _ => vec![],
         },
-        2 => snap
+        SYSTEM_TIME_DATA::ID => snap
             .unix_us
             .map(|us| {
                 MavMessage::SYSTEM_TIME(SYSTEM_TIME_DATA {
@@ -128,7 +130,7 @@ pub fn stream(id: u32, snap: &Snapshot, ap: &Autopilot) -> Vec<MavMessage> {
             })
             .into_iter()
             .collect(),
-        32 => match (s, snap.lat_lon, ap.home()) {
+        LOCAL_POSITION_NED_DATA::ID => match (s, snap.lat_lon, ap.home()) {
             (Some(s), Some((lat, lon)), Some(home)) => {
                 // North-east-down from home, as ArduPilot's EKF origin is set at home.
                 let (north, east) = home.to_local(lat, lon);
@@ -145,7 +147,7 @@ pub fn stream(id: u32, snap: &Snapshot, ap: &Autopilot) -> Vec<MavMessage> {
             }
             _ => vec![],
         },
-        36 => snap
+        SERVO_OUTPUT_RAW_DATA::ID => snap
             .outputs_pwm
             .or_else(|| {
                 // Without the pulses themselves, those the default servo mapping gives for the
@@ -166,7 +168,7 @@ pub fn stream(id: u32, snap: &Snapshot, ap: &Autopilot) -> Vec<MavMessage> {
             })
             .into_iter()
             .collect(),
-        62 => snap
+        NAV_CONTROLLER_OUTPUT_DATA::ID => snap
             .nav
             .map(|n| {
                 MavMessage::NAV_CONTROLLER_OUTPUT(NAV_CONTROLLER_OUTPUT_DATA {
@@ -182,7 +184,7 @@ pub fn stream(id: u32, snap: &Snapshot, ap: &Autopilot) -> Vec<MavMessage> {
             })
             .into_iter()
             .collect(),
-        74 => s
+        VFR_HUD_DATA::ID => s
             .map(|s| {
                 let speed = s.surge.hypot(s.sway) as f32;
                 MavMessage::VFR_HUD(VFR_HUD_DATA {
@@ -199,7 +201,7 @@ pub fn stream(id: u32, snap: &Snapshot, ap: &Autopilot) -> Vec<MavMessage> {
             })
             .into_iter()
             .collect(),
-        168 => {
+        WIND_DATA::ID => {
             // As `AP_WindVane::send_wind`: the true wind (its speed only with a speed sensor),
             // then the apparent wind as NAMED_VALUE_FLOATs, with every WIND.
             let mut v = Vec::new();

@@ -85,12 +85,6 @@ impl ParamServer {
         &self.store
     }
 
-    /// The parameters, to change them locally (e.g. from a `.parm` file); announce such
-    /// changes with [`ParamServer::value_message`].
-    pub fn store_mut(&mut self) -> &mut ParamStore {
-        &mut self.store
-    }
-
     /// Whether a GCS changed a value since the last call, so the caller persists the store.
     pub fn take_changed(&mut self) -> bool {
         std::mem::take(&mut self.changed)

@@ -51,10 +51,12 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use mavlink::dialects::ardupilotmega::{
     MavAutopilot, MavCmd, MavDataStream, MavMessage, MavModeFlag, MavResult, MavSeverity, MavState,
-    MavType, COMMAND_ACK_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA, RC_CHANNELS_OVERRIDE_DATA,
-    REQUEST_DATA_STREAM_DATA,
+    MavType, ATTITUDE_DATA, COMMAND_ACK_DATA, COMMAND_LONG_DATA, GLOBAL_POSITION_INT_DATA,
+    HEARTBEAT_DATA, HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA, MISSION_CURRENT_DATA,
+    RC_CHANNELS_OVERRIDE_DATA, REQUEST_DATA_STREAM_DATA, SERVO_OUTPUT_RAW_DATA, SYSTEM_TIME_DATA,
+    WIND_DATA,
 };
-use mavlink::MavHeader;
+use mavlink::{MavHeader, MessageData};
 use tokio::io::AsyncWriteExt;
 use tokio::net::tcp::{OwnedReadHalf, OwnedWriteHalf};
 use tokio::net::{TcpListener, TcpStream, UdpSocket};
@@ -214,49 +216,32 @@ pub struct StreamRate {
     pub hz: f64,
 }
 
+impl StreamRate {
+    /// Message `M` at `hz`: its id and name are the `mavlink` crate's.
+    pub const fn of<M: MessageData>(hz: f64) -> StreamRate {
+        StreamRate {
+            message_id: M::ID,
+            name: M::NAME,
+            hz,
+        }
+    }
+}
+
 /// The streams the controller needs and their rates. Position and velocity at 10 Hz, like the
 /// attitude, so that every control period (0.5 s, a multiple of 0.1 s) reads a state whose
 /// parts are of one instant: in lockstep the trajectory then matches the in-process run.
 pub const STREAM_RATES: &[StreamRate] = &[
-    StreamRate {
-        message_id: 30,
-        name: "ATTITUDE",
-        hz: 10.0,
-    },
-    StreamRate {
-        message_id: 33,
-        name: "GLOBAL_POSITION_INT",
-        hz: 10.0,
-    },
-    StreamRate {
-        message_id: 32,
-        name: "LOCAL_POSITION_NED",
-        hz: 10.0,
-    },
-    StreamRate {
-        message_id: 168,
-        name: "WIND",
-        hz: 2.0,
-    },
-    StreamRate {
-        message_id: 2,
-        name: "SYSTEM_TIME",
-        hz: 1.0,
-    },
-    StreamRate {
-        message_id: 36,
-        name: "SERVO_OUTPUT_RAW",
-        hz: 2.0,
-    },
+    StreamRate::of::<ATTITUDE_DATA>(10.0),
+    StreamRate::of::<GLOBAL_POSITION_INT_DATA>(10.0),
+    StreamRate::of::<LOCAL_POSITION_NED_DATA>(10.0),
+    StreamRate::of::<WIND_DATA>(2.0),
+    StreamRate::of::<SYSTEM_TIME_DATA>(1.0),
+    StreamRate::of::<SERVO_OUTPUT_RAW_DATA>(2.0),
 ];
 
 /// Behind a flight controller, also the mission item it is sailing to (and its mission's
 /// size); the emulator, which has no mission of its own yet, is not asked for it.
-pub const MISSION_STREAM: StreamRate = StreamRate {
-    message_id: 42,
-    name: "MISSION_CURRENT",
-    hz: 1.0,
-};
+pub const MISSION_STREAM: StreamRate = StreamRate::of::<MISSION_CURRENT_DATA>(1.0);
 
 /// The REQUEST_DATA_STREAM groups (ArduPilot's) carrying the same, with rates in Hz.
 pub const DATA_STREAM_RATES: &[(MavDataStream, u16)] = &[
@@ -267,7 +252,7 @@ pub const DATA_STREAM_RATES: &[(MavDataStream, u16)] = &[
 ];
 
 /// HOME_POSITION message id.
-const HOME_POSITION_ID: u32 = 242;
+const HOME_POSITION_ID: u32 = HOME_POSITION_DATA::ID;
 /// Vehicle time between HOME_POSITION requests until one arrives, ms.
 const HOME_RETRY_MS: u64 = 5_000;
 /// Vehicle time between repeated stream requests in real time, ms. ArduPilot forgets the
@@ -857,11 +842,6 @@ impl VehicleLink {
     /// Ticks returned so far.
     pub fn ticks(&self) -> u64 {
         self.ticks
-    }
-
-    /// Frames with a valid CRC that did not decode.
-    pub fn decode_errors(&self) -> u64 {
-        self.decoder.rejected
     }
 
     /// Frames the tap lost because its receiver fell behind.

@@ -614,11 +614,6 @@ impl VehicleView {
         self.attitude
     }
 
-    /// The last GLOBAL_POSITION_INT.
-    pub fn global_fix(&self) -> Option<Stamped<GlobalFix>> {
-        self.global
-    }
-
     /// The last GPS_RAW_INT's receiver status.
     pub fn gps(&self) -> Option<Stamped<GpsReceiver>> {
         self.gps
