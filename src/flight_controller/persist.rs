@@ -1,4 +1,4 @@
-//! The companion's state directory: the mission (QGC WPL 110), the parameters (`.parm`) and
+//! The flight controller's state directory: the mission (QGC WPL 110), the parameters (`.parm`) and
 //! the mission progress (`progress.toml`, see [`super::resume`]), each written atomically
 //! (temporary file, fsync, rename) whenever it changes, and read back at start-up so a
 //! restart resumes with the same mission, settings and progress. A file that does not

@@ -1,4 +1,4 @@
-//! Which messages the companion streams to ground stations and how often, on the vehicle's
+//! Which messages the flight controller streams to ground stations and how often, on the vehicle's
 //! clock (so rates hold in lockstep too): a default interval per message id, changed by
 //! MAV_CMD_SET_MESSAGE_INTERVAL (-1 disables, 0 restores the default) or by REQUEST_DATA_STREAM,
 //! which sets the rate of one legacy group's messages only, grouped as ArduPilot Rover groups
