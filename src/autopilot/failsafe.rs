@@ -11,6 +11,8 @@
 //! - Heel beyond FS_HEEL_MAX: the sail is eased fully at once, whatever the controller says,
 //!   until the heel is back 5 degrees (or 30 % of a small limit) inside it.
 
+use mavlink::dialects::ardupilotmega::MavSeverity;
+
 use crate::model::Input;
 use crate::params::{ParamDef, ParamStore};
 
@@ -100,6 +102,16 @@ impl Change {
             Change::GcsBack => "GCS link back",
             Change::HeelLimit => "Failsafe: heel limit, sail eased",
             Change::HeelCleared => "Heel back inside the limit",
+        }
+    }
+
+    /// The STATUSTEXT severity: a protection acting is critical, one clearing is news.
+    pub fn severity(&self) -> MavSeverity {
+        match self {
+            Change::SensorsBack | Change::GcsBack | Change::HeelCleared => {
+                MavSeverity::MAV_SEVERITY_INFO
+            }
+            _ => MavSeverity::MAV_SEVERITY_CRITICAL,
         }
     }
 }

@@ -15,6 +15,7 @@
 
 mod checkpoint;
 pub mod failsafe;
+pub mod guard;
 mod mode;
 
 pub use checkpoint::Checkpoint;

@@ -4,8 +4,10 @@
 //! ground-station link with its signing, and (with a companion port) the routing to the
 //! companion and the gate on the companion's servo pulses.
 //!
-//! - [`run`] joins them: the control loop on the vehicle's clock and the GCS task on the wall
-//!   clock, sharing the [`crate::autopilot::Autopilot`] and the GCS session behind one lock.
+//! - [`run`] joins them: the control loop on the vehicle's clock (`control_loop`) and the GCS
+//!   task on the wall clock (`gcs_task`), sharing the [`crate::autopilot::Autopilot`] and the GCS session
+//!   behind one lock (`shared`); `companion_port` waits for the companion in lockstep and lays
+//!   its pulses over the outputs, `status_line` is the live line on stderr.
 //! - [`gcs`] is the ground-station session, socket-free (mission, parameter and command
 //!   microservices and the telemetry schedule); [`telemetry`] builds its messages and
 //!   [`streams`] schedules them; [`gcs_link`] is the UDP socket with its peer table;
@@ -21,14 +23,19 @@
 //! It reaches the physics (or any vehicle stand-in) through [`crate::vehicle_link`]; it never
 //! imports [`crate::companion`].
 
+mod companion_port;
+mod control_loop;
 pub mod gcs;
 pub mod gcs_link;
 pub mod gcs_signing;
+mod gcs_task;
 pub mod persist;
 pub mod resume;
 pub mod routing;
 pub mod run;
 pub mod servo_gate;
+mod shared;
+mod status_line;
 pub mod streams;
 pub mod summary;
 pub mod telemetry;

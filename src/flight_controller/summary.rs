@@ -1,13 +1,172 @@
-//! What a finished (or interrupted) run leaves behind: the track as CSV, a Markdown summary
+//! What a run did ([`RunSummary`], one [`TrackPoint`] per control period) and what a finished
+//! (or interrupted) run leaves behind: the track as CSV, a Markdown summary
 //! (arrival times, cross-track, heel, speed-up, memory) and an SVG of the track with the
 //! waypoints' acceptance circles.
 
 use std::fmt::Write as _;
 use std::io::{self, Write};
 
+use crate::autopilot::{Autopilot, Event, Mode};
+use crate::params::ParamStore;
 use crate::plot::{Circle, Figure, Panel, Series};
+use crate::protocol::mission::Mission;
 
-use super::run::RunSummary;
+use super::telemetry::Snapshot;
+
+/// One control period of the track.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackPoint {
+    /// Vehicle time, s.
+    pub t: f64,
+    /// North of home, m.
+    pub north: f64,
+    /// East of home, m.
+    pub east: f64,
+    /// Heading, deg.
+    pub heading_deg: f64,
+    /// Heel, deg.
+    pub heel_deg: f64,
+    /// Surge, m/s.
+    pub surge: f64,
+    /// Sail, deg (NaN when not commanding).
+    pub sail_deg: f64,
+    /// Rudder, deg (NaN when not commanding).
+    pub rudder_deg: f64,
+    /// Cross-track error, m (NaN when not steering for a target).
+    pub cross_track: f64,
+    /// Mission item being sailed to.
+    pub item: u16,
+    /// Mode.
+    pub mode: Mode,
+}
+
+/// What a run did.
+#[derive(Debug, Clone, Default)]
+pub struct RunSummary {
+    /// Vehicle time at the end, s.
+    pub sim_time_s: f64,
+    /// Wall time of the run, s.
+    pub wall_s: f64,
+    /// Mission items reached with their vehicle times, s.
+    pub arrivals: Vec<(u16, f64)>,
+    /// Whether the mission completed.
+    pub completed: bool,
+    /// Periods the controller fell back to its baseline.
+    pub fallbacks: u64,
+    /// Control periods in which the companion's pulses were on the outputs (when this run
+    /// plays the flight controller).
+    pub companion_periods: u64,
+    /// The track, one point per control period.
+    pub track: Vec<TrackPoint>,
+    /// Mission waypoints in the local frame (north, east, radius), for plots.
+    pub waypoints: Vec<(f64, f64, f64)>,
+    /// Peak resident memory of the process, kB (Linux), at the end.
+    pub peak_rss_kb: Option<u64>,
+}
+
+impl RunSummary {
+    /// Largest |cross-track error| while sailing the mission, m.
+    pub fn max_cross_track(&self) -> f64 {
+        self.track
+            .iter()
+            .filter(|p| p.mode == Mode::Auto && p.cross_track.is_finite())
+            .map(|p| p.cross_track.abs())
+            .fold(0.0, f64::max)
+    }
+
+    /// Largest |heel|, deg.
+    pub fn max_heel(&self) -> f64 {
+        self.track
+            .iter()
+            .map(|p| p.heel_deg.abs())
+            .fold(0.0, f64::max)
+    }
+
+    /// Mean |heel|, deg.
+    pub fn mean_heel(&self) -> f64 {
+        let n = self.track.len().max(1) as f64;
+        self.track.iter().map(|p| p.heel_deg.abs()).sum::<f64>() / n
+    }
+
+    /// Vehicle time per wall time.
+    pub fn speedup(&self) -> f64 {
+        self.sim_time_s / self.wall_s.max(1e-9)
+    }
+}
+
+/// The Linux peak resident set size of this process, kB.
+pub fn peak_rss_kb() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// Adds a control period to the summary: arrivals, completion, the track point.
+pub(super) fn record(
+    summary: &mut RunSummary,
+    ap: &Autopilot,
+    snap: &Snapshot,
+    events: &[Event],
+    now_ms: u64,
+) {
+    let t = now_ms as f64 / 1000.0;
+    for e in events {
+        match e {
+            Event::ItemReached(seq) => summary.arrivals.push((*seq, t)),
+            Event::MissionComplete => summary.completed = true,
+            _ => {}
+        }
+    }
+    let (Some(s), Some((lat, lon)), Some(home)) = (snap.state, snap.lat_lon, ap.home()) else {
+        return;
+    };
+    let (north, east) = home.to_local(lat, lon);
+    summary.track.push(TrackPoint {
+        t,
+        north,
+        east,
+        heading_deg: s.heading.to_degrees(),
+        heel_deg: s.heel.to_degrees(),
+        surge: s.surge,
+        sail_deg: snap.input.map(|u| u.sail.to_degrees()).unwrap_or(f64::NAN),
+        rudder_deg: snap
+            .input
+            .map(|u| u.rudder.to_degrees())
+            .unwrap_or(f64::NAN),
+        cross_track: snap.nav.map(|n| n.cross_track).unwrap_or(f64::NAN),
+        item: ap.current_item(),
+        mode: ap.mode(),
+    });
+}
+
+pub(super) fn waypoints(
+    ap: &Autopilot,
+    mission: &Mission,
+    params: &ParamStore,
+) -> Vec<(f64, f64, f64)> {
+    let Some(home) = ap.home() else {
+        return Vec::new();
+    };
+    let default = params.read(&crate::guidance::WP_RADIUS);
+    mission
+        .items
+        .iter()
+        .skip(1)
+        .filter(|i| i.has_position())
+        .map(|i| {
+            let (n, e) = home.to_local_e7(i.x, i.y);
+            (
+                n,
+                e,
+                if i.param2 > 0.0 {
+                    f64::from(i.param2)
+                } else {
+                    default
+                },
+            )
+        })
+        .collect()
+}
 
 /// Writes the track, one row per control period.
 pub fn write_track_csv<W: Write>(summary: &RunSummary, mut w: W) -> io::Result<()> {
@@ -90,8 +249,6 @@ pub fn track_svg(summary: &RunSummary, title: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::autopilot::Mode;
-    use crate::flight_controller::run::TrackPoint;
 
     fn summary() -> RunSummary {
         let p = |t: f64, xt: f64| TrackPoint {

@@ -1,6 +1,6 @@
-//! What the companion tells ground stations, built from the boat's estimated state and the
+//! What the flight controller tells ground stations, built from the boat's estimated state and the
 //! autopilot: the MAVLink edge of the GCS link, where radians become degrees and degE7. The
-//! companion is the vehicle here: component 1, MAV_TYPE_SURFACE_BOAT, ArduPilot's conventions.
+//! flight controller is the vehicle here: component 1, MAV_TYPE_SURFACE_BOAT, ArduPilot's conventions.
 
 use mavlink::dialects::ardupilotmega::{
     GpsFixType, MavAutopilot, MavMessage, MavModeFlag, MavProtocolCapability, MavState,
@@ -16,6 +16,7 @@ use crate::guidance::geo::{to_deg_e7, GeoOrigin};
 use crate::model::{apparent_wind, wrap_2pi, wrap_pi, Input, State, TrueWind};
 
 use crate::autopilot::{Autopilot, NavStatus};
+use crate::vehicle_link::view::{VehicleView, WindSource};
 
 /// What the control loop knows at one instant, for the messages to report.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -44,6 +45,27 @@ pub struct Snapshot {
     /// The pulses on the rudder and mainsail outputs, us, when this vehicle commands them
     /// (the emulated flight controller): SERVO_OUTPUT_RAW says these, as SRV_Channels does.
     pub outputs_pwm: Option<(u16, u16)>,
+}
+
+impl Snapshot {
+    /// Takes what the vehicle view knows at vehicle time `now_ms` (the position in radians,
+    /// the vehicle's Unix time carried forward to now).
+    pub fn fold_view(&mut self, view: &VehicleView, now_ms: u64) {
+        self.time_ms = now_ms;
+        self.state = view.state();
+        self.lat_lon = view
+            .lat_lon()
+            .map(|(a, b)| (a.to_radians(), b.to_radians()));
+        self.wind = view.wind();
+        self.wind_speed_measured = view
+            .wind_with_source()
+            .is_some_and(|w| w.1 == WindSource::Sensor);
+        self.gps = view.gps().map(|g| g.value);
+        self.rejected = view.rejected();
+        self.unix_us = view
+            .system_time_unix_us()
+            .map(|t| t.value + now_ms.saturating_sub(t.time_ms) * 1000);
+    }
 }
 
 /// HEARTBEAT as an ArduPilot Rover boat: custom mode = Rover's mode number.
