@@ -2,11 +2,15 @@
 //! numbers), the events of a step or a request, mission progress as MISSION_CURRENT reports
 //! it, and one step's answer.
 
+use serde::{Deserialize, Serialize};
+
 use crate::guidance::SailEvent;
 use crate::model::Input;
 
-/// ArduPilot Rover's flight modes (the numbers are its `custom_mode` values).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// ArduPilot Rover's flight modes (the numbers are its `custom_mode` values, which is also how
+/// a stored checkpoint writes them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(into = "u32", try_from = "u32")]
 pub enum Mode {
     /// 0: the companion does not command.
     Manual,
@@ -62,6 +66,20 @@ impl Mode {
     }
 }
 
+impl From<Mode> for u32 {
+    fn from(mode: Mode) -> u32 {
+        mode.number()
+    }
+}
+
+impl TryFrom<u32> for Mode {
+    type Error = String;
+
+    fn try_from(n: u32) -> Result<Mode, String> {
+        Mode::from_number(n).ok_or(format!("mode {n} is not one flown"))
+    }
+}
+
 /// What happened during a step or a request, for STATUSTEXT, MISSION_ITEM_REACHED and logs.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Event {
@@ -91,8 +109,10 @@ pub enum Event {
     Sail(SailEvent),
 }
 
-/// Mission progress, as MISSION_CURRENT reports it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Mission progress, as MISSION_CURRENT reports it (a stored checkpoint names it in snake
+/// case: `not_started`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Progress {
     /// No mission loaded.
     NoMission,

@@ -54,9 +54,9 @@ pub struct Saved {
 struct ProgressFile {
     armed: bool,
     /// ArduPilot Rover's custom_mode number.
-    mode: u32,
+    mode: Mode,
     current: u16,
-    progress: String,
+    progress: Progress,
     mission_id: u32,
     stopped: bool,
     /// Latitude and longitude, deg.
@@ -70,15 +70,6 @@ struct ProgressFile {
     loiter_m: Option<[f64; 2]>,
 }
 
-/// Mission progress by its name in the file.
-const PROGRESS_NAMES: [(Progress, &str); 5] = [
-    (Progress::NoMission, "no_mission"),
-    (Progress::NotStarted, "not_started"),
-    (Progress::Active, "active"),
-    (Progress::Paused, "paused"),
-    (Progress::Complete, "complete"),
-];
-
 const HEADER: &str = "# sailmpc mission progress, rewritten whenever it changes; \
                       mode is ArduPilot Rover's custom_mode\n";
 
@@ -86,15 +77,11 @@ impl Saved {
     /// The file's text.
     pub fn to_toml(&self) -> Result<String, toml::ser::Error> {
         let cp = &self.checkpoint;
-        let progress = PROGRESS_NAMES
-            .iter()
-            .find(|(p, _)| *p == cp.progress)
-            .map_or("not_started", |(_, name)| name);
         let file = ProgressFile {
             armed: cp.armed,
-            mode: cp.mode.number(),
+            mode: cp.mode,
             current: cp.current,
-            progress: progress.to_string(),
+            progress: cp.progress,
             mission_id: cp.mission_id,
             stopped: self.stopped,
             home_deg: cp.home.map(|h| [h.lat.to_degrees(), h.lon.to_degrees()]),
@@ -107,12 +94,6 @@ impl Saved {
     /// Reads the file's text; anything missing, unknown or out of range is an error.
     pub fn from_toml(text: &str) -> Result<Saved, String> {
         let f: ProgressFile = toml::from_str(text).map_err(|e| e.message().to_string())?;
-        let mode = Mode::from_number(f.mode).ok_or(format!("mode {} is not one flown", f.mode))?;
-        let progress = PROGRESS_NAMES
-            .iter()
-            .find(|(_, name)| *name == f.progress)
-            .map(|(p, _)| *p)
-            .ok_or(format!("progress `{}` is not known", f.progress))?;
         let finite = |v: &[f64; 2]| v.iter().all(|x| x.is_finite());
         let point = |v: Option<[f64; 2]>, what: &str| match v {
             Some(v) if !finite(&v) => Err(format!("{what} is not a number")),
@@ -128,9 +109,9 @@ impl Saved {
         Ok(Saved {
             checkpoint: Checkpoint {
                 armed: f.armed,
-                mode,
+                mode: f.mode,
                 current: f.current,
-                progress,
+                progress: f.progress,
                 mission_id: f.mission_id,
                 home,
                 guided: point(f.guided_m, "guided_m")?,
