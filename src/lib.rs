@@ -6,32 +6,39 @@
 //! scenario) is free of I/O and depends on neither tokio nor mavlink; it is re-exported here
 //! under the same paths. This crate adds, top to bottom (each depends only on those below
 //! it): `sweep` (every controller on a matrix of winds, and on mismatched boats), `identify`
-//! (fit a boat file to a log), `experiment` (the paper's runs and report), `companion` (the
-//! flight controller's services and the companion), `sitl` (the physics' MAVLink face),
-//! `protocol` (MAVLink microservices as state machines), `link` (endpoints, framing,
-//! signing), `plot` (SVG figures). `tests/layers.rs` checks the directions.
+//! (fit a boat file to a log), `experiment` (the paper's runs and report); on board,
+//! `flight_controller` (ArduPilot Rover's role) and `companion` (component 191 behind it),
+//! which neither import the other, and `sitl` (the physics' MAVLink face) beside them; below
+//! them `vehicle_link` (a MAVLink link to a vehicle and the view folded from it) and
+//! `autopilot` (modes, mission execution, failsafe rules); then `protocol` (MAVLink
+//! microservices as state machines, and the conventions the emulator, the flight controller
+//! and the companion share), `link` (endpoints, framing, signing), `plot` (SVG figures).
+//! `tests/layers.rs` checks the directions.
 
+pub mod autopilot;
 pub mod companion;
 pub mod experiment;
+pub mod flight_controller;
 pub mod identify;
 pub mod link;
 pub mod plot;
 pub mod protocol;
 pub mod sitl;
 pub mod sweep;
+pub mod vehicle_link;
 
 // The core crate's modules, at the paths the rest of the program has always used them by.
 pub use sailmpc_core::{control, guidance, model, params, scenario};
 
 /// Every parameter table of the program, in the order the parameters are served.
 pub fn param_tables() -> Vec<&'static [params::ParamDef]> {
-    let mut tables = vec![companion::run::COMPANION_PARAMS];
+    let mut tables = vec![flight_controller::run::COMPANION_PARAMS];
     tables.extend(sailmpc_core::core_param_tables());
     tables.extend([
-        companion::autopilot::AUTOPILOT_PARAMS,
-        companion::resume::RESUME_PARAMS,
-        companion::failsafe::FAILSAFE_PARAMS,
-        companion::vehicle_link::VEHICLE_LINK_PARAMS,
+        autopilot::AUTOPILOT_PARAMS,
+        flight_controller::resume::RESUME_PARAMS,
+        autopilot::failsafe::FAILSAFE_PARAMS,
+        vehicle_link::VEHICLE_LINK_PARAMS,
     ]);
     tables
 }
@@ -40,7 +47,7 @@ pub fn param_tables() -> Vec<&'static [params::ParamDef]> {
 /// ground-station parameters ArduPilot has (SERVOn_FUNCTION, SYSID_MYGCS), at their defaults.
 pub fn flight_controller_params() -> params::ParamStore {
     let mut tables = param_tables();
-    tables.push(sitl::params::OUTPUT_PARAMS);
+    tables.push(protocol::outputs::OUTPUT_PARAMS);
     match params::ParamStore::new(&tables) {
         Ok(store) => store,
         Err(e) => panic!("the parameter tables are inconsistent: {e}"),

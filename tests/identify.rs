@@ -12,9 +12,9 @@ use sailmpc::identify::{
     SensorNoise,
 };
 use sailmpc::model::{wrap_pi, Boat, Input};
+use sailmpc::protocol::servo::ServoMap;
 use sailmpc::scenario::{simulate, Scenario, TimeSeries, Timing};
 use sailmpc::sitl::sensors::{GeoOrigin, Noise, Sensors};
-use sailmpc::sitl::servo::ServoMap;
 use sailmpc::sitl::streams::Stream;
 use sailmpc::sitl::telemetry::{self, Truth};
 

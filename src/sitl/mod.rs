@@ -21,9 +21,6 @@ pub mod streams;
 pub mod telemetry;
 pub mod vehicle;
 
-// Moved below the emulator and the flight controller, which share them; their old paths
-// stay until every user names the new one.
-pub use crate::protocol::{lockstep, outputs, servo};
-pub use lockstep::{Lockstep, Marker};
+pub use crate::protocol::lockstep::{Lockstep, Marker};
 pub use server::{Server, TimeMode};
 pub use vehicle::{Vehicle, VehicleConfig};

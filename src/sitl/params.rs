@@ -8,9 +8,7 @@
 use crate::protocol::params::{ParamDef, ParamKind, ParamStore};
 
 use super::sensors::Noise;
-pub use crate::protocol::outputs::{
-    servo_functions, sysid_mygcs, OUTPUT_PARAMS, SERVO_FUNCTIONS, SYSID_MYGCS,
-};
+use crate::protocol::outputs::OUTPUT_PARAMS;
 
 /// Rudder servo slew limit.
 pub const RUD_SLEW: &str = "SIM_RUD_SLEW";
@@ -144,9 +142,9 @@ mod tests {
         assert_eq!(slew(&s), (0.0, 0.0));
         silence(&mut s);
         assert_eq!(noise(&s), Noise::default());
-        let f = servo_functions(&s);
+        let f = crate::protocol::outputs::servo_functions(&s);
         assert_eq!(&f[..5], &[26, 0, 70, 89, 0], "the stock sailboat's outputs");
-        assert_eq!(sysid_mygcs(&s), 255);
+        assert_eq!(crate::protocol::outputs::sysid_mygcs(&s), 255);
     }
 
     #[test]

@@ -13,7 +13,7 @@ use mavlink::dialects::ardupilotmega::{
 
 use crate::model::{apparent_wind, wrap_2pi, wrap_pi, State, TrueWind};
 
-pub use crate::protocol::named_value::{float_name, named_float};
+use crate::protocol::named_value::{float_name, named_float};
 
 use super::sensors::{to_deg_e7, GeoOrigin, Sensors};
 use super::streams::Stream;

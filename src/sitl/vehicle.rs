@@ -216,7 +216,7 @@ impl Vehicle {
 
     /// SERVOn_FUNCTION of every output, SERVO1 first.
     fn functions(&self) -> [i32; outputs::NUM_SERVO_CHANNELS as usize] {
-        params::servo_functions(self.params.store())
+        outputs::servo_functions(self.params.store())
     }
 
     /// The servo an output drives on this boat, with the flight controller's command to it.
@@ -334,7 +334,7 @@ impl Vehicle {
             MavMessage::RC_CHANNELS_OVERRIDE(m) if for_us(m.target_system, m.target_component) => {
                 // ArduPilot takes overrides from its ground station only
                 // (`msg.sysid != sysid_my_gcs()`: dropped without a word).
-                if from.0 != params::sysid_mygcs(self.params.store()) {
+                if from.0 != outputs::sysid_mygcs(self.params.store()) {
                     return Vec::new();
                 }
                 // 0 releases a channel and UINT16_MAX leaves it alone; with no RC receiver

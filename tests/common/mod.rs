@@ -15,6 +15,7 @@ use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 
 use sailmpc::link::{Decoder, Endpoint, Framer};
+use sailmpc::protocol::outputs;
 use sailmpc::scenario::Scenario;
 use sailmpc::sitl::{params, Marker, Server, TimeMode, Vehicle, VehicleConfig};
 
@@ -62,8 +63,8 @@ pub fn vehicle_with_free_outputs(scenario: &Scenario, noise_seed: Option<u64>) -
         scenario,
         noise_seed,
         &[
-            (params::SERVO_FUNCTIONS[0], 0.0),
-            (params::SERVO_FUNCTIONS[3], 0.0),
+            (outputs::SERVO_FUNCTIONS[0], 0.0),
+            (outputs::SERVO_FUNCTIONS[3], 0.0),
         ],
     )
 }

@@ -11,9 +11,9 @@ use mavlink::dialects::ardupilotmega::{
 };
 
 use super::*;
+use crate::protocol::named_value::float_name;
 use crate::protocol::params::param_id;
 use crate::scenario::run_fixed_input;
-use crate::sitl::telemetry::float_name;
 
 const GCS: Address = (255, 190);
 
@@ -44,7 +44,7 @@ fn beam_reach() -> Vehicle {
 fn free_outputs() -> Vehicle {
     let mut store = params::store();
     params::silence(&mut store);
-    for name in [params::SERVO_FUNCTIONS[0], params::SERVO_FUNCTIONS[3]] {
+    for name in [outputs::SERVO_FUNCTIONS[0], outputs::SERVO_FUNCTIONS[3]] {
         store.set(name, 0.0).expect("in range");
     }
     Vehicle::new(&scenario(0.0, 2.0, 90.0), VehicleConfig::default(), store)
@@ -198,7 +198,7 @@ fn do_set_servo_is_refused_on_outputs_a_function_drives() {
     v.advance(0.1);
     assert_eq!(v.input(), before, "nothing moved");
     // Freed, the rudder output takes DO_SET_SERVO and the servo moves.
-    v.handle(GCS, &param_set(params::SERVO_FUNCTIONS[0], 0.0));
+    v.handle(GCS, &param_set(outputs::SERVO_FUNCTIONS[0], 0.0));
     let out = v.handle(GCS, &command(MavCmd::MAV_CMD_DO_SET_SERVO, 1.0, 1750.0));
     assert_eq!(ack_of(&out).1, MAV_RESULT_ACCEPTED);
     v.advance(0.1);
@@ -284,7 +284,7 @@ fn user_1_refuses_bad_pulses_and_missing_functions() {
         let out = v.handle(GCS, &user_1(r, s, h));
         assert_eq!(ack_of(&out).1, MavResult::MAV_RESULT_DENIED, "{r} {s} {h}");
     }
-    v.handle(GCS, &param_set(params::SERVO_FUNCTIONS[0], 0.0));
+    v.handle(GCS, &param_set(outputs::SERVO_FUNCTIONS[0], 0.0));
     let out = v.handle(GCS, &user_1(1600.0, 1500.0, 0.0));
     assert_eq!(ack_of(&out).1, MavResult::MAV_RESULT_FAILED);
     assert_eq!(texts(&out), vec!["sailmpc: no SERVOn_FUNCTION 26 (rudder)"]);
@@ -321,7 +321,7 @@ fn rc_override_is_taken_from_sysid_mygcs_only() {
     assert!(v.handle((1, 191), &rc).is_empty());
     v.advance(0.1);
     assert_eq!(v.input(), before, "system 1 is not the ground station");
-    v.handle(GCS, &param_set(params::SYSID_MYGCS, 1.0));
+    v.handle(GCS, &param_set(outputs::SYSID_MYGCS, 1.0));
     v.handle((1, 191), &rc);
     v.advance(0.1);
     assert_eq!(v.servo_pwm(), (2000, 1000));

@@ -6,14 +6,14 @@
 //! the flight controller's own until their hold runs out, and leaving AUTO or disarming gives
 //! both outputs back at once. Pure: the vehicle clock is an argument.
 //!
-//! The parsing and the hold table are the emulator's ([`crate::sitl::outputs`]), so the two
+//! The parsing and the hold table are the emulator's ([`crate::protocol::outputs`]), so the two
 //! stand-ins for the script cannot disagree on what a command means.
 
 use mavlink::dialects::ardupilotmega::MavResult;
 
-use crate::sitl::outputs::{self, Holds};
+use crate::protocol::outputs::{self, Holds};
 
-use super::autopilot::Mode;
+use crate::autopilot::Mode;
 
 /// Output slots of the table (the rudder and mainsail outputs are found by the caller).
 const RUDDER: u8 = 1;

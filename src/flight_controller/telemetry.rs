@@ -1,6 +1,6 @@
-//! What the companion tells ground stations, built from the boat's estimated state and the
+//! What the flight controller tells ground stations, built from the boat's estimated state and the
 //! autopilot: the MAVLink edge of the GCS link, where radians become degrees and degE7. The
-//! companion is the vehicle here: component 1, MAV_TYPE_SURFACE_BOAT, ArduPilot's conventions.
+//! flight controller is the vehicle here: component 1, MAV_TYPE_SURFACE_BOAT, ArduPilot's conventions.
 
 use mavlink::dialects::ardupilotmega::{
     GpsFixType, MavAutopilot, MavMessage, MavModeFlag, MavProtocolCapability, MavState,
@@ -10,10 +10,13 @@ use mavlink::dialects::ardupilotmega::{
     SYS_STATUS_DATA, VFR_HUD_DATA, WIND_DATA,
 };
 
+use mavlink::MessageData;
+
 use crate::guidance::geo::{to_deg_e7, GeoOrigin};
 use crate::model::{apparent_wind, wrap_2pi, wrap_pi, Input, State, TrueWind};
 
-use super::autopilot::{Autopilot, NavStatus};
+use crate::autopilot::{Autopilot, NavStatus};
+use crate::vehicle_link::view::{VehicleView, WindSource};
 
 /// What the control loop knows at one instant, for the messages to report.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -27,7 +30,7 @@ pub struct Snapshot {
     /// True wind.
     pub wind: Option<TrueWind>,
     /// The vehicle's GPS receiver status, from its GPS_RAW_INT.
-    pub gps: Option<super::estimator::GpsReceiver>,
+    pub gps: Option<crate::vehicle_link::view::GpsReceiver>,
     /// Sail and rudder last commanded.
     pub input: Option<Input>,
     /// What the navigator steers for.
@@ -44,13 +47,34 @@ pub struct Snapshot {
     pub outputs_pwm: Option<(u16, u16)>,
 }
 
+impl Snapshot {
+    /// Takes what the vehicle view knows at vehicle time `now_ms` (the position in radians,
+    /// the vehicle's Unix time carried forward to now).
+    pub fn fold_view(&mut self, view: &VehicleView, now_ms: u64) {
+        self.time_ms = now_ms;
+        self.state = view.state();
+        self.lat_lon = view
+            .lat_lon()
+            .map(|(a, b)| (a.to_radians(), b.to_radians()));
+        self.wind = view.wind();
+        self.wind_speed_measured = view
+            .wind_with_source()
+            .is_some_and(|w| w.1 == WindSource::Sensor);
+        self.gps = view.gps().map(|g| g.value);
+        self.rejected = view.rejected();
+        self.unix_us = view
+            .system_time_unix_us()
+            .map(|t| t.value + now_ms.saturating_sub(t.time_ms) * 1000);
+    }
+}
+
 /// HEARTBEAT as an ArduPilot Rover boat: custom mode = Rover's mode number.
 pub fn heartbeat(ap: &Autopilot) -> MavMessage {
     let mut base = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
     if ap.armed() {
         base |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
     }
-    if ap.mode() != super::autopilot::Mode::Manual {
+    if ap.mode() != crate::autopilot::Mode::Manual {
         base |= MavModeFlag::MAV_MODE_FLAG_AUTO_ENABLED | MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED;
     }
     MavMessage::HEARTBEAT(HEARTBEAT_DATA {
@@ -85,9 +109,9 @@ pub fn stream(id: u32, snap: &Snapshot, ap: &Autopilot) -> Vec<MavMessage> {
     let ms = snap.time_ms as u32;
     let s = snap.state;
     match id {
-        1 => vec![sys_status(snap, ap)],
-        24 => vec![gps_raw_int(snap)],
-        30 => s
+        SYS_STATUS_DATA::ID => vec![sys_status(snap, ap)],
+        GPS_RAW_INT_DATA::ID => vec![gps_raw_int(snap)],
+        ATTITUDE_DATA::ID => s
             .map(|s| {
                 MavMessage::ATTITUDE(ATTITUDE_DATA {
                     time_boot_ms: ms,
@@ -101,7 +125,7 @@ pub fn stream(id: u32, snap: &Snapshot, ap: &Autopilot) -> Vec<MavMessage> {
             })
             .into_iter()
             .collect(),
-        33 => match (s, snap.lat_lon) {
+        GLOBAL_POSITION_INT_DATA::ID => match (s, snap.lat_lon) {
             (Some(s), Some((lat, lon))) => {
                 let (vn, ve) = ground_velocity(&s);
                 vec![MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
@@ -118,7 +142,7 @@ pub fn stream(id: u32, snap: &Snapshot, ap: &Autopilot) -> Vec<MavMessage> {
             }
             _ => vec![],
         },
-        2 => snap
+        SYSTEM_TIME_DATA::ID => snap
             .unix_us
             .map(|us| {
                 MavMessage::SYSTEM_TIME(SYSTEM_TIME_DATA {
@@ -128,7 +152,7 @@ pub fn stream(id: u32, snap: &Snapshot, ap: &Autopilot) -> Vec<MavMessage> {
             })
             .into_iter()
             .collect(),
-        32 => match (s, snap.lat_lon, ap.home()) {
+        LOCAL_POSITION_NED_DATA::ID => match (s, snap.lat_lon, ap.home()) {
             (Some(s), Some((lat, lon)), Some(home)) => {
                 // North-east-down from home, as ArduPilot's EKF origin is set at home.
                 let (north, east) = home.to_local(lat, lon);
@@ -145,7 +169,7 @@ pub fn stream(id: u32, snap: &Snapshot, ap: &Autopilot) -> Vec<MavMessage> {
             }
             _ => vec![],
         },
-        36 => snap
+        SERVO_OUTPUT_RAW_DATA::ID => snap
             .outputs_pwm
             .or_else(|| {
                 // Without the pulses themselves, those the default servo mapping gives for the
@@ -166,7 +190,7 @@ pub fn stream(id: u32, snap: &Snapshot, ap: &Autopilot) -> Vec<MavMessage> {
             })
             .into_iter()
             .collect(),
-        62 => snap
+        NAV_CONTROLLER_OUTPUT_DATA::ID => snap
             .nav
             .map(|n| {
                 MavMessage::NAV_CONTROLLER_OUTPUT(NAV_CONTROLLER_OUTPUT_DATA {
@@ -182,7 +206,7 @@ pub fn stream(id: u32, snap: &Snapshot, ap: &Autopilot) -> Vec<MavMessage> {
             })
             .into_iter()
             .collect(),
-        74 => s
+        VFR_HUD_DATA::ID => s
             .map(|s| {
                 let speed = s.surge.hypot(s.sway) as f32;
                 MavMessage::VFR_HUD(VFR_HUD_DATA {
@@ -199,7 +223,7 @@ pub fn stream(id: u32, snap: &Snapshot, ap: &Autopilot) -> Vec<MavMessage> {
             })
             .into_iter()
             .collect(),
-        168 => {
+        WIND_DATA::ID => {
             // As `AP_WindVane::send_wind`: the true wind (its speed only with a speed sensor),
             // then the apparent wind as NAMED_VALUE_FLOATs, with every WIND.
             let mut v = Vec::new();
