@@ -8,6 +8,7 @@ pub mod wind;
 
 pub use run::{run_fixed_input, simulate, ControlLaw, FixedRun, Timing};
 pub use timeseries::{Annotations, Sample, TimeSeries};
+pub(crate) use timeseries::{Fixed, Plain};
 pub use wind::{WindField, WindSpec};
 
 use std::path::{Path, PathBuf};

@@ -3,7 +3,9 @@
 
 use std::io::{self, Write};
 
-use crate::model::{Forces, GenForce, Input, State, TrueWind};
+use serde::{Serialize, Serializer};
+
+use crate::model::{Forces, Input, State, TrueWind};
 
 /// What a controller reports beside its input, for the log.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -42,54 +44,116 @@ pub struct TimeSeries {
     pub samples: Vec<Sample>,
 }
 
-const HEADER: &str =
-    "t_s,north_m,east_m,heading_deg,heel_deg,surge_m_s,sway_m_s,yaw_rate_deg_s,roll_rate_deg_s,\
-sail_deg,rudder_deg,tws_m_s,twd_deg,aws_m_s,awa_deg,\
-x_hull_n,y_hull_n,k_hull_nm,n_hull_nm,x_res_n,\
-x_rudder_n,y_rudder_n,k_rudder_nm,n_rudder_nm,\
-x_sail_n,y_sail_n,k_sail_nm,n_sail_nm,k_hydrostatic_nm,n_hydrostatic_nm,\
-heading_ref_deg,cross_track_m,target,fallback";
+/// A number written with `DECIMALS` digits after the point, as the CSVs have always been:
+/// the `csv` crate alone would write the shortest round-trip text, which changes the files.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Fixed<const DECIMALS: usize>(pub f64);
+
+impl<const DECIMALS: usize> Serialize for Fixed<DECIMALS> {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.collect_str(&format_args!("{:.*}", DECIMALS, self.0))
+    }
+}
+
+/// A number written as `{}` prints it (`45`, not the `45.0` of the `csv` crate).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Plain(pub f64);
+
+impl Serialize for Plain {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.collect_str(&self.0)
+    }
+}
+
+/// One CSV row: the field names are the header, their order the column order.
+#[derive(Serialize)]
+struct Row {
+    t_s: Fixed<3>,
+    north_m: Fixed<4>,
+    east_m: Fixed<4>,
+    heading_deg: Fixed<4>,
+    heel_deg: Fixed<4>,
+    surge_m_s: Fixed<5>,
+    sway_m_s: Fixed<5>,
+    yaw_rate_deg_s: Fixed<5>,
+    roll_rate_deg_s: Fixed<5>,
+    sail_deg: Fixed<4>,
+    rudder_deg: Fixed<4>,
+    tws_m_s: Fixed<4>,
+    twd_deg: Fixed<4>,
+    aws_m_s: Fixed<4>,
+    awa_deg: Fixed<4>,
+    x_hull_n: Fixed<3>,
+    y_hull_n: Fixed<3>,
+    k_hull_nm: Fixed<3>,
+    n_hull_nm: Fixed<3>,
+    x_res_n: Fixed<3>,
+    x_rudder_n: Fixed<3>,
+    y_rudder_n: Fixed<3>,
+    k_rudder_nm: Fixed<3>,
+    n_rudder_nm: Fixed<3>,
+    x_sail_n: Fixed<3>,
+    y_sail_n: Fixed<3>,
+    k_sail_nm: Fixed<3>,
+    n_sail_nm: Fixed<3>,
+    k_hydrostatic_nm: Fixed<3>,
+    n_hydrostatic_nm: Fixed<3>,
+    heading_ref_deg: Option<Fixed<4>>,
+    cross_track_m: Option<Fixed<4>>,
+    target: Option<usize>,
+    fallback: u8,
+}
+
+impl From<&Sample> for Row {
+    fn from(s: &Sample) -> Self {
+        let (st, f) = (&s.state, &s.forces);
+        Row {
+            t_s: Fixed(s.t),
+            north_m: Fixed(st.north),
+            east_m: Fixed(st.east),
+            heading_deg: Fixed(st.heading.to_degrees()),
+            heel_deg: Fixed(st.heel.to_degrees()),
+            surge_m_s: Fixed(st.surge),
+            sway_m_s: Fixed(st.sway),
+            yaw_rate_deg_s: Fixed(st.yaw_rate.to_degrees()),
+            roll_rate_deg_s: Fixed(st.roll_rate.to_degrees()),
+            sail_deg: Fixed(s.input.sail.to_degrees()),
+            rudder_deg: Fixed(s.input.rudder.to_degrees()),
+            tws_m_s: Fixed(s.wind.speed),
+            twd_deg: Fixed(s.wind.from.to_degrees()),
+            aws_m_s: Fixed(f.apparent_wind.speed),
+            awa_deg: Fixed(f.apparent_wind.angle.to_degrees()),
+            x_hull_n: Fixed(f.hull.x),
+            y_hull_n: Fixed(f.hull.y),
+            k_hull_nm: Fixed(f.hull.k),
+            n_hull_nm: Fixed(f.hull.n),
+            x_res_n: Fixed(f.resistance.x),
+            x_rudder_n: Fixed(f.rudder.x),
+            y_rudder_n: Fixed(f.rudder.y),
+            k_rudder_nm: Fixed(f.rudder.k),
+            n_rudder_nm: Fixed(f.rudder.n),
+            x_sail_n: Fixed(f.sail.x),
+            y_sail_n: Fixed(f.sail.y),
+            k_sail_nm: Fixed(f.sail.k),
+            n_sail_nm: Fixed(f.sail.n),
+            k_hydrostatic_nm: Fixed(f.hydrostatic.k),
+            n_hydrostatic_nm: Fixed(f.hydrostatic.n),
+            heading_ref_deg: s.notes.heading_ref.map(|h| Fixed(h.to_degrees())),
+            cross_track_m: s.notes.cross_track.map(Fixed),
+            target: s.notes.target,
+            fallback: u8::from(s.notes.fallback),
+        }
+    }
+}
 
 impl TimeSeries {
     /// Writes the series as CSV (degrees for angles, SI otherwise; empty cells for absent notes).
-    pub fn write_csv<W: Write>(&self, mut w: W) -> io::Result<()> {
-        writeln!(w, "{HEADER}")?;
-        for s in &self.samples {
-            let st = &s.state;
-            let f = &s.forces;
-            let g = |x: &GenForce| format!("{:.3},{:.3},{:.3},{:.3}", x.x, x.y, x.k, x.n);
-            let opt = |v: Option<f64>| v.map(|v| format!("{v:.4}")).unwrap_or_default();
-            writeln!(
-                w,
-                "{:.3},{:.4},{:.4},{:.4},{:.4},{:.5},{:.5},{:.5},{:.5},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{},{:.3},{},{},{:.3},{:.3},{},{},{},{}",
-                s.t,
-                st.north,
-                st.east,
-                st.heading.to_degrees(),
-                st.heel.to_degrees(),
-                st.surge,
-                st.sway,
-                st.yaw_rate.to_degrees(),
-                st.roll_rate.to_degrees(),
-                s.input.sail.to_degrees(),
-                s.input.rudder.to_degrees(),
-                s.wind.speed,
-                s.wind.from.to_degrees(),
-                f.apparent_wind.speed,
-                f.apparent_wind.angle.to_degrees(),
-                g(&f.hull),
-                f.resistance.x,
-                g(&f.rudder),
-                g(&f.sail),
-                f.hydrostatic.k,
-                f.hydrostatic.n,
-                opt(s.notes.heading_ref.map(f64::to_degrees)),
-                opt(s.notes.cross_track),
-                s.notes.target.map(|t| t.to_string()).unwrap_or_default(),
-                u8::from(s.notes.fallback),
-            )?;
+    pub fn write_csv<W: Write>(&self, w: W) -> io::Result<()> {
+        let mut csv = csv::Writer::from_writer(w);
+        for sample in &self.samples {
+            csv.serialize(Row::from(sample))?;
         }
-        Ok(())
+        csv.flush()
     }
 
     /// The samples with `t` in [from, to).

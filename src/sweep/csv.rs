@@ -2,44 +2,69 @@
 //! with fixed formatting, so that the same sweep gives the same file. Degrees for angles,
 //! SI otherwise; a time is empty when the waypoint was not reached.
 
-use std::fmt::Write as _;
+use serde::Serialize;
 
 use super::run::Outcome;
+use crate::scenario::{Fixed, Plain};
 
-/// The CSV header (also what the tests check for).
-pub const HEADER: &str = "controller,wind_from_deg,tws_m_s,gusts,time_limit_s,completed,time_s,\
-mean_xtrack_m,max_xtrack_m,max_heel_deg,fallbacks,tacks,gybes,mean_sog_m_s,distance_left_m,duration_s,\
-capsized";
+/// One row: the field names are the header, their order the column order.
+#[derive(Serialize)]
+struct Row {
+    controller: &'static str,
+    wind_from_deg: Plain,
+    tws_m_s: Plain,
+    gusts: u8,
+    time_limit_s: Fixed<0>,
+    completed: u8,
+    time_s: Option<Fixed<1>>,
+    mean_xtrack_m: Fixed<3>,
+    max_xtrack_m: Fixed<3>,
+    max_heel_deg: Fixed<3>,
+    fallbacks: u64,
+    tacks: u32,
+    gybes: u32,
+    mean_sog_m_s: Fixed<3>,
+    distance_left_m: Fixed<2>,
+    duration_s: Fixed<1>,
+    capsized: u8,
+}
 
-/// The whole CSV, header first.
-pub fn sweep_csv(outcomes: &[Outcome]) -> String {
-    let mut out = String::new();
-    let _ = writeln!(out, "{HEADER}");
-    for o in outcomes {
+impl From<&Outcome> for Row {
+    fn from(o: &Outcome) -> Self {
         let m = &o.metrics;
-        let _ = writeln!(
-            out,
-            "{},{},{},{},{:.0},{},{},{:.3},{:.3},{:.3},{},{},{},{:.3},{:.2},{:.1},{}",
-            o.controller.slug(),
-            o.cell.wind_from_deg,
-            o.cell.tws,
-            u8::from(o.cell.gusts),
-            o.time_limit_s,
-            u8::from(m.completed()),
-            m.arrival_s.map(|t| format!("{t:.1}")).unwrap_or_default(),
-            m.mean_cross_track_m,
-            m.max_cross_track_m,
-            m.max_heel.to_degrees(),
-            m.fallbacks,
-            m.tacks,
-            m.gybes,
-            m.mean_speed_m_s,
-            m.distance_left_m,
-            m.duration_s,
-            u8::from(m.capsized),
-        );
+        Row {
+            controller: o.controller.slug(),
+            wind_from_deg: Plain(o.cell.wind_from_deg),
+            tws_m_s: Plain(o.cell.tws),
+            gusts: u8::from(o.cell.gusts),
+            time_limit_s: Fixed(o.time_limit_s),
+            completed: u8::from(m.completed()),
+            time_s: m.arrival_s.map(Fixed),
+            mean_xtrack_m: Fixed(m.mean_cross_track_m),
+            max_xtrack_m: Fixed(m.max_cross_track_m),
+            max_heel_deg: Fixed(m.max_heel.to_degrees()),
+            fallbacks: m.fallbacks,
+            tacks: m.tacks,
+            gybes: m.gybes,
+            mean_sog_m_s: Fixed(m.mean_speed_m_s),
+            distance_left_m: Fixed(m.distance_left_m),
+            duration_s: Fixed(m.duration_s),
+            capsized: u8::from(m.capsized),
+        }
     }
-    out
+}
+
+/// The whole CSV, header first (the header comes with the first row, so no outcomes give an
+/// empty text).
+pub fn sweep_csv(outcomes: &[Outcome]) -> String {
+    let mut csv = csv::Writer::from_writer(Vec::new());
+    for outcome in outcomes {
+        // Writing to memory cannot fail, and every field is a number or a fixed name.
+        csv.serialize(Row::from(outcome))
+            .expect("a sweep row serializes to memory");
+    }
+    let bytes = csv.into_inner().expect("flushing to memory cannot fail");
+    String::from_utf8(bytes).expect("the csv writer writes the UTF-8 it is given")
 }
 
 #[cfg(test)]
@@ -79,7 +104,13 @@ mod tests {
         let text = sweep_csv(&[o(None), o(Some(123.46))]);
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(lines.len(), 3);
-        let n = HEADER.split(',').count();
+        assert_eq!(
+            lines[0],
+            "controller,wind_from_deg,tws_m_s,gusts,time_limit_s,completed,time_s,\
+mean_xtrack_m,max_xtrack_m,max_heel_deg,fallbacks,tacks,gybes,mean_sog_m_s,distance_left_m,\
+duration_s,capsized"
+        );
+        let n = lines[0].split(',').count();
         assert!(lines.iter().all(|l| l.split(',').count() == n), "{text}");
         assert!(lines[1].starts_with("offset-free,45,4,1,600,0,,0.500,1.500,5.730,0,2,0,"));
         assert!(lines[2].contains(",1,123.5,"), "{}", lines[2]);
