@@ -1,10 +1,10 @@
-//! A small work pool: a fixed number of scoped threads take jobs by a shared index until none
-//! are left, and the results come back in the jobs' order whoever ran them. Std only: the
-//! sweep's jobs are few (hundreds) and long (tenths of a second), so a work-stealing pool
-//! would buy nothing over one atomic counter.
+//! The sweep's work pool: rayon runs the jobs on a pool of the asked size and collects the
+//! results in the jobs' order whoever ran them; this module adds the overall progress, summed
+//! from each job's own fraction done, for the progress bar.
 
-use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
-use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use rayon::prelude::*;
 
 /// Progress is counted in these units per job.
 const UNITS_PER_JOB: u64 = 1000;
@@ -30,13 +30,9 @@ where
     T: Send,
     F: Fn(&J, &mut dyn FnMut(f64)) -> T + Sync,
 {
-    let next = AtomicUsize::new(0);
     let done_units = AtomicU64::new(0);
     let total_units = (jobs.len() as u64 * UNITS_PER_JOB).max(1);
-    let results: Mutex<Vec<Option<T>>> = Mutex::new(jobs.iter().map(|_| None).collect());
-    let worker = || loop {
-        let i = next.fetch_add(1, Ordering::Relaxed);
-        let Some(job) = jobs.get(i) else { break };
+    let run_one = |job: &J| {
         // Each job adds only what it gained since its last report, so the total needs no
         // per-job table and every report is one atomic add.
         let mut reported = 0u64;
@@ -51,34 +47,23 @@ where
         };
         let result = work(job, &mut report);
         report(1.0);
-        // A poisoned lock means another job panicked; the scope re-raises that panic anyway.
-        if let Ok(mut slots) = results.lock() {
-            slots[i] = Some(result);
-        }
+        result
     };
-    std::thread::scope(|s| {
-        for _ in 0..threads.clamp(1, jobs.len().max(1)) {
-            s.spawn(worker);
-        }
-    });
-    let slots = match results.into_inner() {
-        Ok(slots) => slots,
-        Err(poisoned) => poisoned.into_inner(),
-    };
-    slots
-        .into_iter()
-        .enumerate()
-        .map(|(i, r)| match r {
-            Some(r) => r,
-            // Every index below jobs.len() was taken by a worker that stored its result.
-            None => panic!("job {i} produced no result"),
-        })
-        .collect()
+    let run_all = || jobs.par_iter().map(run_one).collect();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.clamp(1, jobs.len().max(1)))
+        .build();
+    match pool {
+        Ok(pool) => pool.install(run_all),
+        // No threads to be had (a process limit): rayon's global pool still runs the jobs.
+        Err(_) => run_all(),
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::sync::Mutex;
 
     #[test]
     fn results_come_back_in_job_order_on_any_number_of_threads() {
