@@ -3,10 +3,9 @@
 //! and the local north/east position turned into latitude/longitude around home with the
 //! flat-earth approximation ArduPilot itself uses for short distances.
 
-use std::f64::consts::TAU;
-
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
 
 /// Standard deviations of the measurement noise (SI, radians).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -40,14 +39,13 @@ impl Sensors {
         }
     }
 
-    /// A zero-mean Gaussian sample of standard deviation `std` (Box-Muller).
+    /// A zero-mean Gaussian sample of standard deviation `std` (rand_distr's ziggurat
+    /// sampler, scaled as its `Normal` does; scaling here needs no check that `std` is valid).
     ///
     /// Drawn even when `std` is 0, so changing one noise level does not reshuffle the others.
     pub fn gaussian(&mut self, std: f64) -> f64 {
-        // 1 - u lies in (0, 1], so the logarithm is finite.
-        let u1 = 1.0 - self.rng.gen::<f64>();
-        let u2 = self.rng.gen::<f64>();
-        std * (-2.0 * u1.ln()).sqrt() * (TAU * u2).cos()
+        let z: f64 = self.rng.sample(StandardNormal);
+        std * z
     }
 }
 
