@@ -14,7 +14,7 @@ pub use mission::{
     reached, GuidanceConfig, Steering, WaypointTracker, GUIDANCE_PARAMS, LOS_LOOKAHEAD, WP_RADIUS,
 };
 pub use navigator::{Navigation, Navigator, LOS_INTEGRAL, NAVIGATOR_PARAMS};
-pub use points_of_sail::{PointsOfSail, PolarTable};
+pub use points_of_sail::{PointsOfSail, PointsOfSailTable};
 pub use sailing::{
     Phase, SailCourse, SailEvent, SailingConfig, SailingGuidance, SailingStats, Situation, Tack,
     SAILING_PARAMS, SAIL_GYBE_DNWIND, SAIL_NO_GO_ANGLE, SAIL_TACKING, SAIL_TACK_TMAX,

@@ -81,18 +81,18 @@ const TABLE_SPEEDS: usize = 16;
 
 /// Points of sail by wind speed, computed lazily from the boat's polar.
 #[derive(Debug, Clone)]
-pub struct PolarTable {
+pub struct PointsOfSailTable {
     boat: Boat,
     heel_max: Option<f64>,
     no_go: f64,
     rows: Vec<Option<Option<PointsOfSail>>>,
 }
 
-impl PolarTable {
+impl PointsOfSailTable {
     /// A table for `boat` with the heel held to `heel_max` rad and nothing closer to the wind
     /// than `no_go` rad.
     pub fn new(boat: Boat, heel_max: Option<f64>, no_go: f64) -> Self {
-        PolarTable {
+        PointsOfSailTable {
             boat,
             heel_max,
             no_go,
@@ -103,7 +103,7 @@ impl PolarTable {
     /// A table that answers `points` at every wind speed (for exercising the guidance on a
     /// polar other than the boat's).
     pub fn fixed(boat: Boat, points: PointsOfSail) -> Self {
-        PolarTable {
+        PointsOfSailTable {
             boat,
             heel_max: None,
             no_go: 0.0,
@@ -153,7 +153,7 @@ mod tests {
 
     #[test]
     fn the_beat_lies_between_the_no_go_angle_and_a_reach() {
-        let mut table = PolarTable::new(Boat::fujin(), Some(15f64.to_radians()), 0.6);
+        let mut table = PointsOfSailTable::new(Boat::fujin(), Some(15f64.to_radians()), 0.6);
         for tws in [2.0, 4.0, 6.5, 8.0, 11.0] {
             let p = table.at(tws).expect("points of sail");
             let (beat, limit) = (p.beat.to_degrees(), p.tack_limit.to_degrees());
@@ -161,7 +161,7 @@ mod tests {
             assert!(limit <= beat + 1e-9 && limit >= 0.6f64.to_degrees() - 1e-9);
         }
         // A no-go angle wider than the polar's optimum wins.
-        let mut wide = PolarTable::new(Boat::fujin(), None, 55f64.to_radians());
+        let mut wide = PointsOfSailTable::new(Boat::fujin(), None, 55f64.to_radians());
         let p = wide.at(5.0).expect("points of sail");
         assert!((p.beat.to_degrees() - 55.0).abs() < 1e-9);
     }
@@ -176,7 +176,7 @@ mod tests {
         assert!(run.twa.to_degrees() > 130.0 && run.twa.to_degrees() < 160.0);
         let dead_run = curve.speed(179f64.to_radians());
         assert!(-run.vmg > dead_run && -run.vmg < 1.01 * dead_run);
-        let mut table = PolarTable::new(boat, Some(15f64.to_radians()), 0.6);
+        let mut table = PointsOfSailTable::new(boat, Some(15f64.to_radians()), 0.6);
         for tws in [2.0, 3.0, 4.0, 8.0] {
             assert_eq!(table.at(tws).expect("points").run, None, "{tws} m/s");
         }

@@ -16,7 +16,7 @@
 //! Pure: time and the boat's state come in as arguments.
 
 use super::los::{Leg, Point};
-use super::points_of_sail::{PointsOfSail, PolarTable};
+use super::points_of_sail::{PointsOfSail, PointsOfSailTable};
 use crate::model::{wrap_pi, Boat, TrueWind};
 use crate::params::{ParamDef, ParamStore};
 
@@ -278,7 +278,7 @@ pub struct SailingStats {
 #[derive(Debug, Clone)]
 pub struct SailingGuidance {
     config: SailingConfig,
-    polar: PolarTable,
+    table: PointsOfSailTable,
     phase: Phase,
     slow_since: Option<f64>,
     stats: SailingStats,
@@ -287,15 +287,15 @@ pub struct SailingGuidance {
 impl SailingGuidance {
     /// Guidance for `boat` with `config`.
     pub fn new(boat: &Boat, config: SailingConfig) -> Self {
-        let polar = PolarTable::new(boat.clone(), config.heel_max, config.no_go);
-        Self::with_polar(config, polar)
+        let table = PointsOfSailTable::new(boat.clone(), config.heel_max, config.no_go);
+        Self::with_points_of_sail(config, table)
     }
 
-    /// Guidance that sails by `polar` instead of the boat's own.
-    pub fn with_polar(config: SailingConfig, polar: PolarTable) -> Self {
+    /// Guidance that sails by the points of sail of `table` instead of the boat's own.
+    pub fn with_points_of_sail(config: SailingConfig, table: PointsOfSailTable) -> Self {
         SailingGuidance {
             config,
-            polar,
+            table,
             phase: Phase::Direct,
             slow_since: None,
             stats: SailingStats::default(),
@@ -325,7 +325,7 @@ impl SailingGuidance {
             self.phase = Phase::Direct;
             return direct;
         }
-        let Some(points) = self.polar.at(s.wind.speed) else {
+        let Some(points) = self.table.at(s.wind.speed) else {
             return direct;
         };
         let wind = s.wind.from;
@@ -570,7 +570,10 @@ mod tests {
             tack_limit: BEAT,
             run: Some((145f64.to_radians(), 155f64.to_radians())),
         };
-        SailingGuidance::with_polar(config(), PolarTable::fixed(Boat::fujin(), points))
+        SailingGuidance::with_points_of_sail(
+            config(),
+            PointsOfSailTable::fixed(Boat::fujin(), points),
+        )
     }
 
     /// A leg 1 km north from the origin; the wind from `wind_deg` at 5 m/s.
@@ -650,12 +653,12 @@ mod tests {
         g.steer(&at(0.0, 0.0, 0.0, 317.0, 2.0, 0.0), &leg, 0.0);
         // No corridor here: 200 m left of the line and 50 m short of the mark, which bears
         // 76 deg: the port tack (43 deg) fetches it.
-        let mut g2 = SailingGuidance::with_polar(
+        let mut g2 = SailingGuidance::with_points_of_sail(
             SailingConfig {
                 xtrack_max: 0.0,
                 ..config()
             },
-            g.polar.clone(),
+            g.table.clone(),
         );
         g2.steer(&at(0.0, 900.0, -10.0, 317.0, 2.0, 0.0), &leg, 0.0);
         let c = g2.steer(&at(1.0, 950.0, -200.0, 317.0, 2.0, 0.0), &leg, 0.0);
@@ -793,12 +796,12 @@ mod tests {
 
     #[test]
     fn switched_off_it_passes_the_los_heading_through() {
-        let mut g = SailingGuidance::with_polar(
+        let mut g = SailingGuidance::with_points_of_sail(
             SailingConfig {
                 enabled: false,
                 ..config()
             },
-            guidance().polar,
+            guidance().table,
         );
         let c = g.steer(&at(0.0, 0.0, 0.0, 40.0, 2.0, 0.0), &north_leg(1.0), 0.1);
         assert_eq!((c.heading_ref, c.phase), (0.1, Phase::Direct));

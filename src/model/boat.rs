@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use super::sail_polar::SailPolar;
+use super::lift_drag::LiftDrag;
 use super::sail_trim::TrimTable;
 
 /// Main dimensions and mass of the hull.
@@ -177,7 +177,7 @@ struct BoatFile {
     sail: Sail,
 }
 
-/// A boat, checked and with its derived tables (smooth sail polar, optimal sail trim).
+/// A boat, checked and with its derived tables (smooth sail lift and drag, optimal sail trim).
 #[derive(Debug, Clone)]
 pub struct Boat {
     /// Human-readable name of the boat.
@@ -202,7 +202,7 @@ pub struct Boat {
     pub rudder_max: f64,
     /// Largest boom angle, rad.
     pub sail_max: f64,
-    pub(crate) polar: SailPolar,
+    pub(crate) lift_drag: LiftDrag,
     pub(crate) trim: TrimTable,
 }
 
@@ -273,9 +273,10 @@ impl Boat {
             value,
             reason,
         })?;
-        let polar = SailPolar::from_table(file.sail.alpha_step_deg, &file.sail.cl, &file.sail.cd);
+        let lift_drag =
+            LiftDrag::from_table(file.sail.alpha_step_deg, &file.sail.cl, &file.sail.cd);
         let sail_max = file.sail.max_angle_deg.to_radians();
-        let trim = TrimTable::new(&polar, sail_max);
+        let trim = TrimTable::new(&lift_drag, sail_max);
         Ok(Boat {
             rudder_max: file.rudder.max_angle_deg.to_radians(),
             sail_max,
@@ -288,7 +289,7 @@ impl Boat {
             resistance: file.resistance,
             rudder: file.rudder,
             sail: file.sail,
-            polar,
+            lift_drag,
             trim,
         })
     }

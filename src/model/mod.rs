@@ -9,17 +9,17 @@ mod boat;
 mod dynamics;
 mod forces;
 mod integrate;
-mod polar;
-mod sail_polar;
+mod lift_drag;
 mod sail_trim;
+mod speed_polar;
 mod wind;
 
 pub use boat::{Boat, BoatError};
 pub use dynamics::derivatives;
 pub use forces::{forces, Forces, GenForce};
 pub use integrate::{rk4_step, DEFAULT_STEP_S};
-pub use polar::{PolarCurve, PolarPoint, SpeedPolar};
-pub use sail_polar::SailPolar;
+pub use lift_drag::LiftDrag;
+pub use speed_polar::{PolarCurve, PolarPoint, SpeedPolar};
 pub use wind::{apparent_wind, true_wind, ApparentWind, TrueWind};
 
 use std::f64::consts::{PI, TAU};
@@ -127,12 +127,12 @@ impl Boat {
 
     /// Sail drive (forward) and heeling (to leeward) coefficients at wind angle `gamma` = |awa|.
     pub fn sail_coefficients(&self, gamma: f64, sail: f64) -> (f64, f64) {
-        sail_trim::drive_and_heel(&self.polar, gamma, sail)
+        sail_trim::drive_and_heel(&self.lift_drag, gamma, sail)
     }
 
-    /// The smooth lift/drag interpolant.
-    pub fn polar(&self) -> &SailPolar {
-        &self.polar
+    /// The sail's smooth lift/drag coefficients.
+    pub fn lift_drag(&self) -> &LiftDrag {
+        &self.lift_drag
     }
 }
 

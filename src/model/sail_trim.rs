@@ -2,7 +2,7 @@
 //! the forward drive coefficient Cx. This is the paper's "maximum thrust" sail law and the MPC's
 //! desired sail input, computed once per boat from the same sail model the dynamics use.
 
-use super::sail_polar::SailPolar;
+use super::lift_drag::LiftDrag;
 use std::f64::consts::PI;
 
 /// Table steps per degree of apparent wind angle.
@@ -15,20 +15,20 @@ pub struct TrimTable {
 }
 
 /// Drive (forward) and heeling (to leeward) coefficients for a wind angle and sail angle, rad.
-pub fn drive_and_heel(polar: &SailPolar, gamma: f64, sail: f64) -> (f64, f64) {
-    let (cl, cd) = polar.coefficients(gamma - sail);
+pub fn drive_and_heel(lift_drag: &LiftDrag, gamma: f64, sail: f64) -> (f64, f64) {
+    let (cl, cd) = lift_drag.coefficients(gamma - sail);
     let (s, c) = gamma.sin_cos();
     (cl * s - cd * c, cl * c + cd * s)
 }
 
 impl TrimTable {
     /// Tabulates the optimum over sail angles in [0, sail_max].
-    pub fn new(polar: &SailPolar, sail_max: f64) -> Self {
+    pub fn new(lift_drag: &LiftDrag, sail_max: f64) -> Self {
         let n = 180 * STEPS_PER_DEG + 1;
         let sail = (0..n)
             .map(|i| {
                 let gamma = (i as f64 / STEPS_PER_DEG as f64).to_radians();
-                best_sail(polar, gamma, sail_max)
+                best_sail(lift_drag, gamma, sail_max)
             })
             .collect();
         TrimTable { sail }
@@ -44,8 +44,8 @@ impl TrimTable {
 }
 
 /// Grid search at 1 deg, then golden-section refinement around the best grid point.
-fn best_sail(polar: &SailPolar, gamma: f64, sail_max: f64) -> f64 {
-    let drive = |s: f64| drive_and_heel(polar, gamma, s).0;
+fn best_sail(lift_drag: &LiftDrag, gamma: f64, sail_max: f64) -> f64 {
+    let drive = |s: f64| drive_and_heel(lift_drag, gamma, s).0;
     let grid = sail_max.to_degrees().ceil() as usize;
     let step = sail_max / grid as f64;
     let best = (0..=grid)
@@ -90,10 +90,10 @@ mod tests {
         for awa_deg in [30.0, 49.0, 60.0, 90.0, 120.0, 150.0, 175.0] {
             let awa = f64::to_radians(awa_deg);
             let opt = boat.trim.optimal_sail(awa);
-            let best = drive_and_heel(&boat.polar, awa, opt).0;
+            let best = drive_and_heel(&boat.lift_drag, awa, opt).0;
             for i in 0..=900 {
                 let s = (i as f64 * 0.1).to_radians();
-                let c = drive_and_heel(&boat.polar, awa, s).0;
+                let c = drive_and_heel(&boat.lift_drag, awa, s).0;
                 assert!(
                     c <= best + 2e-3,
                     "awa {awa_deg}: sail {} gives {c} > {best}",

@@ -11,14 +11,14 @@ use std::f64::consts::PI;
 
 /// Lift and drag coefficients as smooth functions of the angle of attack.
 #[derive(Debug, Clone)]
-pub struct SailPolar {
+pub struct LiftDrag {
     alpha0: f64,
     step: f64,
     cl: Pchip,
     cd: Pchip,
 }
 
-impl SailPolar {
+impl LiftDrag {
     /// Builds the interpolants from tables at alpha = 0, step, ..., 180 deg.
     pub fn from_table(step_deg: f64, cl: &[f64], cd: &[f64]) -> Self {
         let n = cl.len();
@@ -27,7 +27,7 @@ impl SailPolar {
             full.extend_from_slice(table);
             full
         };
-        SailPolar {
+        LiftDrag {
             alpha0: -PI,
             step: step_deg.to_radians(),
             cl: Pchip::new(mirror(cl, -1.0)),
@@ -105,14 +105,14 @@ mod tests {
     use super::*;
     use crate::model::Boat;
 
-    fn polar() -> (SailPolar, Boat) {
+    fn fitted() -> (LiftDrag, Boat) {
         let boat = Boat::fujin();
-        (boat.polar.clone(), boat)
+        (boat.lift_drag.clone(), boat)
     }
 
     #[test]
     fn passes_through_every_table_point() {
-        let (p, boat) = polar();
+        let (p, boat) = fitted();
         for (i, (cl, cd)) in boat.sail.cl.iter().zip(&boat.sail.cd).enumerate() {
             let alpha = (i as f64 * 5.0).to_radians();
             let (l, d) = p.coefficients(alpha);
@@ -126,7 +126,7 @@ mod tests {
 
     #[test]
     fn lift_is_odd_and_drag_even() {
-        let (p, _) = polar();
+        let (p, _) = fitted();
         for deg in [1.0, 7.5, 33.0, 90.0, 151.0] {
             let a: f64 = f64::to_radians(deg);
             let (lp, dp) = p.coefficients(a);
@@ -137,7 +137,7 @@ mod tests {
 
     #[test]
     fn never_overshoots_the_stall_peak() {
-        let (p, _) = polar();
+        let (p, _) = fitted();
         let max = (0..=1800)
             .map(|i| p.coefficients((i as f64 * 0.1).to_radians()).0)
             .fold(f64::MIN, f64::max);
@@ -146,7 +146,7 @@ mod tests {
 
     #[test]
     fn first_derivative_is_continuous_at_table_points() {
-        let (p, _) = polar();
+        let (p, _) = fitted();
         let h = 1e-6;
         for deg in [5.0, 30.0, 35.0, 60.0, 100.0] {
             let a: f64 = f64::to_radians(deg);
