@@ -165,22 +165,30 @@ impl MissionItem {
     }
 }
 
+/// A [`MissionItem`] from MISSION_ITEM_INT or MISSION_ITEM, the inverse of `wire_item!`, with
+/// x and y given already converted.
+macro_rules! item_from_wire {
+    ($m:expr, $x:expr, $y:expr) => {
+        MissionItem {
+            seq: $m.seq,
+            frame: $m.frame,
+            command: $m.command,
+            current: $m.current != 0,
+            autocontinue: $m.autocontinue != 0,
+            param1: $m.param1,
+            param2: $m.param2,
+            param3: $m.param3,
+            param4: $m.param4,
+            x: $x,
+            y: $y,
+            z: $m.z,
+        }
+    };
+}
+
 impl From<&MISSION_ITEM_INT_DATA> for MissionItem {
     fn from(m: &MISSION_ITEM_INT_DATA) -> Self {
-        MissionItem {
-            seq: m.seq,
-            frame: m.frame,
-            command: m.command,
-            current: m.current != 0,
-            autocontinue: m.autocontinue != 0,
-            param1: m.param1,
-            param2: m.param2,
-            param3: m.param3,
-            param4: m.param4,
-            x: m.x,
-            y: m.y,
-            z: m.z,
-        }
+        item_from_wire!(m, m.x, m.y)
     }
 }
 
@@ -189,20 +197,8 @@ impl From<&MISSION_ITEM_INT_DATA> for MissionItem {
 impl From<&MISSION_ITEM_DATA> for MissionItem {
     fn from(m: &MISSION_ITEM_DATA) -> Self {
         let scale = if is_global(m.frame) { E7 } else { 1.0 };
-        MissionItem {
-            seq: m.seq,
-            frame: m.frame,
-            command: m.command,
-            current: m.current != 0,
-            autocontinue: m.autocontinue != 0,
-            param1: m.param1,
-            param2: m.param2,
-            param3: m.param3,
-            param4: m.param4,
-            x: to_fixed(f64::from(m.x) * scale).unwrap_or(i32::MAX),
-            y: to_fixed(f64::from(m.y) * scale).unwrap_or(i32::MAX),
-            z: m.z,
-        }
+        let fixed = |v: f32| to_fixed(f64::from(v) * scale).unwrap_or(i32::MAX);
+        item_from_wire!(m, fixed(m.x), fixed(m.y))
     }
 }
 
