@@ -8,6 +8,8 @@ pub mod wind;
 
 pub use run::{run_fixed_input, simulate, ControlLaw, FixedRun, Timing};
 pub use timeseries::{Annotations, Sample, TimeSeries};
+// The CSV number formats, shared with the sweep's CSV in the `sailmpc` crate.
+pub use timeseries::{Fixed, Plain};
 pub use wind::{WindField, WindSpec};
 
 use std::path::{Path, PathBuf};
