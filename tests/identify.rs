@@ -60,6 +60,8 @@ fn refusal(log: &FitLog) -> String {
 #[test]
 fn identify_recovers_every_hidden_boat_within_ten_percent() {
     let base = BaseBoat::fujin();
+    // Each truth against its 95 % interval: (inside, |error| / half-width, half-width).
+    let mut checks: Vec<(String, bool, f64, f64)> = Vec::new();
     for k in 1..=3 {
         let boat = hidden(k);
         let series = noisy_manoeuvre(&boat, &ManoeuvreConfig::default(), k as u64);
@@ -84,6 +86,17 @@ fn identify_recovers_every_hidden_boat_within_ten_percent() {
                 c.slug()
             );
         }
+        for e in &ident.uncertainty.estimates {
+            let want = truth(k, e.coefficient);
+            let half = (e.interval.1 / e.value).ln();
+            let miss = (e.value / want).ln().abs() / half;
+            checks.push((
+                format!("hidden_{k} {}", e.coefficient.slug()),
+                e.interval.0 <= want && want <= e.interval.1,
+                miss,
+                half,
+            ));
+        }
         // The base boat was far off; the fitted one predicts the log to its noise.
         assert!(
             ident.fit.rms_start > 5.0 && ident.fit.rms_end < 1.5,
@@ -91,6 +104,28 @@ fn identify_recovers_every_hidden_boat_within_ten_percent() {
             (ident.fit.rms_start, ident.fit.rms_end)
         );
     }
+    // The intervals hold the truth about as often as a 95 % interval should (the independent-
+    // residual intervals held it about 4 times in 27 here), and are not inflated to do it.
+    for (name, inside, miss, half) in &checks {
+        println!(
+            "{name}: half-width {:.1} %, error {:.2} half-widths{}",
+            100.0 * half,
+            miss,
+            if *inside { "" } else { ", OUTSIDE" }
+        );
+    }
+    let inside = checks.iter().filter(|c| c.1).count();
+    let mean_half = checks.iter().map(|c| c.3).sum::<f64>() / checks.len() as f64;
+    assert!(inside >= 24, "{inside} of {} truths inside", checks.len());
+    assert!(
+        checks.iter().all(|c| c.2 < 1.5),
+        "a truth far outside its interval"
+    );
+    assert!(
+        mean_half < 0.05 && checks.iter().all(|c| c.3 < 0.20),
+        "intervals too wide to be useful: mean half-width {:.1} %",
+        100.0 * mean_half
+    );
 }
 
 #[test]
@@ -393,5 +428,5 @@ fn the_command_line_sails_the_manoeuvre_and_writes_a_loadable_boat() {
     assert!(err.contains("no manoeuvres"), "{err}");
     assert!(!dir.join("flat.toml").exists());
     let _ = std::fs::remove_dir_all(&dir);
-    let _ = IdentifyError::NothingIdentified(String::new());
+    let _ = IdentifyError::NothingIdentified(String::new(), String::new());
 }

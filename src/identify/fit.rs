@@ -58,6 +58,9 @@ pub struct FitResult {
     pub prior_sigma: f64,
     /// The weighted data residuals at the solution (channel-interleaved, see `CHANNELS`).
     pub data_residuals: Vec<f64>,
+    /// The prediction window each data residual belongs to (0, 1, ... in time order): the
+    /// residuals of one window share its start state's error, those of two windows do not.
+    pub data_windows: Vec<usize>,
     /// RMS of the weighted data residuals at the start (base boat) and at the solution.
     pub rms_start: f64,
     /// RMS at the solution.
@@ -194,6 +197,22 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
     }
 }
 
+/// The window of each data residual, as `residuals` lays them out (the window's first sample
+/// is the logged state itself and has none; every other sample has one per channel).
+fn residual_windows(starts: &[bool]) -> Vec<usize> {
+    let k = super::predict::CHANNELS.len();
+    let mut window = 0usize;
+    let mut out = Vec::with_capacity(starts.len() * k);
+    for (i, &start) in starts.iter().enumerate() {
+        if start {
+            window += usize::from(i > 0);
+            continue;
+        }
+        out.extend(std::iter::repeat_n(window, k));
+    }
+    out
+}
+
 fn rms(r: &[f64]) -> f64 {
     if r.is_empty() {
         return 0.0;
@@ -245,6 +264,7 @@ pub fn fit(
     let r_end = problem
         .data_residuals(&theta)
         .ok_or_else(|| FitError::Solver("the fitted boat is refused".into()))?;
+    let data_windows = residual_windows(&problem.starts);
     let data_jacobian = problem
         .data_jacobian(&theta)
         .ok_or_else(|| FitError::Solver("no Jacobian at the solution".into()))?;
@@ -257,6 +277,7 @@ pub fn fit(
         rms_end: rms(&r_end),
         residual_count: r_end.len(),
         data_residuals: r_end,
+        data_windows,
         evaluations: problem
             .evaluations
             .load(std::sync::atomic::Ordering::Relaxed),

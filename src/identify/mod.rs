@@ -25,11 +25,12 @@ pub use fit::{fit, FitConfig, FitError, FitResult};
 pub use log::{FitLog, LogProblem, LogRequirements, LogSample};
 pub use manoeuvre::{Manoeuvre, ManoeuvreConfig};
 pub use missions::{run_with_model, score, MissionScore};
-pub use pipeline::{identify, Identification, IdentifyError};
+pub use pipeline::{identify, needs, Identification, IdentifyError};
 pub use predict::{predict, PredictionConfig, CHANNELS};
 pub use report::{fit_figure_svg, identified_boat_toml, report_markdown};
 pub use sim_log::{add_noise, from_series, manoeuvre_wind, sail_manoeuvre, SensorNoise};
-pub use tlog::{parse_tlog, TlogError, SAMPLE_INTERVAL_MS};
+pub use tlog::{parse_tlog, TlogError, MAX_SERVO_INTERVAL_MS, SAMPLE_INTERVAL_MS};
 pub use uncertainty::{
-    uncertainty, Estimate, Uncertainty, CORRELATION_FLAG, IDENTIFIED_HALF_WIDTH,
+    robust_covariance, uncertainty, Estimate, Uncertainty, BLOCK_WINDOWS, CORRELATION_FLAG,
+    IDENTIFIED_HALF_WIDTH,
 };

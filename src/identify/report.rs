@@ -97,9 +97,9 @@ pub fn report_markdown(ident: &Identification) -> String {
     let _ = writeln!(
         s,
         "\nIdentified: the 95 % interval is within +-{:.0} % of the value. Intervals are from \
-         the Gauss-Newton covariance with the residual variance inflated {:.1}x for its \
-         correlation in time; they do not include the bias of noise in the logged wind and \
-         start states, so treat them as lower bounds.\n",
+         the sandwich covariance over the prediction windows (robust to the residuals' \
+         correlation in time), on average {:.1}x the variance of the Gauss-Newton formula for \
+         independent residuals.\n",
         IDENTIFIED_HALF_WIDTH * 100.0,
         unc.inflation
     );
@@ -121,11 +121,14 @@ pub fn report_markdown(ident: &Identification) -> String {
             s,
             "Not identified by this log: {}. The first pass (every coefficient free) left their \
              intervals wider than +-{:.0} %, so they are held at the base boat's value and the \
-             others fitted again. Sail more of the manoeuvre (more wind angles, wind speeds, \
-             larger zig-zags) to see them.\n",
+             others fitted again. What the log lacks to see them:\n",
             unidentified.join(", "),
             IDENTIFIED_HALF_WIDTH * 100.0
         );
+        for (_, why) in &ident.missing {
+            let _ = writeln!(s, "- {why}");
+        }
+        s.push('\n');
     }
     if unc.confounded.is_empty() {
         let _ = writeln!(

@@ -7,18 +7,44 @@
 //! both been updated, at most one every `SAMPLE_INTERVAL_MS`, from the first instant every
 //! stream has been heard; a channel that stops or never comes is NaN, which the log check
 //! reports.
+//!
+//! The inputs are placed by their vehicle time, not by the order of the records. A ground
+//! station's SERVO_OUTPUT_RAW comes at 1 to 4 Hz (the flight controller's RC_CHANNELS rate),
+//! too seldom for a rudder that moves every control period: between two reports the fit would
+//! integrate a stale rudder, and on a `sailmpc sim` log that bent every coefficient by 15 to
+//! 80 % (README "System identification"). Where the companion sails, it logs each command it
+//! sends (NAMED_VALUE_FLOAT SmpcRud / SmpcSail from component 191, stamped with the vehicle
+//! time it was computed for, in force from then on). A command is used as the input from its
+//! time on while the flight controller's outputs show that it passes the companion's commands
+//! through: its last SERVO_OUTPUT_RAW holds the newest command or the one before (a report
+//! can go out before the newest command reaches the outputs). Elsewhere the SERVO_OUTPUT_RAW
+//! pulses are the input, and a log that leans on reports sparser than `MAX_SERVO_INTERVAL_MS`
+//! is refused with the stream to raise.
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 
+use crate::companion::behind::{COMMANDED_RUDDER, COMMANDED_SAIL};
 use crate::companion::estimator::{VehicleView, AUTOPILOT_COMPONENT};
+use crate::companion::vehicle_link::COMPANION_COMPONENT;
 use crate::link::Decoder;
 use crate::model::{Input, State, TrueWind};
 use crate::sitl::servo::{ServoMap, RUDDER_CHANNEL, SAIL_CHANNEL};
+use crate::sitl::telemetry::float_name;
 
 use super::log::{FitLog, LogSample};
 
 /// Shortest time between two samples, ms (the CSV logs' interval).
 pub const SAMPLE_INTERVAL_MS: u64 = 100;
+/// Longest median interval between SERVO_OUTPUT_RAW reports the fit accepts as its only record
+/// of the inputs, ms (the MPC's control period is 500 ms).
+pub const MAX_SERVO_INTERVAL_MS: u64 = 250;
+/// Share of the samples that may lean on sparser reports (a log's first instants, before the
+/// companion's first command, or a short manual stretch), 5 %.
+const SPARSE_SHARE: f64 = 0.05;
+/// A companion command older than this is not taken as the input in force, ms.
+const COMMAND_FRESH_MS: u64 = 2000;
+/// Two pulses within this many us are the same command.
+const PULSE_MATCH_US: f64 = 2.0;
 
 /// Why a tlog was refused.
 #[derive(Debug, thiserror::Error)]
@@ -36,6 +62,117 @@ pub enum TlogError {
     /// No ATTITUDE from any autopilot.
     #[error("tlog has no ATTITUDE message from an autopilot: nothing to fit")]
     NoAttitude,
+    /// The inputs are known only from SERVO_OUTPUT_RAW reports too far apart.
+    #[error("tlog: the rudder and sail are known only from SERVO_OUTPUT_RAW, one report every {interval_s:.2} s (median), in {samples} of {total} samples; the fit needs one at least every {max_s:.2} s, or the commands the sailmpc companion logs (NAMED_VALUE_FLOAT SmpcRud / SmpcSail). Ask the flight controller for SERVO_OUTPUT_RAW at 10 Hz before logging (MAVProxy `set streamrate 10`, or MAV_CMD_SET_MESSAGE_INTERVAL for message 36, or SRn_RC_CHAN = 10)")]
+    SparseInputs {
+        /// Median interval between reports, s.
+        interval_s: f64,
+        /// Samples whose input came from the reports alone.
+        samples: usize,
+        /// Samples in the log.
+        total: usize,
+        /// The longest interval accepted, s.
+        max_s: f64,
+    },
+}
+
+/// Rudder and mainsail pulses at a vehicle time, us.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Pulses {
+    t_ms: u64,
+    rudder: f64,
+    sail: f64,
+}
+
+impl Pulses {
+    fn same(&self, other: &Pulses) -> bool {
+        (self.rudder - other.rudder).abs() <= PULSE_MATCH_US
+            && (self.sail - other.sail).abs() <= PULSE_MATCH_US
+    }
+
+    fn input(&self, rudder_map: &ServoMap, sail_map: &ServoMap) -> Input {
+        let angle = |map: &ServoMap, pwm: f64| {
+            if map.accepts(pwm) {
+                map.angle(pwm)
+            } else {
+                f64::NAN
+            }
+        };
+        Input {
+            rudder: angle(rudder_map, self.rudder),
+            sail: angle(sail_map, self.sail),
+        }
+    }
+}
+
+/// The companion's commands (time order), paired rudder and sail by their time stamp.
+#[derive(Debug, Default)]
+struct Commands {
+    done: Vec<Pulses>,
+    /// A command whose other half has not come yet: (time, rudder, sail).
+    partial: Option<(u64, Option<f64>, Option<f64>)>,
+}
+
+impl Commands {
+    fn fold(&mut self, t_ms: u64, name: &str, value: f64) {
+        let is_rudder = name == COMMANDED_RUDDER;
+        if !(is_rudder || name == COMMANDED_SAIL) || !value.is_finite() {
+            return;
+        }
+        let mut p = match self.partial.take() {
+            Some(p) if p.0 == t_ms => p,
+            _ => (t_ms, None, None),
+        };
+        if is_rudder {
+            p.1 = Some(value);
+        } else {
+            p.2 = Some(value);
+        }
+        match p {
+            (t_ms, Some(rudder), Some(sail)) => {
+                // Commands arrive in time order; one out of order is dropped, not reordered.
+                if self.done.last().is_none_or(|l| l.t_ms < t_ms) {
+                    self.done.push(Pulses { t_ms, rudder, sail });
+                }
+            }
+            p => self.partial = Some(p),
+        }
+    }
+
+    /// The newest command at or before `t_ms`, by index.
+    fn latest(&self, t_ms: u64) -> Option<usize> {
+        self.done.partition_point(|c| c.t_ms <= t_ms).checked_sub(1)
+    }
+
+    /// True when `report` shows the newest command at its time or the one before.
+    fn passed_through(&self, report: &Pulses) -> bool {
+        let Some(k) = self.latest(report.t_ms) else {
+            return false;
+        };
+        self.done[k.saturating_sub(1)..=k]
+            .iter()
+            .any(|c| c.same(report))
+    }
+
+    /// The command in force at `t_ms`, if the outputs last said they pass commands through.
+    fn in_force(&self, t_ms: u64, reports: &[Pulses]) -> Option<&Pulses> {
+        let r = reports.partition_point(|r| r.t_ms <= t_ms).checked_sub(1)?;
+        if !self.passed_through(&reports[r]) {
+            return None;
+        }
+        let c = &self.done[self.latest(t_ms)?];
+        (t_ms - c.t_ms <= COMMAND_FRESH_MS).then_some(c)
+    }
+}
+
+/// Median interval between consecutive reports, ms (None with fewer than two).
+fn median_interval_ms(reports: &[Pulses]) -> Option<u64> {
+    let mut d: Vec<u64> = reports
+        .windows(2)
+        .map(|w| w[1].t_ms.saturating_sub(w[0].t_ms))
+        .collect();
+    d.sort_unstable();
+    d.get(d.len() / 2).copied()
 }
 
 /// The length of the MAVLink frame starting at `b` (None if `b` does not start one).
@@ -87,6 +224,9 @@ pub fn parse_tlog(bytes: &[u8]) -> Result<FitLog, TlogError> {
     let mut view = VehicleView::new(sysid);
     let (rudder_map, sail_map) = (ServoMap::rudder(), ServoMap::mainsail());
     let mut samples = Vec::new();
+    let mut times = Vec::new();
+    let mut reports: Vec<Pulses> = Vec::new();
+    let mut commands = Commands::default();
     let mut last_ms: Option<u64> = None;
     for (h, m) in &messages {
         // A system id above 255 (MAVLink 2 only) cannot be the autopilot the view follows.
@@ -94,9 +234,26 @@ pub fn parse_tlog(bytes: &[u8]) -> Result<FitLog, TlogError> {
             continue;
         };
         let from = (system, h.component_id);
+        if let MavMessage::NAMED_VALUE_FLOAT(n) = m {
+            if from == (sysid, COMPANION_COMPONENT) {
+                commands.fold(
+                    u64::from(n.time_boot_ms),
+                    float_name(&n.name),
+                    f64::from(n.value),
+                );
+            }
+        }
         view.fold(from, m);
         if !view.is_from_vehicle(from) {
             continue;
+        }
+        if let (MavMessage::SERVO_OUTPUT_RAW(_), Some(p)) = (m, view.servo_pwm()) {
+            let pwm = |ch: u8| f64::from(p.value[usize::from(ch - 1)]);
+            reports.push(Pulses {
+                t_ms: p.time_ms,
+                rudder: pwm(RUDDER_CHANNEL),
+                sail: pwm(SAIL_CHANNEL),
+            });
         }
         // A sample once both attitude and velocity are newer than the last sample's: sampling
         // on one message alone would pair it with the other's previous report.
@@ -118,23 +275,8 @@ pub fn parse_tlog(bytes: &[u8]) -> Result<FitLog, TlogError> {
             sway: nan,
             ..State::default()
         });
-        let input = match view.servo_pwm() {
-            Some(p) => {
-                let pwm = |ch: u8| f64::from(p.value[usize::from(ch - 1)]);
-                let (r, s) = (pwm(RUDDER_CHANNEL), pwm(SAIL_CHANNEL));
-                Input {
-                    rudder: if rudder_map.accepts(r) {
-                        rudder_map.angle(r)
-                    } else {
-                        nan
-                    },
-                    sail: if sail_map.accepts(s) {
-                        sail_map.angle(s)
-                    } else {
-                        nan
-                    },
-                }
-            }
+        let input = match reports.last() {
+            Some(p) => p.input(&rudder_map, &sail_map),
             None => Input {
                 sail: nan,
                 rudder: nan,
@@ -156,6 +298,33 @@ pub fn parse_tlog(bytes: &[u8]) -> Result<FitLog, TlogError> {
             continue;
         }
         samples.push(sample);
+        times.push(now);
+    }
+    // The companion's command in force at each sample, where the outputs pass them through (a
+    // command stamped at a sample's time is logged after the sample's state, so this waits for
+    // the whole log).
+    let mut commanded = Vec::with_capacity(samples.len());
+    for (s, &t) in samples.iter_mut().zip(&times) {
+        let c = commands.in_force(t, &reports);
+        if let Some(c) = c {
+            s.input = c.input(&rudder_map, &sail_map);
+        }
+        commanded.push(c.is_some());
+    }
+    // A log the companion sails starts with its first command: before it the outputs hold
+    // whatever was there, and the next report is up to a second away.
+    let first = commanded.iter().position(|&c| c).unwrap_or(0);
+    samples.drain(..first);
+    let from_reports = commanded[first..].iter().filter(|&&c| !c).count();
+    let interval = median_interval_ms(&reports).unwrap_or(u64::MAX);
+    if interval > MAX_SERVO_INTERVAL_MS && from_reports as f64 > SPARSE_SHARE * samples.len() as f64
+    {
+        return Err(TlogError::SparseInputs {
+            interval_s: interval as f64 / 1000.0,
+            samples: from_reports,
+            total: samples.len(),
+            max_s: MAX_SERVO_INTERVAL_MS as f64 / 1000.0,
+        });
     }
     Ok(FitLog { samples })
 }
