@@ -131,7 +131,7 @@ fn identify_recovers_every_hidden_boat_within_ten_percent() {
 #[test]
 fn the_manoeuvre_zigzags_sweeps_the_sail_and_holds_the_heel_limit() {
     let cfg = ManoeuvreConfig::default();
-    for boat in [Boat::fujin(), hidden(1), hidden(2)] {
+    for boat in [Boat::fujin(), hidden(1), hidden(2), hidden(3)] {
         let s = sail_manoeuvre(
             &boat,
             &Boat::fujin(),
@@ -144,8 +144,9 @@ fn the_manoeuvre_zigzags_sweeps_the_sail_and_holds_the_heel_limit() {
             .iter()
             .map(|x| x.state.heel.abs().to_degrees())
             .fold(0.0, f64::max);
+        // Held, not overshot: the easing looks half a second ahead along the roll rate.
         assert!(
-            worst < cfg.heel_limit_deg + 1.0,
+            worst < cfg.heel_limit_deg,
             "{}: heel {worst:.1}",
             boat.name
         );

@@ -5,8 +5,9 @@
 //! keeps the course), then turns to the next angle. Turning between angles goes the downwind
 //! way (gybes, never through the wind), so the boat never stops in irons.
 //!
-//! The heel limit is held all the time: above it the sail is eased (a larger boom angle
-//! spills wind) in proportion to the excess, whatever the phase asks for.
+//! The heel limit is held all the time: as the heel nears it (or is about to, at its roll
+//! rate) the sail is eased (a larger boom angle spills wind) in proportion to the excess,
+//! whatever the phase asks for.
 
 use crate::model::{apparent_wind, wrap_2pi, wrap_pi, Boat, Input, State, TrueWind};
 use crate::scenario::{Annotations, ControlLaw};
@@ -80,6 +81,10 @@ const EASE_PER_HEEL: f64 = 6.0;
 /// Easing starts this far below the limit, deg: the roll overshoots by a few degrees within
 /// one roll period after a sail step, before any easing can take effect.
 const EASE_MARGIN_DEG: f64 = 3.0;
+/// The easing looks this far ahead along the roll rate, s: a boat with little roll damping
+/// overshoots the margin (hidden_1, roll damping x0.68, reached 20.4 deg with a 20 deg limit
+/// on the heel alone).
+const EASE_LEAD_S: f64 = 0.5;
 
 impl Manoeuvre {
     /// The manoeuvre for a boat believed to be `boat`.
@@ -141,7 +146,11 @@ impl ControlLaw for Manoeuvre {
             let offset = self.cfg.sweep_offsets_deg.get(i).copied().unwrap_or(0.0);
             (trim + offset, self.hold(target, state))
         };
-        let excess = state.heel.abs().to_degrees() - (self.cfg.heel_limit_deg - EASE_MARGIN_DEG);
+        let ahead = state
+            .heel
+            .abs()
+            .max((state.heel + EASE_LEAD_S * state.roll_rate).abs());
+        let excess = ahead.to_degrees() - (self.cfg.heel_limit_deg - EASE_MARGIN_DEG);
         if excess > 0.0 {
             sail_deg = sail_deg.max(trim) + EASE_PER_HEEL * excess;
         }
