@@ -27,6 +27,16 @@ fn main() -> anyhow::Result<()> {
         ..Scenario::load(Path::new("sitl/four_point.toml"))?
     };
     let side = Scenario::load(Path::new("sitl/sidewind.toml"))?;
+    // The same mission with the program's sailing guidance (SAIL_TACKING at its default, 1)
+    // instead of the paper's plain LOS: a boat that cannot carry its way through a tack at II
+    // tacks on a layline instead.
+    let mut four_tacking = four.clone();
+    four_tacking
+        .params
+        .retain(|p| !p.starts_with("SAIL_TACKING"));
+    let mut tacking = String::from(
+        "| boat | MPC model | four-point with SAIL_TACKING=1: reached | time (s) | mean roll (deg) |\n|---|---|---|---|---|\n",
+    );
     let params = sailmpc::default_params();
     let kind = ControllerKind::Collaborative;
     let mut recovery = String::from(
@@ -75,21 +85,21 @@ fn main() -> anyhow::Result<()> {
             ("identified", &identified),
             ("Fujin", &base.boat),
         ];
-        let scores: Vec<MissionScore> = std::thread::scope(|s| {
+        let scores: Vec<(MissionScore, MissionScore)> = std::thread::scope(|s| {
             let handles: Vec<_> = models
                 .iter()
                 .map(|(_, m)| {
                     let (four, side, params, boat) = (&four, &side, &params, &boat);
+                    let four_tacking = &four_tacking;
                     s.spawn(move || {
-                        let t4 = Scenario {
+                        let on = |sc: &Scenario| Scenario {
                             boat: boat.clone(),
-                            ..four.clone()
+                            ..sc.clone()
                         };
-                        let ts = Scenario {
-                            boat: boat.clone(),
-                            ..side.clone()
-                        };
-                        score(&t4, &ts, m, kind, params)
+                        (
+                            score(&on(four), &on(side), m, kind, params),
+                            score(&on(four_tacking), &on(side), m, kind, params),
+                        )
                     })
                 })
                 .collect();
@@ -98,7 +108,11 @@ fn main() -> anyhow::Result<()> {
                 .map(|h| h.join().expect("a mission run panicked"))
                 .collect()
         });
-        for ((label, _), sc) in models.iter().zip(&scores) {
+        for ((label, _), (sc, tk)) in models.iter().zip(&scores) {
+            tacking.push_str(&format!(
+                "| {name} | {label} | {}/4 | {:.1} | {:.2} |\n",
+                tk.four_point_reached, tk.four_point_time_s, tk.four_point_roll
+            ));
             missions.push_str(&format!(
                 "| {name} | {label} | {}/4 | {:.1} | {:.2} | {:.2} | {:.2} | {:.2} | {:.1} | {} |\n",
                 sc.four_point_reached,
@@ -112,6 +126,6 @@ fn main() -> anyhow::Result<()> {
             ));
         }
     }
-    println!("{recovery}\n{missions}");
+    println!("{recovery}\n{missions}\n{tacking}");
     Ok(())
 }
