@@ -7,9 +7,9 @@ use std::process::Command;
 
 use mavlink::MavHeader;
 use sailmpc::identify::{
-    add_noise, from_series, identify, manoeuvre_wind, parse_csv_log, parse_tlog, sail_manoeuvre,
-    BaseBoat, Coefficient, FitConfig, FitLog, IdentifyError, LogRequirements, ManoeuvreConfig,
-    SensorNoise,
+    add_noise, from_series, identify, manoeuvre_wind, needs, parse_csv_log, parse_tlog,
+    sail_manoeuvre, BaseBoat, Coefficient, FitConfig, FitLog, IdentifyError, LogRequirements,
+    ManoeuvreConfig, SensorNoise,
 };
 use sailmpc::model::{wrap_pi, Boat, Input};
 use sailmpc::scenario::{simulate, Scenario, TimeSeries, Timing};
@@ -145,11 +145,7 @@ fn the_manoeuvre_zigzags_sweeps_the_sail_and_holds_the_heel_limit() {
             .map(|x| x.state.heel.abs().to_degrees())
             .fold(0.0, f64::max);
         // Held, not overshot: the easing looks half a second ahead along the roll rate.
-        assert!(
-            worst < cfg.heel_limit_deg,
-            "{}: heel {worst:.1}",
-            boat.name
-        );
+        assert!(worst < cfg.heel_limit_deg, "{}: heel {worst:.1}", boat.name);
         let full = cfg.zigzag_rudder_deg.to_radians() - 1e-9;
         assert!(s.samples.iter().any(|x| x.input.rudder >= full));
         assert!(s.samples.iter().any(|x| x.input.rudder <= -full));
@@ -430,4 +426,38 @@ fn the_command_line_sails_the_manoeuvre_and_writes_a_loadable_boat() {
     assert!(!dir.join("flat.toml").exists());
     let _ = std::fs::remove_dir_all(&dir);
     let _ = IdentifyError::NothingIdentified(String::new(), String::new());
+}
+
+#[test]
+fn a_coefficient_the_log_cannot_see_is_told_what_the_log_lacked() {
+    let cfg = ManoeuvreConfig {
+        wind_angles_deg: vec![90.0, 150.0],
+        ..ManoeuvreConfig::default()
+    };
+    let log = from_series(&noisy_manoeuvre(&Boat::fujin(), &cfg, 2));
+    let heel: Vec<f64> = log
+        .samples
+        .iter()
+        .map(|s| s.state.heel.to_degrees())
+        .collect();
+    let (lo, hi) = (
+        heel.iter().copied().fold(f64::MAX, f64::min),
+        heel.iter().copied().fold(f64::MIN, f64::max),
+    );
+    let msg = needs(&log, Coefficient::Gm);
+    assert!(
+        msg.starts_with("gm: the heel spans")
+            && msg.contains(&format!("{lo:.1} to {hi:.1} deg"))
+            && msg.contains("sail steps"),
+        "{msg}"
+    );
+    let msg = needs(&log, Coefficient::Rudder);
+    assert!(
+        msg.starts_with("rudder: the rudder varies by") && msg.contains("zig-zags"),
+        "{msg}"
+    );
+    // Every coefficient gets its own line.
+    for c in Coefficient::ALL {
+        assert!(needs(&log, c).starts_with(c.slug()));
+    }
 }

@@ -11,8 +11,8 @@
 //! The inputs are placed by their vehicle time, not by the order of the records. A ground
 //! station's SERVO_OUTPUT_RAW comes at 1 to 4 Hz (the flight controller's RC_CHANNELS rate),
 //! too seldom for a rudder that moves every control period: between two reports the fit would
-//! integrate a stale rudder, and on a `sailmpc sim` log that bent every coefficient by 15 to
-//! 80 % (README "System identification"). Where the companion sails, it logs each command it
+//! integrate a stale rudder, and on a `sailmpc sim` log of Fujin that put the scales at 0.95
+//! to 2.16 (README "System identification"). Where the companion sails, it logs each command it
 //! sends (NAMED_VALUE_FLOAT SmpcRud / SmpcSail from component 191, stamped with the vehicle
 //! time it was computed for, in force from then on). A command is used as the input from its
 //! time on while the flight controller's outputs show that it passes the companion's commands

@@ -13,12 +13,13 @@
 //! model of it. The data rows alone are used (the prior is left out, so an interval says what
 //! the log knows).
 //!
-//! Measured on the hidden boats (5 noise seeds each, 135 coefficients): the truth fell inside
-//! 126 of these intervals (93 %), mean half-width 3.0 %; the Gauss-Newton intervals held it 23
-//! times (17 %). Blocks of 2, 4 or 8 windows covered 122, 124 and 119. What is left is a bias
-//! the sandwich cannot see: noise in a window's start state is an error in the model's input,
-//! and the fit absorbs part of it (the yaw damping came out 1-3 % high), so a truth can sit
-//! just outside its interval (at most 1.4 half-widths in those runs).
+//! Measured on the hidden boats (the default manoeuvre, 5 noise seeds each, 135 coefficients):
+//! the truth fell inside 131 of these intervals (97 %), half-widths 0.8 to 18.4 %, mean 3.0 %;
+//! the Gauss-Newton intervals held it 23 times (17 %). Blocks of 2, 4 or 8 windows held it 127,
+//! 124 and 120 times. What is left is a bias the sandwich cannot see: noise in a window's start
+//! state is an error in the model's input, and the fit absorbs part of it (the yaw damping and
+//! yaw moment come out 1-3 % off), so a truth can sit just outside its interval (at most 1.22
+//! half-widths in those runs).
 
 use nalgebra::{DMatrix, DVector};
 
