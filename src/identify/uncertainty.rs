@@ -6,8 +6,9 @@
 //! Multi-step prediction residuals are not independent: every residual of one window inherits
 //! the error of the logged state the window starts from, and that error grows through the
 //! window. The Gauss-Newton covariance sigma^2 (J'J)^-1 assumes independent residuals and on
-//! the hidden boats' logs was 3 to 10 times too narrow. The windows are independent of each
-//! other (each restarts from the log), so the covariance is the sandwich over windows,
+//! the hidden boats' logs was about 10 times too narrow (mean half-width 0.29 % against
+//! 3.0 %). The windows are independent of each other (each restarts from the log), so the
+//! covariance is the sandwich over windows,
 //! B M B with B = (J'J)^-1 and M = sum over windows w of (J_w' r_w)(J_w' r_w)', scaled by
 //! G / (G - 1) for G windows: it holds whatever the correlation inside a window is, with no
 //! model of it. The data rows alone are used (the prior is left out, so an interval says what
