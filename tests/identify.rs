@@ -7,9 +7,9 @@ use std::process::Command;
 
 use mavlink::MavHeader;
 use sailmpc::identify::{
-    add_noise, from_series, identify, manoeuvre_wind, parse_csv_log, parse_tlog, sail_manoeuvre,
-    BaseBoat, Coefficient, FitConfig, FitLog, IdentifyError, LogRequirements, ManoeuvreConfig,
-    SensorNoise,
+    add_noise, from_series, identify, manoeuvre_wind, needs, parse_csv_log, parse_tlog,
+    sail_manoeuvre, BaseBoat, Coefficient, FitConfig, FitLog, IdentifyError, LogRequirements,
+    ManoeuvreConfig, SensorNoise,
 };
 use sailmpc::model::{wrap_pi, Boat, Input};
 use sailmpc::protocol::servo::ServoMap;
@@ -60,6 +60,8 @@ fn refusal(log: &FitLog) -> String {
 #[test]
 fn identify_recovers_every_hidden_boat_within_ten_percent() {
     let base = BaseBoat::fujin();
+    // Each truth against its 95 % interval: (inside, |error| / half-width, half-width).
+    let mut checks: Vec<(String, bool, f64, f64)> = Vec::new();
     for k in 1..=3 {
         let boat = hidden(k);
         let series = noisy_manoeuvre(&boat, &ManoeuvreConfig::default(), k as u64);
@@ -84,6 +86,17 @@ fn identify_recovers_every_hidden_boat_within_ten_percent() {
                 c.slug()
             );
         }
+        for e in &ident.uncertainty.estimates {
+            let want = truth(k, e.coefficient);
+            let half = (e.interval.1 / e.value).ln();
+            let miss = (e.value / want).ln().abs() / half;
+            checks.push((
+                format!("hidden_{k} {}", e.coefficient.slug()),
+                e.interval.0 <= want && want <= e.interval.1,
+                miss,
+                half,
+            ));
+        }
         // The base boat was far off; the fitted one predicts the log to its noise.
         assert!(
             ident.fit.rms_start > 5.0 && ident.fit.rms_end < 1.5,
@@ -91,12 +104,34 @@ fn identify_recovers_every_hidden_boat_within_ten_percent() {
             (ident.fit.rms_start, ident.fit.rms_end)
         );
     }
+    // The intervals hold the truth about as often as a 95 % interval should (the independent-
+    // residual intervals held it about 4 times in 27 here), and are not inflated to do it.
+    for (name, inside, miss, half) in &checks {
+        println!(
+            "{name}: half-width {:.1} %, error {:.2} half-widths{}",
+            100.0 * half,
+            miss,
+            if *inside { "" } else { ", OUTSIDE" }
+        );
+    }
+    let inside = checks.iter().filter(|c| c.1).count();
+    let mean_half = checks.iter().map(|c| c.3).sum::<f64>() / checks.len() as f64;
+    assert!(inside >= 24, "{inside} of {} truths inside", checks.len());
+    assert!(
+        checks.iter().all(|c| c.2 < 1.5),
+        "a truth far outside its interval"
+    );
+    assert!(
+        mean_half < 0.05 && checks.iter().all(|c| c.3 < 0.20),
+        "intervals too wide to be useful: mean half-width {:.1} %",
+        100.0 * mean_half
+    );
 }
 
 #[test]
 fn the_manoeuvre_zigzags_sweeps_the_sail_and_holds_the_heel_limit() {
     let cfg = ManoeuvreConfig::default();
-    for boat in [Boat::fujin(), hidden(1), hidden(2)] {
+    for boat in [Boat::fujin(), hidden(1), hidden(2), hidden(3)] {
         let s = sail_manoeuvre(
             &boat,
             &Boat::fujin(),
@@ -109,11 +144,8 @@ fn the_manoeuvre_zigzags_sweeps_the_sail_and_holds_the_heel_limit() {
             .iter()
             .map(|x| x.state.heel.abs().to_degrees())
             .fold(0.0, f64::max);
-        assert!(
-            worst < cfg.heel_limit_deg + 1.0,
-            "{}: heel {worst:.1}",
-            boat.name
-        );
+        // Held, not overshot: the easing looks half a second ahead along the roll rate.
+        assert!(worst < cfg.heel_limit_deg, "{}: heel {worst:.1}", boat.name);
         let full = cfg.zigzag_rudder_deg.to_radians() - 1e-9;
         assert!(s.samples.iter().any(|x| x.input.rudder >= full));
         assert!(s.samples.iter().any(|x| x.input.rudder <= -full));
@@ -393,5 +425,39 @@ fn the_command_line_sails_the_manoeuvre_and_writes_a_loadable_boat() {
     assert!(err.contains("no manoeuvres"), "{err}");
     assert!(!dir.join("flat.toml").exists());
     let _ = std::fs::remove_dir_all(&dir);
-    let _ = IdentifyError::NothingIdentified(String::new());
+    let _ = IdentifyError::NothingIdentified(String::new(), String::new());
+}
+
+#[test]
+fn a_coefficient_the_log_cannot_see_is_told_what_the_log_lacked() {
+    let cfg = ManoeuvreConfig {
+        wind_angles_deg: vec![90.0, 150.0],
+        ..ManoeuvreConfig::default()
+    };
+    let log = from_series(&noisy_manoeuvre(&Boat::fujin(), &cfg, 2));
+    let heel: Vec<f64> = log
+        .samples
+        .iter()
+        .map(|s| s.state.heel.to_degrees())
+        .collect();
+    let (lo, hi) = (
+        heel.iter().copied().fold(f64::MAX, f64::min),
+        heel.iter().copied().fold(f64::MIN, f64::max),
+    );
+    let msg = needs(&log, Coefficient::Gm);
+    assert!(
+        msg.starts_with("gm: the heel spans")
+            && msg.contains(&format!("{lo:.1} to {hi:.1} deg"))
+            && msg.contains("sail steps"),
+        "{msg}"
+    );
+    let msg = needs(&log, Coefficient::Rudder);
+    assert!(
+        msg.starts_with("rudder: the rudder varies by") && msg.contains("zig-zags"),
+        "{msg}"
+    );
+    // Every coefficient gets its own line.
+    for c in Coefficient::ALL {
+        assert!(needs(&log, c).starts_with(c.slug()));
+    }
 }
