@@ -3,6 +3,7 @@
 //! offset-free variant, and the ArduPilot-style sail and rudder laws that boat owners run
 //! today. All are pure code: time comes in as an argument, nothing reads a clock.
 
+mod active_set;
 mod baseline;
 mod condense;
 mod config;
@@ -12,6 +13,7 @@ pub mod motion;
 mod mpc;
 mod qp;
 
+pub use active_set::ActiveSetSolver;
 pub use baseline::{
     ArduPilotConfig, ArduPilotController, HeadingPid, SAILBOAT_PARAMS, SAIL_ANGLE_MAX,
     SAIL_ANGLE_MIN, SAIL_HEEL_MAX,

@@ -160,18 +160,10 @@ fn failed(n: usize, m: usize, why: String) -> QpSolution {
     }
 }
 
-fn finite(qp: &Qp) -> bool {
-    qp.p.iter()
-        .chain(qp.q.iter())
-        .chain(qp.a.iter())
-        .chain(qp.b.iter())
-        .all(|v| v.is_finite())
-}
-
 impl QpSolver {
     /// A solver for QPs with `pattern`, set up with the data of `first`.
     pub fn new(pattern: &QpPattern, first: &Qp, limits: QpLimits) -> Result<Self, String> {
-        if !finite(first) {
+        if !first.is_finite() {
             return Err("non-finite problem data".into());
         }
         let p = csc_pattern(&pattern.p, true);
@@ -194,7 +186,7 @@ impl QpSolver {
         if n != self.p.n || m != self.a.m {
             return failed(n, m, "problem size changed".into());
         }
-        if !finite(qp) {
+        if !qp.is_finite() {
             return failed(n, m, "non-finite problem data".into());
         }
         let update = self
@@ -247,8 +239,18 @@ impl Qp {
         stationarity.max(violation).max(sign).max(complementarity)
     }
 
+    /// True when every number of the problem is finite.
+    pub fn is_finite(&self) -> bool {
+        self.p
+            .iter()
+            .chain(self.q.iter())
+            .chain(self.a.iter())
+            .chain(self.b.iter())
+            .all(|v| v.is_finite())
+    }
+
     /// Why `x`, `z` is not an acceptable answer, or None when it is.
-    fn check(&self, x: &DVector<f64>, z: &DVector<f64>) -> Option<String> {
+    pub(super) fn check(&self, x: &DVector<f64>, z: &DVector<f64>) -> Option<String> {
         if !x.iter().all(|v| v.is_finite()) {
             return Some("non-finite answer".into());
         }
