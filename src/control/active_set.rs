@@ -74,18 +74,9 @@ impl ActiveSetSolver {
         let Some(chol) = qp.p.clone().cholesky() else {
             return failed("Hessian not positive definite".into(), 0);
         };
-        // J = L^-T, so that J J' = P^-1; the unconstrained minimum is -J J' q.
-        let mut j = DMatrix::identity(n, n);
-        if !chol.l_dirty().tr_solve_lower_triangular_mut(&mut j) {
-            return failed("singular Cholesky factor".into(), 0);
-        }
-        let mut x = -(&j * j.tr_mul(&qp.q));
-        let mut w = Work {
-            j,
-            r: DMatrix::zeros(n, n),
-            active: Vec::with_capacity(n),
-            u: Vec::with_capacity(n),
-        };
+        // The unconstrained minimum; J only once a row is violated (often none is).
+        let mut x = -chol.solve(&qp.q);
+        let mut work: Option<Work> = None;
         let start = Instant::now();
         let mut iterations = 0u32;
         let scale = 1.0 + qp.b.amax();
@@ -96,6 +87,7 @@ impl ActiveSetSolver {
             if m == 0 || worst >= -VIOLATION * scale {
                 break;
             }
+            let w = work.get_or_insert_with(|| Work::new(chol.l_dirty()));
             if w.active.contains(&p) {
                 return failed(format!("active row {p} violated by {}", -worst), iterations);
             }
@@ -164,8 +156,10 @@ impl ActiveSetSolver {
             }
         }
         let mut z = DVector::zeros(m);
-        for (&row, &u) in w.active.iter().zip(&w.u) {
-            z[row] = u;
+        if let Some(w) = &work {
+            for (&row, &u) in w.active.iter().zip(&w.u) {
+                z[row] = u;
+            }
         }
         let mut out = QpSolution {
             x,
@@ -180,33 +174,66 @@ impl ActiveSetSolver {
     }
 }
 
-/// The rotation `[c s; -s c]` that takes `(a, b)` to `(hypot(a, b), 0)`.
-fn givens(a: f64, b: f64) -> (f64, f64) {
-    let h = a.hypot(b);
-    (a / h, b / h)
+/// The rotation `[c s; -s c]` that takes `(a, b)` to `(h, 0)`, and h. (No `hypot`: its care
+/// against overflow is for numbers far from these, and it cost a tenth of a solve.)
+fn givens(a: f64, b: f64) -> (f64, f64, f64) {
+    let h = (a * a + b * b).sqrt();
+    (a / h, b / h, h)
+}
+
+/// Applies the rotation to each pair `(x, y)`: `(c x + s y, c y - s x)`.
+fn rotate<'a>(
+    xs: impl Iterator<Item = &'a mut f64>,
+    ys: impl Iterator<Item = &'a mut f64>,
+    c: f64,
+    s: f64,
+) {
+    xs.zip(ys)
+        .for_each(|(x, y)| (*x, *y) = (c * *x + s * *y, c * *y - s * *x));
 }
 
 /// Replaces columns `i`, `k` of `m` by `c m_i + s m_k`, `c m_k - s m_i`.
-fn rotate_columns(m: &mut DMatrix<f64>, i: usize, k: usize, (c, s): (f64, f64)) {
-    let (ci, ck) = (m.column(i).into_owned(), m.column(k).into_owned());
-    m.set_column(i, &(&ci * c + &ck * s));
-    m.set_column(k, &(&ck * c - &ci * s));
+fn rotate_columns(m: &mut DMatrix<f64>, i: usize, k: usize, c: f64, s: f64) {
+    let (mut mi, mut mk) = m.columns_range_pair_mut(i, k);
+    rotate(mi.iter_mut(), mk.iter_mut(), c, s);
 }
 
 impl Work {
+    /// The start with no active row: `J = L^-T` (so `J J' = P^-1`) from the Cholesky factor
+    /// `l` (its lower triangle).
+    fn new(l: &DMatrix<f64>) -> Self {
+        let n = l.nrows();
+        // Column k of L^-1 is zero above row k: solve only the trailing block (half the work
+        // of a solve against the identity).
+        let mut inverse = DMatrix::identity(n, n);
+        for k in 0..n {
+            let block = l.view((k, k), (n - k, n - k));
+            let mut column = inverse.view_mut((k, k), (n - k, 1));
+            // The diagonal of a Cholesky factor is positive, so the solve cannot fail.
+            block.solve_lower_triangular_mut(&mut column);
+        }
+        Work {
+            j: inverse.transpose(),
+            r: DMatrix::zeros(n, n),
+            active: Vec::with_capacity(n),
+            u: Vec::with_capacity(n),
+        }
+    }
+
     /// Makes row `p` active with multiplier `u`; `d = J' n_p`.
     fn add(&mut self, p: usize, u: f64, mut d: DVector<f64>) {
         let (n, q) = (d.len(), self.active.len());
         // Rotate d's components beyond q into d[q], and J with it, so J' N stays triangular.
         for i in (q + 1..n).rev() {
             if d[i] != 0.0 {
-                let g = givens(d[i - 1], d[i]);
-                d[i - 1] = d[i - 1].hypot(d[i]);
-                d[i] = 0.0;
-                rotate_columns(&mut self.j, i - 1, i, g);
+                let (c, s, h) = givens(d[i - 1], d[i]);
+                (d[i - 1], d[i]) = (h, 0.0);
+                rotate_columns(&mut self.j, i - 1, i, c, s);
             }
         }
-        self.r.view_mut((0, q), (q + 1, 1)).copy_from(&d.rows(0, q + 1));
+        self.r
+            .view_mut((0, q), (q + 1, 1))
+            .copy_from(&d.rows(0, q + 1));
         self.active.push(p);
         self.u.push(u);
     }
@@ -216,9 +243,9 @@ impl Work {
         let q = self.active.len();
         self.active.remove(k);
         self.u.remove(k);
+        // Move column k to the end (the others shift left) and clear it.
         for c in k..q - 1 {
-            let next = self.r.column(c + 1).into_owned();
-            self.r.set_column(c, &next);
+            self.r.swap_columns(c, c + 1);
         }
         self.r.column_mut(q - 1).fill(0.0);
         // Column c now reaches row c + 1: rotate rows c, c + 1 (and J's columns) to clear it.
@@ -227,14 +254,16 @@ impl Work {
             if b == 0.0 {
                 continue;
             }
-            let (cos, sin) = givens(a, b);
-            for col in c..q - 1 {
-                let (top, bottom) = (self.r[(c, col)], self.r[(c + 1, col)]);
-                self.r[(c, col)] = cos * top + sin * bottom;
-                self.r[(c + 1, col)] = cos * bottom - sin * top;
-            }
-            self.r[(c + 1, c)] = 0.0;
-            rotate_columns(&mut self.j, c, c + 1, (cos, sin));
+            let (cos, sin, h) = givens(a, b);
+            (self.r[(c, c)], self.r[(c + 1, c)]) = (h, 0.0);
+            let (mut top, mut bottom) = self.r.rows_range_pair_mut(c, c + 1);
+            rotate(
+                top.columns_range_mut(c + 1..q - 1).iter_mut(),
+                bottom.columns_range_mut(c + 1..q - 1).iter_mut(),
+                cos,
+                sin,
+            );
+            rotate_columns(&mut self.j, c, c + 1, cos, sin);
         }
     }
 }
@@ -319,7 +348,10 @@ mod tests {
             max_iter: 1,
             ..QpLimits::default()
         });
-        assert_eq!(one.solve(&qp).status, QpStatus::Failed("MaxIterations".into()));
+        assert_eq!(
+            one.solve(&qp).status,
+            QpStatus::Failed("MaxIterations".into())
+        );
         let solver = ActiveSetSolver::new(QpLimits::default());
         let mut bad = qp.clone();
         bad.b[2] = f64::NAN;
@@ -340,6 +372,8 @@ mod tests {
             p: DMatrix::zeros(1, 1),
             ..infeasible
         };
-        assert!(matches!(solver.solve(&flat).status, QpStatus::Failed(ref s) if s.contains("definite")));
+        assert!(
+            matches!(solver.solve(&flat).status, QpStatus::Failed(ref s) if s.contains("definite"))
+        );
     }
 }

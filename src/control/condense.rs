@@ -11,7 +11,7 @@
 //! each row saved is one less in every KKT factorisation). The structure (sizes, which entries
 //! can be nonzero) depends only on the settings, so the solver can be built once for it.
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, Dyn, Matrix, Storage};
 
 use super::discretize::DiscreteModel;
 use super::motion::{InputVector, Motion, HEEL, NS};
@@ -131,30 +131,34 @@ impl Layout {
     }
 
     /// The inequality rows: box, slew, heel; `roll` is the heel rows of gamma.
-    fn constraint_matrix(&self, roll: &DMatrix<f64>) -> DMatrix<f64> {
+    fn constraint_matrix<S: Storage<f64, Dyn, Dyn>>(
+        &self,
+        roll: &Matrix<f64, Dyn, Dyn, S>,
+    ) -> DMatrix<f64> {
         let (nu, ns, nf) = (self.inputs(), self.slacks(), self.free.len());
         let slewed = self.slewed();
         let rows = 2 * nu + 2 * self.horizon * slewed.len() + 2 * ns;
         let mut a = DMatrix::zeros(rows, nu + ns);
-        let identity = DMatrix::<f64>::identity(nu, nu);
-        a.view_mut((0, 0), (nu, nu)).copy_from(&identity);
-        a.view_mut((nu, 0), (nu, nu)).copy_from(&-&identity);
+        a.view_mut((0, 0), (nu, nu)).fill_diagonal(1.0);
+        a.view_mut((nu, 0), (nu, nu)).fill_diagonal(-1.0);
         let mut row = 2 * nu;
-        let d = self.difference();
-        for &(fi, _) in &slewed {
-            for i in 0..self.horizon {
-                let dr = d.row(i * nf + fi);
-                a.view_mut((row, 0), (1, nu)).copy_from(&dr);
-                a.view_mut((row + 1, 0), (1, nu)).copy_from(&-dr);
-                row += 2;
+        if !slewed.is_empty() {
+            let d = self.difference();
+            for &(fi, _) in &slewed {
+                for i in 0..self.horizon {
+                    let dr = d.row(i * nf + fi);
+                    a.view_mut((row, 0), (1, nu)).copy_from(&dr);
+                    a.view_mut((row + 1, 0), (1, nu)).copy_from(&-dr);
+                    row += 2;
+                }
             }
         }
         if ns > 0 {
-            let minus = -DMatrix::<f64>::identity(ns, ns);
             a.view_mut((row, 0), (ns, nu)).copy_from(roll);
-            a.view_mut((row, nu), (ns, ns)).copy_from(&minus);
-            a.view_mut((row + ns, 0), (ns, nu)).copy_from(&-roll);
-            a.view_mut((row + ns, nu), (ns, ns)).copy_from(&minus);
+            a.view_mut((row + ns, 0), (ns, nu)).copy_from(roll);
+            a.view_mut((row + ns, 0), (ns, nu)).neg_mut();
+            a.view_mut((row, nu), (ns, ns)).fill_diagonal(-1.0);
+            a.view_mut((row + ns, nu), (ns, ns)).fill_diagonal(-1.0);
         }
         a
     }
@@ -163,26 +167,27 @@ impl Layout {
     /// from u_lin; zero on the free channels).
     pub fn predict(&self, model: &DiscreteModel, held: &InputVector) -> Prediction {
         let (n, nf) = (self.horizon, self.free.len());
-        let b_free = model.b.select_columns(self.free.iter());
         let mut free = DVector::zeros(n * NS);
-        let mut gamma = DMatrix::zeros(n * NS, n * nf);
-        // Impulse responses A^k B_free, k = 0..N-1.
-        let mut impulses = Vec::with_capacity(n);
-        let mut response = b_free;
+        // The impulse responses A^k B_free, k = 0..N-1, one under the other.
+        let mut impulses = DMatrix::zeros(n * NS, nf);
+        let mut response = model.b.select_columns(self.free.iter());
         let mut dx = Motion::zeros();
         for i in 0..n {
             dx = model.a * dx + model.b * held + model.drift;
             free.fixed_rows_mut::<NS>(i * NS).copy_from(&dx);
-            impulses.push(response.clone());
+            impulses
+                .view_mut((i * NS, 0), (NS, nf))
+                .copy_from(&response);
             response = model.a * response;
         }
-        // x_(i+1) depends on u_j, j <= i, through A^(i-j) B.
-        for i in 0..n {
-            for j in 0..=i {
-                gamma
-                    .view_mut((i * NS, j * nf), (NS, nf))
-                    .copy_from(&impulses[i - j]);
-            }
+        // x_(i+1) depends on u_j, j <= i, through A^(i-j) B: each block column is the first
+        // one moved down.
+        let mut gamma = DMatrix::zeros(n * NS, n * nf);
+        for j in 0..n {
+            let rows = (n - j) * NS;
+            gamma
+                .view_mut((j * NS, j * nf), (rows, nf))
+                .copy_from(&impulses.rows(0, rows));
         }
         Prediction { free, gamma }
     }
@@ -192,33 +197,35 @@ impl Layout {
         let (n, nf, nu, ns) = (self.horizon, self.free.len(), self.inputs(), self.slacks());
         let stack = |v: &InputVector| DVector::from_fn(nu, |r, _| v[self.free[r % nf]]);
         let (u_lin, u_d) = (stack(&t.u_lin), stack(&t.u_desired));
-        let rows_of = |state: usize| (0..n).map(move |i| i * NS + state);
+        // The rows of one state over the horizon, as views (no copies). The prediction at
+        // U = 0 is formed whole: nalgebra 0.34's product of a row-strided view with a vector
+        // writes out of bounds (valgrind), so no such product is taken.
+        let gamma_of = |state: usize| pred.gamma.rows_with_step(state, n, NS - 1);
+        let at_zero = &pred.free - &pred.gamma * &u_lin;
+        let at_zero_of = |state: usize| at_zero.rows_with_step(state, n, NS - 1);
 
         // Outputs: y - y_ref = G U + e0 (at U = 0).
         let mut h = DMatrix::zeros(nu, nu);
         let mut f = DVector::zeros(nu);
         for out in &t.outputs {
-            let g = pred
-                .gamma
-                .select_rows(rows_of(out.state).collect::<Vec<_>>().iter());
-            let free = pred
-                .free
-                .select_rows(rows_of(out.state).collect::<Vec<_>>().iter());
-            let e0 = free.add_scalar(t.x0[out.state] - out.reference) - &g * &u_lin;
-            h += g.tr_mul(&g) * (2.0 * out.weight);
-            f += g.tr_mul(&e0) * (2.0 * out.weight);
+            let g = gamma_of(out.state);
+            let e0 = at_zero_of(out.state).add_scalar(t.x0[out.state] - out.reference);
+            h.gemm_tr(2.0 * out.weight, &g, &g, 1.0);
+            f.gemv_tr(2.0 * out.weight, &g, &e0, 1.0);
         }
         // Input deviation and input rate.
         let r = stack(&t.input_weight);
-        h += DMatrix::from_diagonal(&(&r * 2.0));
+        h.set_diagonal(&(h.diagonal() + &r * 2.0));
         f -= r.component_mul(&u_d) * 2.0;
-        let d = self.difference();
         let qd = stack(&t.rate_weight);
-        let mut previous = DVector::zeros(nu);
-        previous.rows_mut(0, nf).copy_from(&u_lin.rows(0, nf));
-        let dq = DMatrix::from_diagonal(&qd);
-        h += d.tr_mul(&(&dq * &d)) * 2.0;
-        f -= d.tr_mul(&qd.component_mul(&previous)) * 2.0;
+        if qd.amax() > 0.0 {
+            let d = self.difference();
+            let mut previous = DVector::zeros(nu);
+            previous.rows_mut(0, nf).copy_from(&u_lin.rows(0, nf));
+            let dq = DMatrix::from_diagonal(&qd);
+            h += d.tr_mul(&(&dq * &d)) * 2.0;
+            f -= d.tr_mul(&qd.component_mul(&previous)) * 2.0;
+        }
 
         let mut p = DMatrix::zeros(nu + ns, nu + ns);
         p.view_mut((0, 0), (nu, nu)).copy_from(&h);
@@ -226,13 +233,8 @@ impl Layout {
         q.rows_mut(0, nu).copy_from(&f);
 
         // Constraints.
-        let roll_rows: Vec<usize> = rows_of(HEEL).collect();
-        let roll = pred.gamma.select_rows(roll_rows.iter());
-        let a = self.constraint_matrix(&if ns > 0 {
-            roll.clone()
-        } else {
-            DMatrix::zeros(0, nu)
-        });
+        let roll = gamma_of(HEEL);
+        let a = self.constraint_matrix(&roll.rows(0, if ns > 0 { n } else { 0 }));
         let mut b = DVector::zeros(a.nrows());
         b.rows_mut(0, nu).copy_from(&stack(&t.upper));
         b.rows_mut(nu, nu).copy_from(&-stack(&t.lower));
@@ -249,11 +251,7 @@ impl Layout {
         if let Some(bound) = self.heel {
             p.view_mut((nu, nu), (ns, ns))
                 .fill_diagonal(2.0 * bound.weight);
-            let roll0 = pred
-                .free
-                .select_rows(roll_rows.iter())
-                .add_scalar(t.x0[HEEL])
-                - &roll * &u_lin;
+            let roll0 = at_zero_of(HEEL).add_scalar(t.x0[HEEL]);
             b.rows_mut(row, ns).copy_from(&roll0.map(|r| bound.max - r));
             b.rows_mut(row + ns, ns)
                 .copy_from(&roll0.map(|r| bound.max + r));

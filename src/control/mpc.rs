@@ -6,7 +6,7 @@
 //! **condense** the N-step prediction and the cost
 //! `sum ||y(k+i) - y_d||^2_Qy + ||u(k+i-1) - u_d||^2_Qu + ||du||^2_Qd` (plus the soft heel
 //! bound and the servo slew) into a dense QP in the inputs; **solve** it with the controller's
-//! one Clarabel solver, or **fall back**: if the solver does not report `Solved`, or its answer
+//! dense active-set solver (`active_set.rs`), or **fall back**: if the solver does not report `Solved`, or its answer
 //! fails the checks, this period applies the sail at `delta_s_opt` and the rudder from the
 //! heading PID, and is counted. The yaw reference is `psi(k) + wrap(psi_d - psi(k))`, so a
 //! reference across north never turns the boat the long way.
@@ -22,6 +22,7 @@
 
 use crate::model::{apparent_wind, wrap_pi, Boat, Input, State, TrueWind};
 
+use super::active_set::ActiveSetSolver;
 use super::baseline::HeadingPid;
 use super::condense::{plan, Layout, Output, Targets};
 use super::discretize::{discretise, DiscreteModel};
@@ -29,7 +30,7 @@ use super::linearize::jacobians;
 use super::motion::{
     input_of, input_vector, motion, InputVector, HEADING, HEEL, RUDDER, SAIL, YAW_RATE,
 };
-use super::qp::{Qp, QpSolution, QpSolver, QpStatus};
+use super::qp::{Qp, QpSolution, QpStatus};
 use super::{Command, Controller};
 
 use super::config::{MpcConfig, MpcMode};
@@ -41,7 +42,7 @@ pub struct MpcStep {
     pub input: Input,
     /// Solver outcome (Failed means the fallback was applied).
     pub status: QpStatus,
-    /// Interior-point iterations.
+    /// Solver iterations (active-set changes).
     pub iterations: u32,
     /// The whole planned input sequence (sail, rudder), rad.
     pub plan: Vec<Input>,
@@ -66,7 +67,7 @@ pub struct Mpc {
     boat: Boat,
     config: MpcConfig,
     layout: Layout,
-    solver: Option<QpSolver>,
+    solver: ActiveSetSolver,
     last_input: Option<Input>,
     fallbacks: u64,
     pid: HeadingPid,
@@ -102,7 +103,7 @@ impl Mpc {
             boat,
             config,
             layout,
-            solver: None,
+            solver: ActiveSetSolver::new(config.limits),
             last_input: None,
             fallbacks: 0,
             pid: HeadingPid::default(),
@@ -240,25 +241,9 @@ impl Mpc {
         self.layout.condense(t, &prediction)
     }
 
-    /// Stage 4: solve with the controller's solver (built on the first call).
+    /// Stage 4: solve with the controller's solver.
     pub fn solve(&mut self, qp: &Qp) -> QpSolution {
-        if self.solver.is_none() {
-            match QpSolver::new(&self.layout.pattern(), qp, self.config.limits) {
-                Ok(s) => self.solver = Some(s),
-                Err(why) => {
-                    return QpSolution {
-                        x: nalgebra::DVector::zeros(qp.q.len()),
-                        z: nalgebra::DVector::zeros(qp.b.len()),
-                        status: QpStatus::Failed(why),
-                        iterations: 0,
-                    }
-                }
-            }
-        }
-        match self.solver.as_mut() {
-            Some(solver) => solver.solve(qp),
-            None => unreachable!("the solver was just built"),
-        }
+        self.solver.solve(qp)
     }
 
     /// The input to apply from the solution, or the fallback's; remembers what the
