@@ -377,3 +377,60 @@ mod tests {
         );
     }
 }
+
+#[cfg(test)]
+mod mpc_tests {
+    use super::super::qp::solve_qp;
+    use super::*;
+    use crate::control::{Mpc, MpcConfig, MpcMode};
+    use crate::model::{rk4_step, Boat, State, TrueWind, DEFAULT_STEP_S};
+
+    #[test]
+    fn the_mpcs_qps_along_a_closed_loop_have_clarabels_answers() {
+        // 8 m/s on the beam, then a 60 deg turn: the heel bound and the rudder stops engage.
+        let (boat, wind) = (Boat::fujin(), TrueWind::from_degrees(8.0, 0.0));
+        let params = crate::default_params();
+        let (mut compared, mut active) = (0, 0);
+        for mode in [
+            MpcMode::Collaborative,
+            MpcMode::Separated,
+            MpcMode::OffsetFree,
+        ] {
+            let mut mpc = Mpc::new(boat.clone(), MpcConfig::from_params(&params, mode));
+            let mut state = State {
+                heading: 90f64.to_radians(),
+                surge: 3.0,
+                ..State::default()
+            };
+            for k in 0..120 {
+                let heading_ref = if k < 60 { 90f64 } else { 150f64 }.to_radians();
+                let period = mpc.prepare(&state, &wind, heading_ref);
+                let model = mpc.linearise(&period, &state, &wind);
+                let qp = mpc.condense(&period, &model);
+                let ours = mpc.solve(&qp);
+                let reference = solve_qp(&qp, QpLimits::default());
+                assert_eq!(ours.status, QpStatus::Solved, "{mode:?} period {k}");
+                if reference.status == QpStatus::Solved {
+                    // Clarabel stops at its tolerances (KKT residual 1e-8 to 1e-7 on these), up
+                    // to 3e-4 rad from the exact answer; ours is exact and never the costlier.
+                    let gap = (&ours.x - &reference.x).amax();
+                    assert!(gap < 1e-3, "{mode:?} period {k}: answers differ by {gap}");
+                    let cost = |x: &DVector<f64>| 0.5 * x.dot(&(&qp.p * x)) + qp.q.dot(x);
+                    assert!(cost(&ours.x) <= cost(&reference.x) + 1e-9);
+                    assert!(qp.kkt_residual(&ours.x, &ours.z) < 1e-9);
+                    compared += 1;
+                }
+                active += ours.z.iter().filter(|z| **z > 0.0).count();
+                let input = mpc
+                    .finish(&period, &model, &ours, &state, heading_ref)
+                    .input;
+                state = (0..25).fold(state, |s, _| {
+                    rk4_step(&boat, &s, &input, &wind, DEFAULT_STEP_S)
+                });
+            }
+        }
+        println!("{compared} QPs compared, {active} active rows");
+        assert!(compared > 300, "only {compared} QPs compared");
+        assert!(active > 100, "only {active} active rows: a weak test");
+    }
+}
