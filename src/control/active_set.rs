@@ -49,7 +49,8 @@ struct Work {
 }
 
 impl ActiveSetSolver {
-    /// A solver that gives up after `limits.max_iter` active-set changes or after
+    /// A solver that gives up after `limits.max_iter` iterations (the unconstrained minimum,
+    /// then one per active-set change) or after
     /// `limits.time_limit_s` of wall-clock time.
     pub fn new(limits: QpLimits) -> Self {
         ActiveSetSolver { limits }
@@ -78,7 +79,9 @@ impl ActiveSetSolver {
         let mut x = -chol.solve(&qp.q);
         let mut work: Option<Work> = None;
         let start = Instant::now();
-        let mut iterations = 0u32;
+        // The unconstrained minimum is the first iteration (one Newton step, as an interior
+        // point method's); each change of the active set is one more.
+        let mut iterations = 1u32;
         let scale = 1.0 + qp.b.amax();
         loop {
             // The most violated row; none means x is optimal.
@@ -328,7 +331,7 @@ mod tests {
     }
 
     #[test]
-    fn the_unconstrained_minimum_is_found_without_an_iteration() {
+    fn the_unconstrained_minimum_is_found_in_one_iteration() {
         let qp = Qp::boxed(
             DMatrix::from_diagonal(&DVector::from_vec(vec![2.0, 4.0])),
             DVector::from_vec(vec![-1.0, 2.0]),
@@ -336,7 +339,7 @@ mod tests {
             &DVector::from_element(2, 5.0),
         );
         let sol = ActiveSetSolver::new(QpLimits::default()).solve(&qp);
-        assert_eq!((sol.status, sol.iterations), (QpStatus::Solved, 0));
+        assert_eq!((sol.status, sol.iterations), (QpStatus::Solved, 1));
         assert!((sol.x - DVector::from_vec(vec![0.5, -0.5])).amax() < 1e-12);
     }
 

@@ -42,7 +42,7 @@ pub struct MpcStep {
     pub input: Input,
     /// Solver outcome (Failed means the fallback was applied).
     pub status: QpStatus,
-    /// Solver iterations (active-set changes).
+    /// Solver iterations (the unconstrained minimum, then one per active-set change).
     pub iterations: u32,
     /// The whole planned input sequence (sail, rudder), rad.
     pub plan: Vec<Input>,
