@@ -72,6 +72,9 @@ impl ActiveSetSolver {
         if !qp.is_finite() {
             return failed("non-finite problem data".into(), 0);
         }
+        if self.limits.max_iter < 1 {
+            return failed("MaxIterations".into(), 0);
+        }
         let Some(chol) = qp.p.clone().cholesky() else {
             return failed("Hessian not positive definite".into(), 0);
         };
