@@ -111,7 +111,7 @@ impl ActiveSetSolver {
                 let q = w.active.len();
                 let d = w.j.tr_mul(&normal);
                 let outside = d.rows(q, n - q);
-                let primal = &w.j.columns(q, n - q) * outside;
+                let primal = w.j.columns(q, n - q) * outside;
                 let mut dual = d.rows(0, q).into_owned();
                 if !w
                     .r

@@ -1,6 +1,9 @@
 //! The MPC's quadratic program, `min 1/2 x'Px + q'x  s.t.  Ax <= b`, solved by Clarabel (an
 //! interior-point conic solver) as `Ax + s = b, s >= 0`.
 //!
+//! The MPC solves with the dense active-set method of `active_set.rs`; Clarabel here is the
+//! reference its tests compare with, and the home of the answer checks both use.
+//!
 //! A controller solves one QP of the same shape every period, so [`QpSolver`] builds Clarabel
 //! once, on a fixed sparsity pattern (the upper triangle of P, the structurally nonzero entries
 //! of A), and afterwards only overwrites the numbers (Clarabel's data-updating API; presolve and
