@@ -335,15 +335,22 @@ mod tests {
 
     #[test]
     fn the_unconstrained_minimum_is_found_in_one_iteration() {
-        let qp = Qp::boxed(
-            DMatrix::from_diagonal(&DVector::from_vec(vec![2.0, 4.0])),
-            DVector::from_vec(vec![-1.0, 2.0]),
-            &DVector::from_element(2, -5.0),
-            &DVector::from_element(2, 5.0),
-        );
+        // Minimum at (1, -1, 1), inside x0 + x1 + x2 <= 5 and the rows -x_i <= 2.
+        let qp = Qp {
+            p: DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 2.0, 3.0])),
+            q: DVector::from_vec(vec![-1.0, 2.0, -3.0]),
+            a: DMatrix::from_row_slice(
+                4,
+                3,
+                &[
+                    1.0, 1.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0,
+                ],
+            ),
+            b: DVector::from_vec(vec![5.0, 2.0, 2.0, 2.0]),
+        };
         let sol = ActiveSetSolver::new(QpLimits::default()).solve(&qp);
         assert_eq!((sol.status, sol.iterations), (QpStatus::Solved, 1));
-        assert!((sol.x - DVector::from_vec(vec![0.5, -0.5])).amax() < 1e-12);
+        assert!((sol.x - DVector::from_vec(vec![1.0, -1.0, 1.0])).amax() < 1e-12);
     }
 
     #[test]
