@@ -366,6 +366,20 @@ mod tests {
             QpStatus::Failed("MaxIterations".into())
         );
         let solver = ActiveSetSolver::new(QpLimits::default());
+        // No iteration at all fails even a problem whose unconstrained minimum is the answer.
+        let none = ActiveSetSolver::new(QpLimits {
+            max_iter: 0,
+            ..QpLimits::default()
+        });
+        let free = Qp {
+            b: DVector::from_element(qp.b.len(), 1e6),
+            ..qp.clone()
+        };
+        assert_eq!(
+            none.solve(&free).status,
+            QpStatus::Failed("MaxIterations".into())
+        );
+        assert_eq!(solver.solve(&free).status, QpStatus::Solved);
         let mut bad = qp.clone();
         bad.b[2] = f64::NAN;
         assert!(matches!(solver.solve(&bad).status, QpStatus::Failed(_)));
