@@ -128,8 +128,10 @@ fn a_reference_across_north_turns_the_short_way() {
 fn the_fallback_engages_when_the_solver_fails_and_is_counted() {
     let boat = Boat::fujin();
     let mut config = MpcConfig::paper(MpcMode::Collaborative);
+    // No iteration allowed: the solver gives up at once (its first iteration, the
+    // unconstrained minimum, is already the answer when nothing binds, so 1 would succeed).
     config.limits = QpLimits {
-        max_iter: 1,
+        max_iter: 0,
         ..QpLimits::default()
     };
     let mut mpc = Mpc::new(boat.clone(), config);

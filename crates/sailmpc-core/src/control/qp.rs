@@ -1,6 +1,9 @@
 //! The MPC's quadratic program, `min 1/2 x'Px + q'x  s.t.  Ax <= b`, solved by Clarabel (an
 //! interior-point conic solver) as `Ax + s = b, s >= 0`.
 //!
+//! The MPC solves with the dense active-set method of `active_set.rs`; Clarabel here is the
+//! reference its tests compare with, and the home of the answer checks both use.
+//!
 //! A controller solves one QP of the same shape every period, so [`QpSolver`] builds Clarabel
 //! once, on a fixed sparsity pattern (the upper triangle of P, the structurally nonzero entries
 //! of A), and afterwards only overwrites the numbers (Clarabel's data-updating API; presolve and
@@ -160,18 +163,10 @@ fn failed(n: usize, m: usize, why: String) -> QpSolution {
     }
 }
 
-fn finite(qp: &Qp) -> bool {
-    qp.p.iter()
-        .chain(qp.q.iter())
-        .chain(qp.a.iter())
-        .chain(qp.b.iter())
-        .all(|v| v.is_finite())
-}
-
 impl QpSolver {
     /// A solver for QPs with `pattern`, set up with the data of `first`.
     pub fn new(pattern: &QpPattern, first: &Qp, limits: QpLimits) -> Result<Self, String> {
-        if !finite(first) {
+        if !first.is_finite() {
             return Err("non-finite problem data".into());
         }
         let p = csc_pattern(&pattern.p, true);
@@ -194,7 +189,7 @@ impl QpSolver {
         if n != self.p.n || m != self.a.m {
             return failed(n, m, "problem size changed".into());
         }
-        if !finite(qp) {
+        if !qp.is_finite() {
             return failed(n, m, "non-finite problem data".into());
         }
         let update = self
@@ -247,8 +242,21 @@ impl Qp {
         stationarity.max(violation).max(sign).max(complementarity)
     }
 
+    /// True when every number of the problem is finite.
+    pub fn is_finite(&self) -> bool {
+        // Slice by slice: a chained iterator over the four took a seventh of a dense solve.
+        [
+            self.p.as_slice(),
+            self.q.as_slice(),
+            self.a.as_slice(),
+            self.b.as_slice(),
+        ]
+        .iter()
+        .all(|s| s.iter().all(|v| v.is_finite()))
+    }
+
     /// Why `x`, `z` is not an acceptable answer, or None when it is.
-    fn check(&self, x: &DVector<f64>, z: &DVector<f64>) -> Option<String> {
+    pub(super) fn check(&self, x: &DVector<f64>, z: &DVector<f64>) -> Option<String> {
         if !x.iter().all(|v| v.is_finite()) {
             return Some("non-finite answer".into());
         }
