@@ -416,7 +416,7 @@ mod mpc_tests {
     fn the_mpcs_qps_along_a_closed_loop_have_clarabels_answers() {
         // 8 m/s on the beam, then a 60 deg turn: the heel bound and the rudder stops engage.
         let (boat, wind) = (Boat::fujin(), TrueWind::from_degrees(8.0, 0.0));
-        let params = crate::default_params();
+        let params = crate::core_params();
         let (mut compared, mut active) = (0, 0);
         for mode in [
             MpcMode::Collaborative,
