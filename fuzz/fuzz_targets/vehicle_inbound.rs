@@ -13,10 +13,10 @@ use std::f64::consts::TAU;
 use libfuzzer_sys::fuzz_target;
 
 use sailmpc::autopilot::Mode;
-use sailmpc::vehicle_link::view::VehicleView;
 use sailmpc::guidance::geo::GeoOrigin;
 use sailmpc::link::Frame;
 use sailmpc::protocol::mission::Mission;
+use sailmpc::vehicle_link::view::VehicleView;
 use sailmpc_fuzz::{autopilot, check_input, for_each_frame, sender, VEHICLE_IDS};
 
 /// SYSID_VEHICLE's default: the system the companion takes telemetry from.

@@ -317,21 +317,39 @@ mod tests {
     const FC: (u8, u8) = (1, 1);
     const HOME: (f64, f64) = (36.0664, 120.37);
 
+    /// A waypoint `n`, `e` metres from home.
+    fn mark(seq: u16, n: f64, e: f64) -> MissionItem {
+        let (lat, lon) = GeoOrigin::from_degrees(HOME.0, HOME.1).to_global(n, e);
+        let mut it = MissionItem::waypoint(seq, to_deg_e7(lat), to_deg_e7(lon));
+        it.frame = MavFrame::MAV_FRAME_GLOBAL;
+        it
+    }
+
     fn mission() -> (Mission, Vec<u16>) {
-        let origin = GeoOrigin::from_degrees(HOME.0, HOME.1);
-        let wp = |seq, n, e| {
-            let (lat, lon) = origin.to_global(n, e);
-            let mut it = MissionItem::waypoint(seq, to_deg_e7(lat), to_deg_e7(lon));
-            it.frame = MavFrame::MAV_FRAME_GLOBAL;
-            it
-        };
         // On the flight controller, item 2 was a DO_CHANGE_SPEED the download left out.
         let m = Mission::new(vec![
-            wp(0, 0.0, 0.0),
-            wp(1, 100.0, 100.0),
-            wp(2, 200.0, 0.0),
+            mark(0, 0.0, 0.0),
+            mark(1, 100.0, 100.0),
+            mark(2, 200.0, 0.0),
         ]);
         (m, vec![0, 1, 3])
+    }
+
+    /// A follower with `items` (seq on the FC = index), WP_RADIUS 50 m, the flight controller
+    /// armed in AUTO on its item 1, telemetry at 1 s: item 1 (30 m N, 30 m E, 42 m away) is
+    /// inside the companion's radius from the start.
+    fn inside_the_radius_of_mark_1(items: Vec<MissionItem>) -> (Follower, VehicleView) {
+        let mut f = follower();
+        let seqs = (0..items.len() as u16).collect();
+        f.set_mission(Mission::new(items), seqs);
+        let mut params = crate::default_params();
+        params.set("WP_RADIUS", 50.0).expect("in range");
+        f.set_params(params);
+        let mut view = VehicleView::new(1);
+        view.fold(FC, &heartbeat(Mode::Auto, true));
+        view.fold(FC, &mission_current(1));
+        telemetry(&mut view, 1000);
+        (f, view)
     }
 
     fn heartbeat(mode: Mode, armed: bool) -> MavMessage {
@@ -470,21 +488,9 @@ mod tests {
 
     #[test]
     fn the_last_mark_is_reached_when_the_flight_controller_says_so() {
-        let mut f = follower();
-        let origin = GeoOrigin::from_degrees(HOME.0, HOME.1);
-        let (lat, lon) = origin.to_global(30.0, 30.0);
-        let mut near = MissionItem::waypoint(1, to_deg_e7(lat), to_deg_e7(lon));
-        near.frame = MavFrame::MAV_FRAME_GLOBAL;
-        let (m, _) = mission();
-        // One mark 42 m away; the boat starts 42 m from it, so a 50 m radius is reached at once.
-        f.set_mission(Mission::new(vec![m.items[0].clone(), near]), vec![0, 1]);
-        let mut params = crate::default_params();
-        params.set("WP_RADIUS", 50.0).expect("in range");
-        f.set_params(params);
-        let mut view = VehicleView::new(1);
-        view.fold(FC, &heartbeat(Mode::Auto, true));
-        view.fold(FC, &mission_current(1));
-        telemetry(&mut view, 1000);
+        // One mark, inside the radius at once.
+        let (mut f, mut view) =
+            inside_the_radius_of_mark_1(vec![mark(0, 0.0, 0.0), mark(1, 30.0, 30.0)]);
         let s = f.step(1000, &view);
         assert!(
             s.input.is_some(),
@@ -510,25 +516,12 @@ mod tests {
 
     #[test]
     fn a_mark_on_the_way_is_left_when_the_flight_controller_moves_on() {
-        let mut f = follower();
-        let origin = GeoOrigin::from_degrees(HOME.0, HOME.1);
-        let mark = |seq, n, e| {
-            let (lat, lon) = origin.to_global(n, e);
-            let mut it = MissionItem::waypoint(seq, to_deg_e7(lat), to_deg_e7(lon));
-            it.frame = MavFrame::MAV_FRAME_GLOBAL;
-            it
-        };
-        // Mark 1 is 42 m away, inside the companion's 50 m radius; mark 2 beyond it.
-        let (m, _) = mission();
-        let items = vec![m.items[0].clone(), mark(1, 30.0, 30.0), mark(2, 200.0, 0.0)];
-        f.set_mission(Mission::new(items), vec![0, 1, 2]);
-        let mut params = crate::default_params();
-        params.set("WP_RADIUS", 50.0).expect("in range");
-        f.set_params(params);
-        let mut view = VehicleView::new(1);
-        view.fold(FC, &heartbeat(Mode::Auto, true));
-        view.fold(FC, &mission_current(1));
-        telemetry(&mut view, 1000);
+        // Mark 1 inside the companion's radius, mark 2 beyond it.
+        let (mut f, mut view) = inside_the_radius_of_mark_1(vec![
+            mark(0, 0.0, 0.0),
+            mark(1, 30.0, 30.0),
+            mark(2, 200.0, 0.0),
+        ]);
         let s = f.step(1000, &view);
         assert!(s.input.is_some(), "{:?}", s.standby);
         assert_eq!(f.autopilot().current_item(), 1, "{:?}", s.events);
