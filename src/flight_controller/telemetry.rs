@@ -127,7 +127,7 @@ pub fn stream(id: u32, snap: &Snapshot, ap: &Autopilot) -> Vec<MavMessage> {
             .collect(),
         GLOBAL_POSITION_INT_DATA::ID => match (s, snap.lat_lon) {
             (Some(s), Some((lat, lon))) => {
-                let (vn, ve) = ground_velocity(&s);
+                let (vn, ve) = s.ground_velocity();
                 vec![MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
                     time_boot_ms: ms,
                     lat: to_deg_e7(lat),
@@ -156,7 +156,7 @@ pub fn stream(id: u32, snap: &Snapshot, ap: &Autopilot) -> Vec<MavMessage> {
             (Some(s), Some((lat, lon)), Some(home)) => {
                 // North-east-down from home, as ArduPilot's EKF origin is set at home.
                 let (north, east) = home.to_local(lat, lon);
-                let (vn, ve) = ground_velocity(&s);
+                let (vn, ve) = s.ground_velocity();
                 vec![MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
                     time_boot_ms: ms,
                     x: north as f32,
@@ -249,14 +249,6 @@ pub fn stream(id: u32, snap: &Snapshot, ap: &Autopilot) -> Vec<MavMessage> {
     }
 }
 
-/// Velocity over ground (north, east), m/s: the body velocity turned by the heading, the sway
-/// seen level (heel tilts it out of the horizontal).
-fn ground_velocity(s: &State) -> (f64, f64) {
-    let (sin, cos) = s.heading.sin_cos();
-    let sway = s.sway * s.heel.cos();
-    (s.surge * cos - sway * sin, s.surge * sin + sway * cos)
-}
-
 /// GPS_RAW_INT as ArduPilot streams it in its EXTENDED_STATUS group: the fix quality the
 /// vehicle's receiver reports (its GPS_RAW_INT); position and velocity from the boat's
 /// estimate. Before any GPS_RAW_INT has come, a position means a 3D fix, with satellites and
@@ -275,7 +267,7 @@ fn gps_raw_int(snap: &Snapshot) -> MavMessage {
         .unwrap_or((0, 0));
     let (vel, cog) = match snap.state {
         Some(s) => {
-            let (vn, ve) = ground_velocity(&s);
+            let (vn, ve) = s.ground_velocity();
             (
                 (vn.hypot(ve) * 100.0).round().min(65534.0) as u16,
                 centideg(ve.atan2(vn)),

@@ -12,8 +12,10 @@ messages per wall second, more than a Python client parses, so the kernel drops 
 few hundred messages a second and nothing is lost, while a 400 s mission still takes seconds.
 """
 
+import itertools
 import math
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -70,28 +72,48 @@ def roomy_receive_buffer(conn):
 
 
 class Sim:
-    """One `sailmpc sim` process with the GCS link listening on a free UDP port."""
+    """One `sailmpc sim` process with the GCS link listening on a free UDP port, which the sim
+    picks itself (`udpin:127.0.0.1:0`) and names on its stdout: a port chosen here and bound
+    later could be taken in between, by the sim's own companion port among others."""
+
+    _count = itertools.count()
 
     def __init__(self, tmp: Path, *, state_dir=None, extra=(), speedup=10):
         if not BIN.exists():
             raise RuntimeError(f"{BIN} not built: run `cargo build --release` first")
-        self.port = free_udp_port()
-        self.out = tmp / f"out-{self.port}"
+        n = next(Sim._count)
+        self.out = tmp / f"out-{n}"
         self.state_dir = Path(state_dir) if state_dir else tmp / "state"
         args = [str(BIN), "sim", "--quiet", "--no-noise"]
         args += ["--speedup", str(speedup)]
         args += [
-            "--gcs", f"udpin:127.0.0.1:{self.port}",
+            "--gcs", "udpin:127.0.0.1:0",
             "--out", str(self.out),
             "--state-dir", str(self.state_dir),
             *extra,
         ]
-        self.log = open(tmp / f"sim-{self.port}.log", "w")
+        self.log = open(tmp / f"sim-{n}.log", "w")
         self.proc = subprocess.Popen(
             args, cwd=REPO, stdout=self.log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
             preexec_fn=_die_with_parent if sys.platform == "linux" else None,
         )
         self.conns = []
+        self.port = self._gcs_port(timeout=20.0)
+
+    def _gcs_port(self, timeout):
+        """The port of the sim's `sailmpc: GCS link on 127.0.0.1:PORT` line."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            m = re.search(r"^sailmpc: GCS link on 127\.0\.0\.1:(\d+)\b",
+                          Path(self.log.name).read_text(), re.M)
+            if m:
+                return int(m.group(1))
+            if self.proc.poll() is not None:
+                break
+            time.sleep(0.05)
+        self.stop()
+        raise AssertionError(f"no `sailmpc: GCS link on ...` line from the sim in {timeout} s: "
+                             f"{Path(self.log.name).read_text()[-2000:]}")
 
     def connect(self, timeout=20.0):
         """A pymavlink connection that the sim has accepted as a peer (a HEARTBEAT came back)."""

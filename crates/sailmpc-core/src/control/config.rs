@@ -73,10 +73,13 @@ pub const MPC_OF_QU_RUD: ParamDef = ParamDef::real(
     "",
     "Offset-free MPC: weight on the rudder's deviation from the steady helm (MPC_QU_RUD in the other forms)",
 );
-/// MPC_MAX_ITER: solver iteration limit.
+/// MPC_MAX_ITER: solver iteration limit. 100, not 50: the active-set solver counts every
+/// change of its active set, and in gusty 11 m/s wind some steps need more than 50 (the
+/// 16-cell 11 m/s sweep fell back 71 times collaborative and 141 times offset-free at 50,
+/// never at 100, with Clarabel's completions and times).
 pub const MPC_MAX_ITER: ParamDef = ParamDef::int(
     "MPC_MAX_ITER",
-    50.0,
+    100.0,
     1.0,
     500.0,
     "QP solver iteration limit; beyond it the step falls back to the baseline",

@@ -62,7 +62,8 @@ pub struct QpSolution {
 /// Solver limits.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct QpLimits {
-    /// Largest number of interior-point iterations.
+    /// Largest number of iterations (Clarabel's interior-point iterations; the active-set
+    /// solver's unconstrained minimum and each change of its active set).
     pub max_iter: u32,
     /// Wall-clock limit inside Clarabel, s (infinite = none).
     pub time_limit_s: f64,
@@ -71,7 +72,8 @@ pub struct QpLimits {
 impl Default for QpLimits {
     fn default() -> Self {
         QpLimits {
-            max_iter: 50,
+            // MPC_MAX_ITER's default (see there why 100).
+            max_iter: 100,
             time_limit_s: f64::INFINITY,
         }
     }
