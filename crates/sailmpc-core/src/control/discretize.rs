@@ -1,7 +1,7 @@
 //! From the linearisation `x' = f0 + A_J (x - x0) + B_J (u - u0)` to the one-period map the MPC
 //! predicts with, `dx(k+1) = A dx(k) + B du(k) + c`, with `dx = x - x0`, `du = u - u0`.
 //!
-//! The exact zero-order hold (MODEL.md section 4): the input is held over the period, so the
+//! The exact zero-order hold (docs/mpc.md): the input is held over the period, so the
 //! affine system is integrated exactly by the matrix exponential of the augmented matrix
 //! `T [[A_J, B_J, f0], [0, 0, 0], [0, 0, 0]]`, whose top block row is `[A, B, c]`. Forward Euler
 //! (`A = I + T A_J`, the paper's) is kept only to reproduce the paper: the roll-rate damping

@@ -1,4 +1,4 @@
-//! The collaborative sail-and-rudder MPC of Liu et al. (MODEL.md section 4), its yaw-only
+//! The collaborative sail-and-rudder MPC of Liu et al. (docs/mpc.md), its yaw-only
 //! "separation" baseline, and an offset-free variant.
 //!
 //! Each period, in four stages: **linearise** the model at the measured state and the last
