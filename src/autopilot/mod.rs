@@ -461,11 +461,7 @@ impl Autopilot {
                 self.arrive();
                 continue;
             }
-            let n = self.nav.steer(&situation, &target.leg);
-            if let Some(e) = n.course.event {
-                self.pending.push(Event::Sail(e));
-            }
-            let h = n.heading_ref;
+            let h = self.steer_along(&situation, &target.leg);
             heading_ref = Some(h);
             nav = Some(NavStatus {
                 heading_ref: h,
@@ -490,11 +486,7 @@ impl Autopilot {
                 if back {
                     let from = *self.loiter_return_from.get_or_insert(self.position);
                     let leg = Leg { from, to: point };
-                    let n = self.nav.steer(&situation, &leg);
-                    if let Some(e) = n.course.event {
-                        self.pending.push(Event::Sail(e));
-                    }
-                    let h = n.heading_ref;
+                    let h = self.steer_along(&situation, &leg);
                     heading_ref = Some(h);
                     nav = Some(NavStatus {
                         heading_ref: h,
@@ -539,6 +531,15 @@ impl Autopilot {
             rudder: 0.0,
         }
         .clamped(&self.boat)
+    }
+
+    /// The heading to steer along `leg`; a tack or gybe the sailing guidance starts is an event.
+    fn steer_along(&mut self, situation: &Situation, leg: &Leg) -> f64 {
+        let n = self.nav.steer(situation, leg);
+        if let Some(e) = n.course.event {
+            self.pending.push(Event::Sail(e));
+        }
+        n.heading_ref
     }
 
     /// The current target was reached: advance the mission or start loitering.
