@@ -37,6 +37,21 @@ fn main() -> anyhow::Result<()> {
     let mut tacking = String::from(
         "| boat | MPC model | four-point with SAIL_TACKING=1: reached | time (s) | mean roll (deg) |\n|---|---|---|---|---|\n",
     );
+    // Both tests again at the program's defaults (the scenarios' paper [params] removed: the
+    // sailing guidance, the soft heel bound MPC_HEEL_MAX, the rate weights), the MPC a user
+    // runs. Here the model's yaw balance shows: a wrong one holds the heading off by a steady
+    // error the feedback does not remove.
+    let four_defaults = Scenario {
+        params: Vec::new(),
+        ..four.clone()
+    };
+    let side_defaults = Scenario {
+        params: Vec::new(),
+        ..side.clone()
+    };
+    let mut defaults = String::from(
+        "| boat | MPC model | four-point at defaults: reached | time (s) | mean roll (deg) | mean deviation (m) | side wind at defaults: steady roll 3 / 5 / 8 m/s (deg) | steady yaw error (deg) | lateral (m) |\n|---|---|---|---|---|---|---|---|---|\n",
+    );
     let params = sailmpc::default_params();
     let kind = ControllerKind::Collaborative;
     let mut recovery = String::from(
@@ -85,12 +100,13 @@ fn main() -> anyhow::Result<()> {
             ("identified", &identified),
             ("Fujin", &base.boat),
         ];
-        let scores: Vec<(MissionScore, MissionScore)> = std::thread::scope(|s| {
+        let scores: Vec<(MissionScore, MissionScore, MissionScore)> = std::thread::scope(|s| {
             let handles: Vec<_> = models
                 .iter()
                 .map(|(_, m)| {
                     let (four, side, params, boat) = (&four, &side, &params, &boat);
                     let four_tacking = &four_tacking;
+                    let (four_defaults, side_defaults) = (&four_defaults, &side_defaults);
                     s.spawn(move || {
                         let on = |sc: &Scenario| Scenario {
                             boat: boat.clone(),
@@ -99,6 +115,7 @@ fn main() -> anyhow::Result<()> {
                         (
                             score(&on(four), &on(side), m, kind, params),
                             score(&on(four_tacking), &on(side), m, kind, params),
+                            score(&on(four_defaults), &on(side_defaults), m, kind, params),
                         )
                     })
                 })
@@ -108,7 +125,25 @@ fn main() -> anyhow::Result<()> {
                 .map(|h| h.join().expect("a mission run panicked"))
                 .collect()
         });
-        for ((label, _), (sc, tk)) in models.iter().zip(&scores) {
+        for ((label, _), (sc, tk, df)) in models.iter().zip(&scores) {
+            defaults.push_str(&format!(
+                "| {name} | {label} | {}/4 | {:.1} | {:.2} | {:.2} | {} | {} | {:.1} |\n",
+                df.four_point_reached,
+                df.four_point_time_s,
+                df.four_point_roll,
+                df.four_point_deviation_m,
+                df.sidewind_phase_roll
+                    .iter()
+                    .map(|r| format!("{r:.2}"))
+                    .collect::<Vec<_>>()
+                    .join(" / "),
+                df.sidewind_phase_yaw_error
+                    .iter()
+                    .map(|r| format!("{r:.2}"))
+                    .collect::<Vec<_>>()
+                    .join(" / "),
+                df.sidewind_lateral_m,
+            ));
             tacking.push_str(&format!(
                 "| {name} | {label} | {}/4 | {:.1} | {:.2} |\n",
                 tk.four_point_reached, tk.four_point_time_s, tk.four_point_roll
@@ -126,6 +161,6 @@ fn main() -> anyhow::Result<()> {
             ));
         }
     }
-    println!("{recovery}\n{missions}\n{tacking}");
+    println!("{recovery}\n{missions}\n{tacking}\n{defaults}");
     Ok(())
 }

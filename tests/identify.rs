@@ -6,10 +6,12 @@ use std::path::Path;
 use std::process::Command;
 
 use mavlink::MavHeader;
+use sailmpc::control::ControllerKind;
+use sailmpc::experiment::SidewindMetrics;
 use sailmpc::identify::{
     add_noise, from_series, identify, manoeuvre_wind, needs, parse_csv_log, parse_tlog,
-    sail_manoeuvre, BaseBoat, Coefficient, FitConfig, FitLog, IdentifyError, LogRequirements,
-    ManoeuvreConfig, SensorNoise,
+    run_with_model, sail_manoeuvre, BaseBoat, Coefficient, FitConfig, FitLog, IdentifyError,
+    LogRequirements, ManoeuvreConfig, SensorNoise,
 };
 use sailmpc::model::{wrap_pi, Boat, Input};
 use sailmpc::protocol::servo::ServoMap;
@@ -42,6 +44,34 @@ fn noisy_manoeuvre(boat: &Boat, cfg: &ManoeuvreConfig, seed: u64) -> TimeSeries 
     let mut s = sail_manoeuvre(boat, &Boat::fujin(), cfg, &manoeuvre_wind(cfg), &mut |_| {});
     add_noise(&mut s, &SensorNoise::default(), seed);
     s
+}
+
+/// The paper's side-wind test at the program's defaults (the scenario's paper `[params]`
+/// removed), the emulator on `boat`, the collaborative MPC predicting with `model`: the steady
+/// |roll| and |yaw error| of each wind phase, deg.
+fn side_wind_at_defaults(boat: &Boat, model: &Boat) -> (Vec<f64>, Vec<f64>) {
+    let path = format!("{}/sitl/sidewind.toml", env!("CARGO_MANIFEST_DIR"));
+    let side = Scenario {
+        boat: boat.clone(),
+        params: Vec::new(),
+        ..Scenario::load(Path::new(&path)).expect("sidewind.toml")
+    };
+    let params = side.params_over(&sailmpc::default_params());
+    let run = run_with_model(
+        &side,
+        model,
+        ControllerKind::Collaborative,
+        &params,
+        &mut |_| {},
+    );
+    let mut starts = vec![0.0];
+    starts.extend(side.wind.field().changes());
+    let m = SidewindMetrics::compute(&run.series, &starts, side.duration_s);
+    (m.roll, m.yaw_error)
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len() as f64
 }
 
 fn refusal(log: &FitLog) -> String {
@@ -102,6 +132,27 @@ fn identify_recovers_every_hidden_boat_within_ten_percent() {
             ident.fit.rms_start > 5.0 && ident.fit.rms_end < 1.5,
             "{:?}",
             (ident.fit.rms_start, ident.fit.rms_end)
+        );
+        // Sailed by the MPC at its defaults, the identified model holds the heel and the
+        // heading as the true one does, and Fujin's yaw balance leaves a steady heading error
+        // the true model does not have (README "Proof on hidden boats").
+        let identified = base.scaled(&ident.fit.scales).expect("a valid boat");
+        let (roll_t, yaw_t) = side_wind_at_defaults(&boat, &boat);
+        let (roll_i, yaw_i) = side_wind_at_defaults(&boat, &identified);
+        let (_, yaw_f) = side_wind_at_defaults(&boat, &Boat::fujin());
+        for (t, i) in roll_t.iter().zip(&roll_i) {
+            assert!(
+                (i / t - 1.0).abs() < 0.05,
+                "hidden_{k}: steady roll {i:.2} against {t:.2}"
+            );
+        }
+        assert!(
+            (mean(&yaw_i) - mean(&yaw_t)).abs() < 0.1,
+            "hidden_{k}: yaw error {yaw_i:.2?} against {yaw_t:.2?}"
+        );
+        assert!(
+            mean(&yaw_f) > 3.0 * mean(&yaw_t) + 0.3,
+            "hidden_{k}: Fujin's yaw error {yaw_f:.2?} is not worse than {yaw_t:.2?}"
         );
     }
     // The intervals hold the truth about as often as a 95 % interval should (the independent-

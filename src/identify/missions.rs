@@ -44,7 +44,7 @@ pub fn run_with_model(
 }
 
 /// What one model achieves on the paper's two scenarios.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct MissionScore {
     /// Four-point mission: time of the last arrival, s (NaN if not completed).
     pub four_point_time_s: f64,
@@ -58,6 +58,10 @@ pub struct MissionScore {
     pub sidewind_roll: f64,
     /// Side wind: mean over the phases of the steady |yaw error|, deg.
     pub sidewind_yaw_error: f64,
+    /// Side wind: the steady |roll| of each phase, deg.
+    pub sidewind_phase_roll: Vec<f64>,
+    /// Side wind: the steady |yaw error| of each phase, deg.
+    pub sidewind_phase_yaw_error: Vec<f64>,
     /// Side wind: lateral displacement, m.
     pub sidewind_lateral_m: f64,
     /// Periods that fell back to the baseline, both runs.
@@ -102,6 +106,8 @@ pub fn score(
         four_point_deviation_m: mean(&m4.mean_deviation),
         sidewind_roll: mean(&ms.roll),
         sidewind_yaw_error: mean(&ms.yaw_error),
+        sidewind_phase_roll: ms.roll.clone(),
+        sidewind_phase_yaw_error: ms.yaw_error.clone(),
         sidewind_lateral_m: ms.lateral_displacement,
         fallbacks: run4.fallbacks + runs.fallbacks,
     }
