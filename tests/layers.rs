@@ -120,7 +120,6 @@ fn every_module_imports_only_the_levels_below_it() {
                     for used in named_modules(&line) {
                         let ok = used == *module
                             || CORE.contains(&used.as_str())
-                            || is_root_item(&used)
                             || level(&used).is_some_and(|u| u < lv);
                         if !ok {
                             wrong.push(format!("{}:{n}: {module} uses {used}", f.display()));
@@ -142,9 +141,9 @@ fn is_root_item(name: &str) -> bool {
     ROOT_ITEMS.contains(&name)
 }
 
-/// The crate root's own items, usable from the layers: the parameter registry, which lists the
-/// tables of the on-board layer (flight controller, autopilot, vehicle link); below that
-/// layer it must not be called (`the_parameter_registry_is_reached_only_from_the_top`).
+/// The crate root's own items: the parameter registry, which lists every layer's tables. No
+/// layer calls it (`the_parameter_registry_is_reached_only_from_the_command_line`): each takes
+/// the parameters it is given, so the root depends on the layers and never the other way.
 const ROOT_ITEMS: &[&str] = &["param_tables", "default_params", "flight_controller_params"];
 
 #[test]
@@ -162,12 +161,13 @@ fn the_module_list_covers_every_module_of_the_crate() {
 }
 
 #[test]
-fn the_parameter_registry_is_reached_only_from_the_top() {
-    // The registry (crate root) lists the on-board layer's tables, so a layer below it that
-    // called the registry would depend on that layer through the back door.
-    let on_board = level("flight_controller").expect("placed");
+fn the_parameter_registry_is_reached_only_from_the_command_line() {
+    // The registry (crate root) lists every layer's tables, so a layer that called it would
+    // depend on the layers above it (and on itself) through the back door: a cycle. Only the
+    // command line (src/cli, src/main.rs, outside the library) builds the store and passes it
+    // in; tests may call it.
     let mut wrong = Vec::new();
-    for module in LEVELS[..on_board].iter().flat_map(|l| l.iter()) {
+    for module in LEVELS.iter().flat_map(|l| l.iter()) {
         for f in &module_files(module) {
             for (n, line) in production_lines(f) {
                 if named_modules(&line).iter().any(|u| is_root_item(u)) {
@@ -178,7 +178,7 @@ fn the_parameter_registry_is_reached_only_from_the_top() {
     }
     assert!(
         wrong.is_empty(),
-        "below the flight controller, pass the parameters in:\n{}",
+        "pass the parameters in rather than calling the registry:\n{}",
         wrong.join("\n")
     );
 }
