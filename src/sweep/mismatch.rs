@@ -7,11 +7,14 @@
 
 use std::fmt::Write as _;
 
+use serde::Serialize;
+
 use crate::control::ControllerKind;
 use crate::identify::{run_with_model, BaseBoat, Coefficient, ScaleError, Scales};
 use crate::model::Boat;
 use crate::params::ParamStore;
 use crate::plot::{Figure, Panel, Series};
+use crate::scenario::Fixed;
 
 use super::leg;
 use super::matrix::Cell;
@@ -149,25 +152,44 @@ fn heel_for_report(m: &RunMetrics) -> f64 {
     }
 }
 
-/// The outcomes as CSV, one row per point and controller.
-pub fn mismatch_csv(outcomes: &[MismatchOutcome]) -> String {
-    let mut s = String::from(
-        "coefficient,scale,controller,completed,cells,worst_heel_deg,fallbacks,capsized\n",
-    );
-    for o in outcomes {
-        let _ = writeln!(
-            s,
-            "{},{:.3},{},{}",
-            o.point.coefficient.map(|c| c.slug()).unwrap_or("none"),
-            o.point.scale,
-            o.controller.slug(),
-            counts(o, ",")
-        );
-    }
-    s
+/// One row of `mismatch.csv`: the field names are the header, their order the column order.
+#[derive(Serialize)]
+struct Row {
+    coefficient: &'static str,
+    scale: Fixed<3>,
+    controller: &'static str,
+    completed: usize,
+    cells: usize,
+    worst_heel_deg: Fixed<2>,
+    fallbacks: u64,
+    capsized: usize,
 }
 
-/// Completed, cells, worst heel (deg), fallbacks and capsizes, joined by `sep`.
+/// The outcomes as CSV, one row per point and controller, header first (with the first row:
+/// no outcomes give an empty text).
+pub fn mismatch_csv(outcomes: &[MismatchOutcome]) -> String {
+    let mut csv = csv::Writer::from_writer(Vec::new());
+    for o in outcomes {
+        let row = Row {
+            coefficient: o.point.coefficient.map(|c| c.slug()).unwrap_or("none"),
+            scale: Fixed(o.point.scale),
+            controller: o.controller.slug(),
+            completed: o.completed,
+            cells: o.cells,
+            worst_heel_deg: Fixed(o.worst_heel.to_degrees()),
+            fallbacks: o.fallbacks,
+            capsized: o.capsized,
+        };
+        // Writing to memory cannot fail, and every field is a number or a fixed name.
+        csv.serialize(row)
+            .expect("a mismatch row serializes to memory");
+    }
+    let bytes = csv.into_inner().expect("flushing to memory cannot fail");
+    String::from_utf8(bytes).expect("the csv writer writes the UTF-8 it is given")
+}
+
+/// Completed, cells, worst heel (deg), fallbacks and capsizes, joined by `sep` (the Markdown
+/// table's cells).
 fn counts(o: &MismatchOutcome, sep: &str) -> String {
     [
         o.completed.to_string(),
