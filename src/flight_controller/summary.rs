@@ -6,10 +6,13 @@
 use std::fmt::Write as _;
 use std::io::{self, Write};
 
+use serde::Serialize;
+
 use crate::autopilot::{Autopilot, Event, Mode};
 use crate::params::ParamStore;
 use crate::plot::{Circle, Figure, Panel, Series};
 use crate::protocol::mission::Mission;
+use crate::scenario::Fixed;
 
 use super::telemetry::Snapshot;
 
@@ -168,27 +171,42 @@ pub(super) fn waypoints(
         .collect()
 }
 
-/// Writes the track, one row per control period.
-pub fn write_track_csv<W: Write>(summary: &RunSummary, mut w: W) -> io::Result<()> {
-    writeln!(w, "t_s,north_m,east_m,heading_deg,heel_deg,surge_m_s,sail_deg,rudder_deg,cross_track_m,item,mode")?;
+/// One row of the track CSV: the field names are the header, their order the column order.
+#[derive(Serialize)]
+struct TrackRow {
+    t_s: Fixed<2>,
+    north_m: Fixed<3>,
+    east_m: Fixed<3>,
+    heading_deg: Fixed<2>,
+    heel_deg: Fixed<2>,
+    surge_m_s: Fixed<3>,
+    sail_deg: Fixed<2>,
+    rudder_deg: Fixed<2>,
+    cross_track_m: Fixed<3>,
+    item: u16,
+    mode: &'static str,
+}
+
+/// Writes the track, one row per control period (the header with the first row).
+pub fn write_track_csv<W: Write>(summary: &RunSummary, w: W) -> io::Result<()> {
+    let mut csv = csv::Writer::from_writer(w);
     for p in &summary.track {
-        writeln!(
-            w,
-            "{:.2},{:.3},{:.3},{:.2},{:.2},{:.3},{:.2},{:.2},{:.3},{},{}",
-            p.t,
-            p.north,
-            p.east,
-            p.heading_deg,
-            p.heel_deg,
-            p.surge,
-            p.sail_deg,
-            p.rudder_deg,
-            p.cross_track,
-            p.item,
-            p.mode.name()
-        )?;
+        csv.serialize(TrackRow {
+            t_s: Fixed(p.t),
+            north_m: Fixed(p.north),
+            east_m: Fixed(p.east),
+            heading_deg: Fixed(p.heading_deg),
+            heel_deg: Fixed(p.heel_deg),
+            surge_m_s: Fixed(p.surge),
+            sail_deg: Fixed(p.sail_deg),
+            rudder_deg: Fixed(p.rudder_deg),
+            cross_track_m: Fixed(p.cross_track),
+            item: p.item,
+            mode: p.mode.name(),
+        })
+        .map_err(io::Error::other)?;
     }
-    Ok(())
+    csv.flush()
 }
 
 /// The summary as Markdown.
