@@ -89,7 +89,12 @@ pub async fn run(cfg: BehindConfig) -> anyhow::Result<BehindSummary> {
     let mut follower = Follower::new(cfg.boat.clone(), params.clone());
     let mut param_server = ParamServer::new(own, params.clone());
     let mut missions = MissionClient::new(own, link_cfg.target_sysid);
-    send_all(&mut link, missions.start(0));
+    // The download starts with the first tick, not at connect: its request then goes out
+    // before that tick's answer, so in lockstep the flight controller's MISSION_COUNT comes
+    // in the next tick whatever the scheduling (sent at connect, it landed in the first or
+    // the second tick as the processes happened to run, and a lockstep run came out
+    // different about one time in ten).
+    let mut download_due = true;
 
     let control_ms = (params.read(&MPC_T) * 1000.0).round() as u64;
     let tick_ms = control_ms.min(100);
@@ -110,7 +115,7 @@ pub async fn run(cfg: BehindConfig) -> anyhow::Result<BehindSummary> {
                 }
                 summary.reconnects += 1;
                 eprintln!("sailmpc: vehicle link {} back", cfg.vehicle);
-                send_all(&mut link, missions.start(now));
+                download_due = true;
                 continue;
             }
             Err(VehicleLinkError::NoTick { .. }) => {
@@ -123,6 +128,9 @@ pub async fn run(cfg: BehindConfig) -> anyhow::Result<BehindSummary> {
         };
         now = tick.time_ms;
         let mut out = Vec::new();
+        if std::mem::take(&mut download_due) {
+            out.extend(missions.start(now));
+        }
         for (header, msg) in &tick.inbox {
             let from = (header.system_id as u8, header.component_id);
             out.extend(param_server.handle(now, from, msg));
