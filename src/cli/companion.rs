@@ -34,7 +34,8 @@ pub struct CompanionArgs {
     /// Where the mission and parameters persist across restarts.
     #[arg(long, default_value = "state")]
     state_dir: PathBuf,
-    /// Telemetry log of the GCS link (.tlog).
+    /// Telemetry log (.tlog): of the GCS link; with --behind-fc, of the link to the flight
+    /// controller (its telemetry and the companion's commands, what `identify` reads).
     #[arg(long)]
     tlog: Option<PathBuf>,
     /// Stop after this much vehicle time, s.
@@ -71,6 +72,7 @@ impl CompanionArgs {
                 params: self.params.store()?,
                 duration_s: self.duration,
                 lockstep: self.lockstep,
+                tlog: self.tlog,
             };
             let s = runtime.block_on(behind::run(cfg))?;
             println!(

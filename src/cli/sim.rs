@@ -227,6 +227,9 @@ impl SimArgs {
                     params,
                     duration_s: None,
                     lockstep: true,
+                    // The sim's own tlog has the ground stations' view; the companion is
+                    // stopped, not ended, when the run is over.
+                    tlog: None,
                 }))),
                 // --no-companion, or the flight controller failed first.
                 Err(_) => None,

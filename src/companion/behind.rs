@@ -8,8 +8,17 @@
 //! requests, the mission download), say what the link noticed; each control period, let the
 //! [`Follower`] mirror the flight controller and sail; then command (or renew the hold on the
 //! servos). A lost link is reconnected with control paused, never an exit.
+//!
+//! With a `.tlog` path every frame of the link, both ways, is written there (the vehicle
+//! link's tap, drained each tick): the flight controller's telemetry and the companion's
+//! commands, what `sailmpc identify` fits a boat to.
 
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
+
+use tokio::sync::mpsc;
 
 use mavlink::dialects::ardupilotmega::{MavMessage, MavSeverity};
 
@@ -27,7 +36,9 @@ use super::follow::Follower;
 use crate::autopilot::failsafe::FS_SENS_TIMEOUT;
 use crate::autopilot::Event;
 use crate::vehicle_link::{listen_for_ctrl_c, SYSID_THISMAV};
-use crate::vehicle_link::{LinkConfig, VehicleLink, VehicleLinkError, COMPANION_COMPONENT};
+use crate::vehicle_link::{
+    LinkConfig, LinkFrame, VehicleLink, VehicleLinkError, COMPANION_COMPONENT,
+};
 
 /// NAMED_VALUE_FLOAT with the rudder pulse the companion commands, us.
 pub const COMMANDED_RUDDER: &str = "SmpcRud";
@@ -47,6 +58,54 @@ pub struct BehindConfig {
     /// In lockstep with an emulated flight controller (`sailmpc sim --lockstep`): each of its
     /// markers is answered after this period's commands.
     pub lockstep: bool,
+    /// Where to log the link to the flight controller (.tlog), if anywhere.
+    pub tlog: Option<PathBuf>,
+}
+
+/// Frames the tap holds between two ticks before it loses some (a tick is at most 100 ms
+/// of telemetry, a few dozen frames).
+const TAP_FRAMES: usize = 1 << 14;
+
+/// The `.tlog` of the link to the flight controller: the tap of the current link, drained
+/// into the file at each tick.
+struct LinkLog {
+    out: BufWriter<File>,
+    tap: Option<mpsc::Receiver<LinkFrame>>,
+    /// Frames lost by the taps of earlier links (a reconnect opens a new one).
+    dropped_before: u64,
+}
+
+impl LinkLog {
+    fn create(path: &std::path::Path) -> anyhow::Result<LinkLog> {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)?;
+        }
+        let file = File::create(path)
+            .map_err(|e| anyhow::anyhow!("cannot create the tlog {}: {e}", path.display()))?;
+        Ok(LinkLog {
+            out: BufWriter::new(file),
+            tap: None,
+            dropped_before: 0,
+        })
+    }
+
+    /// Taps a new link (the first, or one after a reconnect).
+    fn follow(&mut self, link: &mut VehicleLink, previous_dropped: u64) -> std::io::Result<()> {
+        self.drain()?;
+        self.dropped_before += previous_dropped;
+        self.tap = link.take_tap();
+        Ok(())
+    }
+
+    /// Writes what the tap holds.
+    fn drain(&mut self) -> std::io::Result<()> {
+        if let Some(tap) = self.tap.as_mut() {
+            while let Ok(frame) = tap.try_recv() {
+                self.out.write_all(&frame.tlog_record())?;
+            }
+        }
+        Ok(())
+    }
 }
 
 /// What a run behind a flight controller did.
@@ -75,6 +134,10 @@ pub async fn run(cfg: BehindConfig) -> anyhow::Result<BehindSummary> {
     let own = (params.read(&SYSID_THISMAV) as u8, COMPANION_COMPONENT);
     let mut link_cfg = LinkConfig::from_params(&params, own, cfg.lockstep)?;
     link_cfg.mission_stream = true;
+    let mut log = cfg.tlog.as_deref().map(LinkLog::create).transpose()?;
+    if log.is_some() {
+        link_cfg.tap_capacity = TAP_FRAMES;
+    }
     if !cfg.lockstep {
         // A flight controller that falls silent pauses control; it does not end the program.
         link_cfg.tick_timeout = Duration::from_secs_f64(params.read(&FS_SENS_TIMEOUT));
@@ -86,6 +149,9 @@ pub async fn run(cfg: BehindConfig) -> anyhow::Result<BehindSummary> {
         return Ok(summary);
     };
     eprintln!("sailmpc: behind the flight controller on {}", cfg.vehicle);
+    if let Some(l) = log.as_mut() {
+        l.follow(&mut link, 0)?;
+    }
     let mut follower = Follower::new(cfg.boat.clone(), params.clone());
     let mut param_server = ParamServer::new(own, params.clone());
     let mut missions = MissionClient::new(own, link_cfg.target_sysid);
@@ -109,9 +175,13 @@ pub async fn run(cfg: BehindConfig) -> anyhow::Result<BehindSummary> {
             Ok(t) => t,
             Err(e @ (VehicleLinkError::Closed { .. } | VehicleLinkError::Io { .. })) => {
                 eprintln!("sailmpc: {e}; control paused, reconnecting");
+                let dropped = link.tapped_frames_dropped();
                 match VehicleLink::reconnect(&cfg.vehicle, link_cfg, &interrupted).await {
                     Some(l) => link = l,
                     None => break Ok(()),
+                }
+                if let Some(Err(e)) = log.as_mut().map(|l| l.follow(&mut link, dropped)) {
+                    break Err(anyhow::anyhow!("writing the tlog: {e}"));
                 }
                 summary.reconnects += 1;
                 eprintln!("sailmpc: vehicle link {} back", cfg.vehicle);
@@ -127,6 +197,11 @@ pub async fn run(cfg: BehindConfig) -> anyhow::Result<BehindSummary> {
             Err(e) => break Err(e.into()),
         };
         now = tick.time_ms;
+        if let Some(l) = log.as_mut() {
+            if let Err(e) = l.drain() {
+                break Err(anyhow::anyhow!("writing the tlog: {e}"));
+            }
+        }
         let mut out = Vec::new();
         if std::mem::take(&mut download_due) {
             out.extend(missions.start(now));
@@ -203,6 +278,16 @@ pub async fn run(cfg: BehindConfig) -> anyhow::Result<BehindSummary> {
     };
     // Give the servos back at once rather than when the hold runs out.
     let _ = link.command(None).await;
+    if let Some(mut l) = log {
+        // The writer task has the last frames in flight; give it a moment to tap them.
+        tokio::time::sleep(Duration::from_millis(50)).await;
+        l.drain()?;
+        l.out.flush()?;
+        let lost = l.dropped_before + link.tapped_frames_dropped();
+        if lost > 0 {
+            eprintln!("sailmpc: the tlog lost {lost} frames (its writer fell behind)");
+        }
+    }
     summary.vehicle_time_s = now as f64 / 1000.0;
     summary.wall_s = started.elapsed().as_secs_f64();
     result.map(|()| summary)
