@@ -1,16 +1,15 @@
-//! The GCS link's socket: UDP, with a table of peers. The `mavlink` crate's own `udpin`
-//! answers whoever sent the last datagram (one junk datagram redirects the telemetry) and mixes
-//! peers in one buffer, so this link owns its socket and uses the crate for framing only: each
-//! peer has its own parse buffer, a sender becomes a peer only once it has sent a valid MAVLink
-//! frame, telemetry goes to every live peer, replies go to the peer that asked, and peers that
-//! fall silent expire. `udpout:HOST:PORT` (the default, 127.0.0.1:14550 where QGC and pymavlink
-//! listen) adds one fixed peer that always receives telemetry.
+//! The GCS link's socket: UDP, with a table of peers ([`crate::link::PeerTable`], which holds
+//! the rules): each peer has its own parse buffer, a sender becomes a peer only once it has sent
+//! a valid MAVLink frame, telemetry goes to every live peer, replies go to the peers heard as
+//! the system that asked, and peers silent for [`PEER_TIMEOUT`] expire. `udpout:HOST:PORT` (the
+//! default, 127.0.0.1:14550 where QGC and pymavlink listen) adds one fixed peer that always
+//! receives telemetry, and the replies for a system no peer has. The same link serves as the
+//! companion port of `sailmpc sim`.
 //!
 //! With MAVLink 2 signing on, every frame passes [`GcsSigning`] first (see there for the rules):
 //! refused messages are dropped and counted, SETUP_SIGNING is consumed here, and every frame
 //! sent is signed. A sender becomes a peer only through a message the policy let through.
 
-use std::collections::HashMap;
 use std::io;
 use std::net::SocketAddr;
 use std::time::{Duration, Instant};
@@ -20,24 +19,32 @@ use mavlink::MavHeader;
 use tokio::net::UdpSocket;
 
 use super::gcs_signing::{GcsSigning, SigningOptions};
-use crate::link::{Decoder, Endpoint, Frame, Framer, RawFrame};
+use crate::link::{
+    Bound, Endpoint, Frame, Framer, Match, PeerRules, PeerTable, RawFrame, Routing, Unknown,
+};
 use crate::protocol::{Address, Outgoing};
 
 /// How long a peer may be silent before it stops receiving telemetry.
 pub const PEER_TIMEOUT: Duration = Duration::from_secs(30);
 
-struct Peer {
-    decoder: Decoder,
-    last_heard: Instant,
-    /// MAVLink addresses seen from this peer, to route replies.
-    ids: Vec<Address>,
-}
+/// The link's peer rules: any number of ground stations, the silent forgotten.
+const RULES: PeerRules = PeerRules {
+    expiry: Some(PEER_TIMEOUT),
+    most: usize::MAX,
+};
+
+/// Replies go by target system (every ground station of that system hears them, as on
+/// ArduPilot); one for a system no peer has goes to the fixed udpout target, if any.
+const ROUTING: Routing = Routing {
+    by: Match::System,
+    unknown: Unknown::Joined,
+};
 
 /// The ground-station UDP link.
 pub struct GcsLink {
     socket: UdpSocket,
-    fixed: Option<SocketAddr>,
-    peers: HashMap<SocketAddr, Peer>,
+    /// The peers; the fixed udpout target is joined from the start.
+    peers: PeerTable<SocketAddr>,
     framer: Framer,
     signing: GcsSigning,
     buf: Vec<u8>,
@@ -70,33 +77,25 @@ impl GcsLink {
     ) -> io::Result<GcsLink> {
         let signing = GcsSigning::new(own, signing, state_dir)
             .map_err(|e| io::Error::new(io::ErrorKind::InvalidData, e.to_string()))?;
-        let (socket, fixed) = match endpoint {
-            Endpoint::UdpIn(addr) => (UdpSocket::bind(addr).await?, None),
-            Endpoint::UdpOut(addr) => {
-                let target = tokio::net::lookup_host(addr.as_str())
-                    .await?
-                    .next()
-                    .ok_or_else(|| {
-                        io::Error::new(io::ErrorKind::NotFound, format!("no address for {addr}"))
-                    })?;
-                let local = if target.is_ipv4() {
-                    "0.0.0.0:0"
-                } else {
-                    "[::]:0"
-                };
-                (UdpSocket::bind(local).await?, Some(target))
-            }
-            other => {
-                return Err(io::Error::new(
-                    io::ErrorKind::InvalidInput,
-                    format!("GCS link {other}: use udpin:HOST:PORT or udpout:HOST:PORT"),
-                ))
-            }
+        let refused = || {
+            io::Error::new(
+                io::ErrorKind::InvalidInput,
+                format!("GCS link {endpoint}: use udpin:HOST:PORT or udpout:HOST:PORT"),
+            )
         };
+        if !matches!(endpoint, Endpoint::UdpIn(_) | Endpoint::UdpOut(_)) {
+            return Err(refused());
+        }
+        let Bound::Udp { socket, fixed } = endpoint.bind().await? else {
+            return Err(refused());
+        };
+        let mut peers = PeerTable::new(RULES);
+        if let Some(f) = fixed {
+            peers.join(f);
+        }
         Ok(GcsLink {
             socket,
-            fixed,
-            peers: HashMap::new(),
+            peers,
             framer: Framer::new(own.0, own.1),
             signing,
             buf: vec![0; 65536],
@@ -112,7 +111,7 @@ impl GcsLink {
 
     /// Whether a live peer has sent as `id` (system, component).
     pub fn has_heard(&self, id: Address) -> bool {
-        self.peers.values().any(|p| p.ids.contains(&id))
+        self.peers.has_heard(id)
     }
 
     /// Passes on messages from another link with their senders' headers (signed, when
@@ -131,62 +130,34 @@ impl GcsLink {
 
     /// Number of live peers (not counting a fixed udpout target that has not spoken).
     pub fn peers(&self) -> usize {
-        self.peers.len()
+        self.peers.heard()
     }
 
     /// Waits for one datagram and returns the messages in it with their senders' headers.
     /// Cancel-safe: nothing is lost if the future is dropped while waiting.
     pub async fn recv(&mut self) -> io::Result<Vec<(MavHeader, MavMessage)>> {
         let (n, from) = self.socket.recv_from(&mut self.buf).await?;
-        let now = Instant::now();
-        let known = self.peers.contains_key(&from);
-        let mut peer = self.peers.remove(&from).unwrap_or_else(|| Peer {
-            decoder: Decoder::new(),
-            last_heard: now,
-            ids: Vec::new(),
-        });
-        peer.decoder.push(&self.buf[..n]);
-        let mut msgs = Vec::new();
-        let (mut frames, mut undecoded) = (0, 0);
         let sender = from.to_string();
-        while let Some(frame) = peer.decoder.next_frame() {
-            frames += 1;
-            let (header, admitted) = match &frame {
-                Frame::Message(h, m, bytes) => (*h, self.signing.admit(h, m, bytes, &sender)),
+        let signing = &mut self.signing;
+        // A sender becomes a peer only through a message the signing policy let through.
+        let got = self
+            .peers
+            .receive(from, &self.buf[..n], Instant::now(), |frame| match frame {
+                Frame::Message(h, m, bytes) => signing.admit(h, m, bytes, &sender),
                 // A frame the dialect cannot decode gives the signing policy nothing to judge:
                 // with signing on it is dropped, like any other unvetted message.
-                Frame::Undecoded(r) => (r.header, !self.signing.enabled()),
-            };
-            if !admitted {
-                continue;
-            }
-            let id = (
-                u8::try_from(header.system_id).unwrap_or(0),
-                header.component_id,
-            );
-            if !peer.ids.contains(&id) {
-                peer.ids.push(id);
-            }
-            match frame {
-                Frame::Message(h, m, _) => msgs.push((h, m)),
-                Frame::Undecoded(r) => {
-                    undecoded += 1;
-                    self.undecoded.push(r);
-                }
-            }
-        }
+                Frame::Undecoded(_) => !signing.enabled(),
+            });
         self.signing.after_datagram();
-        if frames == 0 {
+        if got.valid == 0 {
             self.junk += 1;
         }
-        if msgs.is_empty() && undecoded == 0 && !known {
-            // A stranger that sent nothing valid (or nothing the signing policy accepts) gets
-            // nothing, and no buffer kept for it.
-        } else {
-            if !msgs.is_empty() || undecoded > 0 {
-                peer.last_heard = now;
+        let mut msgs = Vec::new();
+        for frame in got.frames {
+            match frame {
+                Frame::Message(h, m, _) => msgs.push((h, m)),
+                Frame::Undecoded(r) => self.undecoded.push(r),
             }
-            self.peers.insert(from, peer);
         }
         Ok(msgs)
     }
@@ -204,13 +175,12 @@ impl GcsLink {
         to: Address,
     ) -> io::Result<Vec<u8>> {
         let bytes = self.framer.command_ack_raw(command, result, to);
-        let targets: Vec<SocketAddr> = self
-            .peers
-            .iter()
-            .filter(|(_, p)| p.ids.iter().any(|id| id.0 == to.0))
-            .map(|(a, _)| *a)
-            .collect();
-        for t in targets {
+        // Only to a peer heard as that system: not the fixed target, which did not ask.
+        let only_heard = Routing {
+            unknown: Unknown::Nobody,
+            ..ROUTING
+        };
+        for t in self.peers.route((to.0, 0), only_heard) {
             let _ = self.socket.send_to(&bytes, t).await;
         }
         Ok(bytes)
@@ -230,25 +200,12 @@ impl GcsLink {
     /// peer), or to the fixed target when it is for everyone or no peer has it. Returns the
     /// frames as sent.
     async fn send_frames(&mut self, frames: Vec<(Vec<u8>, u8)>) -> Vec<Vec<u8>> {
-        let now = Instant::now();
-        self.peers
-            .retain(|_, p| now.duration_since(p.last_heard) < PEER_TIMEOUT);
+        self.peers.expire(Instant::now());
         self.signing.before_send(frames.len());
         let mut sent = Vec::with_capacity(frames.len());
         for (mut bytes, target) in frames {
             self.signing.sign(&mut bytes);
-            let mut targets: Vec<SocketAddr> = self
-                .peers
-                .iter()
-                .filter(|(_, p)| target == 0 || p.ids.iter().any(|id| id.0 == target))
-                .map(|(a, _)| *a)
-                .collect();
-            if let Some(f) = self.fixed {
-                if !targets.contains(&f) && (target == 0 || targets.is_empty()) {
-                    targets.push(f);
-                }
-            }
-            for t in targets {
+            for t in self.peers.route((target, 0), ROUTING) {
                 // A GCS that went away makes the OS report an error on the next send; that must
                 // not stop the telemetry to the others.
                 let _ = self.socket.send_to(&bytes, t).await;
@@ -256,5 +213,79 @@ impl GcsLink {
             sent.push(bytes);
         }
         sent
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::link::Decoder;
+    use mavlink::dialects::ardupilotmega::HEARTBEAT_DATA;
+
+    const WAIT: Duration = Duration::from_secs(5);
+
+    fn heartbeat() -> MavMessage {
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA::default())
+    }
+
+    /// What `socket` receives within `wait`, decoded.
+    async fn heard(socket: &UdpSocket, wait: Duration) -> Vec<MavMessage> {
+        let mut buf = vec![0u8; 2048];
+        let mut out = Vec::new();
+        let mut d = Decoder::new();
+        while let Ok(Ok((n, _))) = tokio::time::timeout(wait, socket.recv_from(&mut buf)).await {
+            d.push(&buf[..n]);
+            while let Some((_, m)) = d.next_message() {
+                out.push(m);
+            }
+        }
+        out
+    }
+
+    #[tokio::test]
+    async fn telemetry_reaches_the_fixed_target_and_replies_the_system_that_asked() {
+        let fixed = UdpSocket::bind("127.0.0.1:0").await.expect("bind");
+        let endpoint: Endpoint = format!("udpout:{}", fixed.local_addr().expect("addr"))
+            .parse()
+            .expect("endpoint");
+        let mut link = GcsLink::bind(&endpoint, (1, 1)).await.expect("link");
+        assert_eq!(link.peers(), 0, "the fixed target has not spoken");
+        let to = link.local_addr().expect("addr").port();
+        let gcs = UdpSocket::bind("127.0.0.1:0").await.expect("bind");
+        let junk = UdpSocket::bind("127.0.0.1:0").await.expect("bind");
+        junk.send_to(b"not mavlink", ("127.0.0.1", to))
+            .await
+            .expect("send");
+        assert!(link.recv().await.expect("recv").is_empty());
+        assert_eq!((link.junk, link.peers()), (1, 0));
+        gcs.send_to(
+            &Framer::new(255, 190).frame(&heartbeat()),
+            ("127.0.0.1", to),
+        )
+        .await
+        .expect("send");
+        let msgs = tokio::time::timeout(WAIT, link.recv())
+            .await
+            .expect("in time");
+        assert_eq!(msgs.expect("recv").len(), 1);
+        assert!(link.has_heard((255, 190)) && link.peers() == 1);
+        let out = [
+            Outgoing::broadcast(heartbeat()),
+            Outgoing {
+                target: (255, 190),
+                msg: heartbeat(),
+            },
+            Outgoing {
+                target: (77, 1),
+                msg: heartbeat(),
+            },
+        ];
+        link.send(&out).await.expect("send");
+        let short = Duration::from_millis(300);
+        // The ground station: the broadcast and its reply; the fixed target: the broadcast and
+        // the reply for a system no one has; the junk sender: nothing.
+        assert_eq!(heard(&gcs, short).await.len(), 2);
+        assert_eq!(heard(&fixed, short).await.len(), 2);
+        assert!(heard(&junk, short).await.is_empty());
     }
 }

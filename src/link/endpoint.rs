@@ -1,9 +1,18 @@
 //! Endpoint strings in the MAVProxy / ArduPilot SITL style: `tcpin:HOST:PORT` (listen for TCP
 //! clients), `tcpout:HOST:PORT` (connect to a TCP server, as the companion does to ArduPilot
-//! SITL's 5760), `udpin:HOST:PORT` (listen for UDP peers), `udpout:HOST:PORT` (send to one peer).
+//! SITL's 5760), `udpin:HOST:PORT` (listen for UDP peers), `udpout:HOST:PORT` (send to one peer);
+//! and opening them, in one place for every socket edge: [`Endpoint::bind`] for the listening
+//! kinds and UDP, [`Endpoint::connect`] for tcpout. What comes through is the business of
+//! [`super::peers`].
 
 use std::fmt;
+use std::io;
+use std::net::SocketAddr;
 use std::str::FromStr;
+use std::time::Duration;
+
+use tokio::net::{TcpListener, TcpStream, UdpSocket};
+use tokio::time::Instant;
 
 /// Where a MAVLink link listens or sends.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -32,6 +41,94 @@ impl Endpoint {
             }
         }
     }
+}
+
+/// An endpoint bound: a TCP listener, or a UDP socket with the peer it sends to from the start.
+pub enum Bound {
+    /// tcpin: accept connections (see [`nodelay`]).
+    Tcp(TcpListener),
+    /// udpin (no fixed peer: peers are those heard) or udpout (`fixed`, from an ephemeral port).
+    Udp {
+        /// The socket.
+        socket: UdpSocket,
+        /// udpout's target.
+        fixed: Option<SocketAddr>,
+    },
+}
+
+impl Bound {
+    /// The address actually bound (port 0 picks a free one).
+    pub fn local_addr(&self) -> io::Result<SocketAddr> {
+        match self {
+            Bound::Tcp(l) => l.local_addr(),
+            Bound::Udp { socket, .. } => socket.local_addr(),
+        }
+    }
+}
+
+impl Endpoint {
+    /// Binds tcpin, udpin or udpout; tcpout is refused ([`Endpoint::connect`] is its opening).
+    pub async fn bind(&self) -> io::Result<Bound> {
+        match self {
+            Endpoint::TcpIn(addr) => Ok(Bound::Tcp(TcpListener::bind(addr.as_str()).await?)),
+            Endpoint::UdpIn(addr) => Ok(Bound::Udp {
+                socket: UdpSocket::bind(addr.as_str()).await?,
+                fixed: None,
+            }),
+            Endpoint::UdpOut(addr) => {
+                let target = tokio::net::lookup_host(addr.as_str())
+                    .await?
+                    .next()
+                    .ok_or_else(|| {
+                        io::Error::new(io::ErrorKind::NotFound, format!("no address for {addr}"))
+                    })?;
+                // The same family as the target, or the kernel refuses to send there.
+                let any: SocketAddr = if target.is_ipv4() {
+                    ([0, 0, 0, 0], 0).into()
+                } else {
+                    ([0u16; 8], 0).into()
+                };
+                Ok(Bound::Udp {
+                    socket: UdpSocket::bind(any).await?,
+                    fixed: Some(target),
+                })
+            }
+            Endpoint::TcpOut(_) => Err(io::Error::new(
+                io::ErrorKind::InvalidInput,
+                format!("{self}: a tcpout endpoint connects, it does not bind"),
+            )),
+        }
+    }
+
+    /// Connects a tcpout endpoint, trying again every `retry` until `deadline` (the server may
+    /// not be up yet); the last failure when it runs out. Other kinds are refused.
+    pub async fn connect(&self, deadline: Instant, retry: Duration) -> io::Result<TcpStream> {
+        let Endpoint::TcpOut(addr) = self else {
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidInput,
+                format!("{self}: only a tcpout endpoint connects"),
+            ));
+        };
+        let mut last = io::Error::new(io::ErrorKind::TimedOut, "timed out");
+        loop {
+            match tokio::time::timeout_at(deadline, TcpStream::connect(addr.as_str())).await {
+                Ok(Ok(stream)) => return nodelay(stream),
+                Ok(Err(e)) => last = e,
+                Err(_) => return Err(last),
+            }
+            if Instant::now() + retry >= deadline {
+                return Err(last);
+            }
+            tokio::time::sleep(retry).await;
+        }
+    }
+}
+
+/// A TCP stream with Nagle's algorithm off: MAVLink is many small frames (telemetry, commands,
+/// lockstep markers), and holding them back to batch them adds latency to each.
+pub fn nodelay(stream: TcpStream) -> io::Result<TcpStream> {
+    stream.set_nodelay(true)?;
+    Ok(stream)
 }
 
 impl FromStr for Endpoint {
@@ -89,6 +186,56 @@ mod tests {
             "udpout:localhost:14550".parse::<Endpoint>(),
             Ok(Endpoint::UdpOut("localhost:14550".into()))
         );
+    }
+
+    #[tokio::test]
+    async fn binds_the_listening_kinds_and_connects_tcpout() {
+        let tcp: Endpoint = "tcpin:127.0.0.1:0".parse().expect("tcpin");
+        let Bound::Tcp(listener) = tcp.bind().await.expect("bind") else {
+            panic!("tcpin is a listener");
+        };
+        let port = listener.local_addr().expect("addr").port();
+        let out: Endpoint = format!("tcpout:127.0.0.1:{port}").parse().expect("tcpout");
+        assert!(out.bind().await.is_err(), "tcpout does not bind");
+        let deadline = Instant::now() + Duration::from_secs(5);
+        let stream = out
+            .connect(deadline, Duration::from_millis(50))
+            .await
+            .expect("connect");
+        assert!(stream.nodelay().expect("nodelay"));
+        assert!(
+            tcp.connect(deadline, Duration::ZERO).await.is_err(),
+            "tcpin does not connect"
+        );
+        let udp: Endpoint = "udpin:127.0.0.1:0".parse().expect("udpin");
+        let Bound::Udp { socket, fixed } = udp.bind().await.expect("bind") else {
+            panic!("udpin is a socket");
+        };
+        assert_eq!(fixed, None);
+        let target = socket.local_addr().expect("addr");
+        let to: Endpoint = format!("udpout:{target}").parse().expect("udpout");
+        let bound = to.bind().await.expect("bind");
+        assert_ne!(bound.local_addr().expect("addr").port(), 0);
+        let Bound::Udp { fixed, .. } = bound else {
+            panic!("udpout is a socket");
+        };
+        assert_eq!(fixed, Some(target));
+    }
+
+    #[tokio::test]
+    async fn a_tcpout_that_nobody_answers_fails_by_its_deadline() {
+        let port = {
+            let l = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+            l.local_addr().expect("addr").port()
+        };
+        let out: Endpoint = format!("tcpout:127.0.0.1:{port}").parse().expect("tcpout");
+        let started = Instant::now();
+        let deadline = started + Duration::from_millis(300);
+        assert!(out
+            .connect(deadline, Duration::from_millis(50))
+            .await
+            .is_err());
+        assert!(started.elapsed() < Duration::from_secs(2));
     }
 
     #[test]

@@ -1,13 +1,16 @@
-//! MAVLink transport pieces shared by every socket edge: endpoint strings, framing and
-//! MAVLink 2 message signing.
+//! MAVLink transport pieces shared by every socket edge: endpoint strings and their opening,
+//! the table of peers behind an endpoint, framing and MAVLink 2 message signing.
 //!
 //! The `mavlink` crate is used for framing only (its `udpin` mixes peers and answers whoever
-//! sent last), so each server owns its sockets and feeds bytes through
-//! [`framing::Decoder`].
+//! sent last), so each edge owns its sockets, opens them with [`Endpoint::bind`] or
+//! [`Endpoint::connect`], and feeds what it reads through a [`PeerTable`] (a decoder per peer,
+//! the rules for who is one, where replies go).
 
 pub mod endpoint;
 pub mod framing;
+pub mod peers;
 pub mod signing;
 
-pub use endpoint::Endpoint;
+pub use endpoint::{nodelay, Bound, Endpoint};
 pub use framing::{Decoder, Frame, Framer, RawFrame};
+pub use peers::{Match, PeerRules, PeerTable, Received, Routing, Unknown};

@@ -1,12 +1,13 @@
 //! The emulator's network edge: a TCP listener or a UDP socket in front of one [`Vehicle`],
 //! and the clock that drives it (real time, sped up, or lockstep).
 //!
-//! Each connection (TCP) or peer (UDP, one per source address that sent a valid frame) gets a
-//! reader task feeding decoded messages to the simulation task and a writer task framing what
-//! it is sent; the simulation task alone owns the vehicle, so its outputs are ordered exactly
-//! as the vehicle produced them. Telemetry goes to every peer, answers to the peer(s) that
-//! have been heard from the target address. A peer that cannot keep up loses messages
-//! rather than stalling the others.
+//! Each connection (TCP) gets a reader task and the socket (UDP) one, feeding the bytes they
+//! read to the simulation task; it keeps the peer table ([`crate::link::PeerTable`]: a decoder
+//! per peer, a UDP sender a peer once it sent a valid frame, the addresses each was heard as)
+//! and alone owns the vehicle, so its outputs are ordered exactly as the vehicle produced them.
+//! Each peer has a writer task framing what it is sent from its own queue. Telemetry goes to
+//! every peer, answers to the peer(s) that have been heard as the target address (to all when
+//! none has). A peer that cannot keep up loses messages rather than stalling the others.
 
 use std::collections::BTreeMap;
 use std::io;
@@ -20,8 +21,10 @@ use tokio::net::{TcpListener, TcpStream, UdpSocket};
 use tokio::sync::mpsc;
 use tokio::time::{Instant, MissedTickBehavior};
 
-use crate::link::{Decoder, Endpoint, Framer};
-use crate::protocol::{Address, Outgoing, BROADCAST};
+use crate::link::{
+    nodelay, Bound, Endpoint, Frame, Framer, Match, PeerRules, PeerTable, Routing, Unknown,
+};
+use crate::protocol::{Address, Outgoing};
 
 use super::telemetry::status_text;
 use super::vehicle::Vehicle;
@@ -48,90 +51,73 @@ const PEER_QUEUE: usize = 16_384;
 /// Wall time between clock ticks in the real-time modes.
 const TICK: Duration = Duration::from_millis(10);
 
-type PeerId = u64;
-
-enum Event {
-    Joined {
-        peer: PeerId,
-        tx: mpsc::Sender<MavMessage>,
-    },
-    Message {
-        peer: PeerId,
-        from: Address,
-        // Boxed: a MavMessage is large and most events in flight are messages.
-        msg: Box<MavMessage>,
-    },
-    Left {
-        peer: PeerId,
-    },
+/// A TCP connection (numbered in the order accepted) or a UDP peer (its address).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum PeerKey {
+    Tcp(u64),
+    Udp(SocketAddr),
 }
 
-enum Transport {
-    Tcp(TcpListener),
-    Udp {
-        socket: Arc<UdpSocket>,
-        fixed_peer: Option<SocketAddr>,
+/// Replies go to the peers heard as the target (system and component), and to every peer when
+/// none has been: a client that has not spoken yet still hears the answers.
+const ROUTING: Routing = Routing {
+    by: Match::Address,
+    unknown: Unknown::Everyone,
+};
+
+enum Event {
+    /// A TCP connection, or the fixed udpout peer: a peer from the start, with its queue.
+    Joined {
+        peer: PeerKey,
+        tx: mpsc::Sender<MavMessage>,
+    },
+    /// Bytes read from a connection, or a datagram from an address.
+    Bytes {
+        peer: PeerKey,
+        bytes: Vec<u8>,
+    },
+    Left {
+        peer: PeerKey,
     },
 }
 
 /// A bound endpoint, ready to serve a vehicle.
 pub struct Server {
-    transport: Transport,
+    bound: Bound,
 }
 
 impl Server {
     /// Binds the endpoint (port 0 picks a free port; see [`Server::local_addr`]).
     pub async fn bind(endpoint: &Endpoint) -> io::Result<Server> {
-        let transport = match endpoint {
-            Endpoint::TcpIn(addr) => Transport::Tcp(TcpListener::bind(addr.as_str()).await?),
-            Endpoint::TcpOut(_) => {
-                return Err(io::Error::new(
-                    io::ErrorKind::InvalidInput,
-                    format!("{endpoint}: the emulator serves; use tcpin, udpin or udpout"),
-                ))
-            }
-            Endpoint::UdpIn(addr) => Transport::Udp {
-                socket: Arc::new(UdpSocket::bind(addr.as_str()).await?),
-                fixed_peer: None,
-            },
-            Endpoint::UdpOut(addr) => {
-                let peer = tokio::net::lookup_host(addr.as_str())
-                    .await?
-                    .next()
-                    .ok_or_else(|| io::Error::other(format!("{addr}: no address")))?;
-                let any: SocketAddr = if peer.is_ipv4() {
-                    ([0, 0, 0, 0], 0).into()
-                } else {
-                    ([0u16; 8], 0).into()
-                };
-                Transport::Udp {
-                    socket: Arc::new(UdpSocket::bind(any).await?),
-                    fixed_peer: Some(peer),
-                }
-            }
-        };
-        Ok(Server { transport })
+        if let Endpoint::TcpOut(_) = endpoint {
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidInput,
+                format!("{endpoint}: the emulator serves; use tcpin, udpin or udpout"),
+            ));
+        }
+        Ok(Server {
+            bound: endpoint.bind().await?,
+        })
     }
 
     /// The address actually bound.
     pub fn local_addr(&self) -> io::Result<SocketAddr> {
-        match &self.transport {
-            Transport::Tcp(l) => l.local_addr(),
-            Transport::Udp { socket, .. } => socket.local_addr(),
-        }
+        self.bound.local_addr()
     }
 
     /// Serves `vehicle` until the socket fails; cancel by dropping the future.
     pub async fn run(self, vehicle: Vehicle, mode: TimeMode) -> io::Result<()> {
         let (events_tx, events_rx) = mpsc::channel(PEER_QUEUE);
         let ids = vehicle.ids();
-        let io_task = match self.transport {
-            Transport::Tcp(listener) => tokio::spawn(accept_tcp(listener, ids, events_tx)),
-            Transport::Udp { socket, fixed_peer } => {
-                tokio::spawn(serve_udp(socket, fixed_peer, ids, events_tx))
+        let (io_task, udp) = match self.bound {
+            Bound::Tcp(listener) => (tokio::spawn(accept_tcp(listener, ids, events_tx)), None),
+            Bound::Udp { socket, fixed } => {
+                let socket = Arc::new(socket);
+                let task = tokio::spawn(serve_udp(socket.clone(), fixed, ids, events_tx));
+                (task, Some(socket))
             }
         };
-        let sim = simulate(vehicle, mode, events_rx);
+        let sim = simulate(vehicle, mode, Peers::new(ids, udp), events_rx);
         tokio::select! {
             r = io_task => r.map_err(io::Error::other)?,
             () = sim => Ok(()),
@@ -144,12 +130,11 @@ async fn accept_tcp(
     ids: Address,
     events: mpsc::Sender<Event>,
 ) -> io::Result<()> {
-    let mut next: PeerId = 0;
+    let mut next = 0;
     loop {
         let (stream, _) = listener.accept().await?;
-        // Telemetry is many small frames; batching them behind Nagle would add latency.
-        stream.set_nodelay(true)?;
-        let peer = next;
+        let stream = nodelay(stream)?;
+        let peer = PeerKey::Tcp(next);
         next += 1;
         let (tx, rx) = mpsc::channel(PEER_QUEUE);
         if events.send(Event::Joined { peer, tx }).await.is_err() {
@@ -159,9 +144,10 @@ async fn accept_tcp(
     }
 }
 
+/// One connection: its bytes to the simulation task, and a writer framing what it is sent.
 async fn tcp_peer(
     stream: TcpStream,
-    peer: PeerId,
+    peer: PeerKey,
     ids: Address,
     mut rx: mpsc::Receiver<MavMessage>,
     events: mpsc::Sender<Event>,
@@ -182,26 +168,14 @@ async fn tcp_peer(
             }
         }
     });
-    let mut decoder = Decoder::new();
     let mut buf = vec![0u8; 4096];
     loop {
         match rd.read(&mut buf).await {
             Ok(0) | Err(_) => break,
             Ok(n) => {
-                decoder.push(&buf[..n]);
-                while let Some((h, msg)) = decoder.next_message() {
-                    let from = (h.system_id as u8, h.component_id);
-                    if events
-                        .send(Event::Message {
-                            peer,
-                            from,
-                            msg: Box::new(msg),
-                        })
-                        .await
-                        .is_err()
-                    {
-                        return;
-                    }
+                let bytes = buf[..n].to_vec();
+                if events.send(Event::Bytes { peer, bytes }).await.is_err() {
+                    return;
                 }
             }
         }
@@ -210,117 +184,127 @@ async fn tcp_peer(
     let _ = events.send(Event::Left { peer }).await;
 }
 
+/// The UDP socket's reader: every datagram to the simulation task, which keeps the peer table;
+/// the fixed udpout peer joins first.
 async fn serve_udp(
     socket: Arc<UdpSocket>,
-    fixed_peer: Option<SocketAddr>,
+    fixed: Option<SocketAddr>,
     ids: Address,
     events: mpsc::Sender<Event>,
 ) -> io::Result<()> {
-    let mut peers: BTreeMap<SocketAddr, (PeerId, Decoder)> = BTreeMap::new();
-    let join = |addr: SocketAddr, peer: PeerId| {
-        let (tx, mut rx) = mpsc::channel::<MavMessage>(PEER_QUEUE);
-        let socket = socket.clone();
-        tokio::spawn(async move {
-            let mut framer = Framer::new(ids.0, ids.1);
-            while let Some(msg) = rx.recv().await {
-                // One frame per datagram: every MAVLink UDP client reads that.
-                if socket.send_to(&framer.frame(&msg), addr).await.is_err() {
-                    break;
-                }
-            }
-        });
-        Event::Joined { peer, tx }
-    };
-    if let Some(addr) = fixed_peer {
-        peers.insert(addr, (0, Decoder::new()));
-        if events.send(join(addr, 0)).await.is_err() {
+    if let Some(addr) = fixed {
+        let tx = udp_writer(socket.clone(), addr, ids);
+        let peer = PeerKey::Udp(addr);
+        if events.send(Event::Joined { peer, tx }).await.is_err() {
             return Ok(());
         }
     }
     let mut buf = vec![0u8; 65_536];
     loop {
         let (n, addr) = socket.recv_from(&mut buf).await?;
-        let known = peers.contains_key(&addr);
-        let next = peers.len() as PeerId;
-        let (peer, decoder) = peers.entry(addr).or_insert_with(|| (next, Decoder::new()));
-        let peer = *peer;
-        decoder.push(&buf[..n]);
-        let mut msgs = Vec::new();
-        while let Some((h, msg)) = decoder.next_message() {
-            msgs.push(((h.system_id as u8, h.component_id), msg));
-        }
-        if !known {
-            // Only a sender of valid MAVLink becomes a peer: junk redirects nothing.
-            if msgs.is_empty() {
-                peers.remove(&addr);
-                continue;
-            }
-            if events.send(join(addr, peer)).await.is_err() {
-                return Ok(());
-            }
-        }
-        for (from, msg) in msgs {
-            if events
-                .send(Event::Message {
-                    peer,
-                    from,
-                    msg: Box::new(msg),
-                })
-                .await
-                .is_err()
-            {
-                return Ok(());
-            }
+        let bytes = buf[..n].to_vec();
+        let peer = PeerKey::Udp(addr);
+        if events.send(Event::Bytes { peer, bytes }).await.is_err() {
+            return Ok(());
         }
     }
 }
 
-struct Peer {
-    tx: mpsc::Sender<MavMessage>,
-    heard: Vec<Address>,
+/// The writer of one UDP peer: its queue, framed one frame per datagram (every MAVLink UDP
+/// client reads that).
+fn udp_writer(socket: Arc<UdpSocket>, addr: SocketAddr, ids: Address) -> mpsc::Sender<MavMessage> {
+    let (tx, mut rx) = mpsc::channel::<MavMessage>(PEER_QUEUE);
+    tokio::spawn(async move {
+        let mut framer = Framer::new(ids.0, ids.1);
+        while let Some(msg) = rx.recv().await {
+            if socket.send_to(&framer.frame(&msg), addr).await.is_err() {
+                break;
+            }
+        }
+    });
+    tx
 }
 
-/// The peers and where each outgoing message goes.
-#[derive(Default)]
-struct Router {
-    peers: BTreeMap<PeerId, Peer>,
+/// The peers ([`PeerTable`]: who is one, what each sent, where answers go) and each one's
+/// queue, owned by the simulation task.
+struct Peers {
+    table: PeerTable<PeerKey>,
+    queues: BTreeMap<PeerKey, mpsc::Sender<MavMessage>>,
+    ids: Address,
+    /// The UDP socket, to start the writer of a peer heard on it.
+    udp: Option<Arc<UdpSocket>>,
 }
 
-impl Router {
-    fn send_to(&self, peer: PeerId, out: impl IntoIterator<Item = Outgoing>) {
-        if let Some(p) = self.peers.get(&peer) {
+impl Peers {
+    fn new(ids: Address, udp: Option<Arc<UdpSocket>>) -> Peers {
+        Peers {
+            table: PeerTable::new(PeerRules::OPEN),
+            queues: BTreeMap::new(),
+            ids,
+            udp,
+        }
+    }
+
+    fn join(&mut self, peer: PeerKey, tx: mpsc::Sender<MavMessage>) {
+        self.table.join(peer);
+        self.queues.insert(peer, tx);
+    }
+
+    fn leave(&mut self, peer: PeerKey) {
+        self.table.leave(&peer);
+        self.queues.remove(&peer);
+    }
+
+    /// The messages in `bytes` from `peer`, with their senders; `joined` when the sender
+    /// became a peer with them (a UDP sender of valid MAVLink, which gets a writer now).
+    fn receive(&mut self, peer: PeerKey, bytes: &[u8]) -> (Vec<(Address, MavMessage)>, bool) {
+        // Only what the dialect decodes makes a peer or is handled.
+        let got = self
+            .table
+            .receive(peer, bytes, std::time::Instant::now(), |f| {
+                matches!(f, Frame::Message(..))
+            });
+        if let (true, PeerKey::Udp(addr), Some(socket)) = (got.joined, peer, &self.udp) {
+            let tx = udp_writer(socket.clone(), addr, self.ids);
+            self.queues.insert(peer, tx);
+        }
+        let msgs = got
+            .frames
+            .into_iter()
+            .filter_map(|f| match f {
+                Frame::Message(h, m, _) => Some(((h.system_id as u8, h.component_id), m)),
+                Frame::Undecoded(_) => None,
+            })
+            .collect();
+        (msgs, got.joined)
+    }
+
+    fn send_to(&self, peer: PeerKey, out: impl IntoIterator<Item = Outgoing>) {
+        if let Some(tx) = self.queues.get(&peer) {
             for o in out {
                 // A full queue drops the message, like an overrun serial link.
-                let _ = p.tx.try_send(o.msg);
+                let _ = tx.try_send(o.msg);
             }
         }
     }
 
     fn route(&self, out: impl IntoIterator<Item = Outgoing>) {
         for o in out {
-            let addressed = |p: &&Peer| {
-                p.heard.iter().any(|&(s, c)| {
-                    (o.target.0 == 0 || o.target.0 == s) && (o.target.1 == 0 || o.target.1 == c)
-                })
-            };
-            let targeted: Vec<&Peer> = if o.target == BROADCAST {
-                Vec::new()
-            } else {
-                self.peers.values().filter(addressed).collect()
-            };
-            let receivers: Vec<&Peer> = if targeted.is_empty() {
-                self.peers.values().collect()
-            } else {
-                targeted
-            };
-            for p in receivers {
-                let _ = p.tx.try_send(o.msg.clone());
+            for peer in self.table.route(o.target, ROUTING) {
+                if let Some(tx) = self.queues.get(&peer) {
+                    let _ = tx.try_send(o.msg.clone());
+                }
             }
         }
     }
 }
 
-async fn simulate(mut vehicle: Vehicle, mode: TimeMode, mut events: mpsc::Receiver<Event>) {
+async fn simulate(
+    mut vehicle: Vehicle,
+    mode: TimeMode,
+    mut router: Peers,
+    mut events: mpsc::Receiver<Event>,
+) {
     let lockstep = match mode {
         TimeMode::Lockstep { period_s } => Some(Lockstep::new(period_s, vehicle.step_us())),
         TimeMode::RealTime { .. } => None,
@@ -329,7 +313,6 @@ async fn simulate(mut vehicle: Vehicle, mode: TimeMode, mut events: mpsc::Receiv
         TimeMode::RealTime { speedup } if speedup.is_finite() && speedup > 0.0 => speedup,
         _ => 1.0,
     };
-    let mut router = Router::default();
     let mut ticker = tokio::time::interval(TICK);
     ticker.set_missed_tick_behavior(MissedTickBehavior::Delay);
     let (wall0, sim0) = (Instant::now(), vehicle.time_us());
@@ -339,28 +322,22 @@ async fn simulate(mut vehicle: Vehicle, mode: TimeMode, mut events: mpsc::Receiv
                 let Some(ev) = ev else { return };
                 match ev {
                     Event::Joined { peer, tx } => {
-                        router.peers.insert(peer, Peer { tx, heard: Vec::new() });
-                        let mut hello = vehicle.snapshot();
-                        if lockstep.is_some() {
-                            let marker = emulator_marker(vehicle.since_boot_us()).message();
-                            hello.push(Outgoing::broadcast(marker));
-                        }
-                        router.send_to(peer, hello);
+                        router.join(peer, tx);
+                        hello(&mut vehicle, &router, lockstep.is_some(), peer);
                     }
-                    Event::Left { peer } => {
-                        router.peers.remove(&peer);
-                    }
-                    Event::Message { peer, from, msg } => {
-                        if let Some(p) = router.peers.get_mut(&peer) {
-                            if !p.heard.contains(&from) {
-                                p.heard.push(from);
-                            }
+                    Event::Left { peer } => router.leave(peer),
+                    Event::Bytes { peer, bytes } => {
+                        let (msgs, joined) = router.receive(peer, &bytes);
+                        if joined {
+                            hello(&mut vehicle, &router, lockstep.is_some(), peer);
                         }
-                        match (lockstep, Marker::parse(&msg)) {
-                            (Some(ls), Some(marker)) => {
-                                on_marker(&mut vehicle, &router, &ls, peer, &marker);
+                        for (from, msg) in msgs {
+                            match (lockstep, Marker::parse(&msg)) {
+                                (Some(ls), Some(marker)) => {
+                                    on_marker(&mut vehicle, &router, &ls, peer, &marker);
+                                }
+                                _ => router.route(vehicle.handle(from, &msg)),
                             }
-                            _ => router.route(vehicle.handle(from, &msg)),
                         }
                     }
                 }
@@ -374,9 +351,19 @@ async fn simulate(mut vehicle: Vehicle, mode: TimeMode, mut events: mpsc::Receiv
     }
 }
 
+/// What a new peer is sent first: the vehicle's state, and in lockstep the marker to answer.
+fn hello(vehicle: &mut Vehicle, router: &Peers, lockstep: bool, peer: PeerKey) {
+    let mut hello = vehicle.snapshot();
+    if lockstep {
+        let marker = emulator_marker(vehicle.since_boot_us()).message();
+        hello.push(Outgoing::broadcast(marker));
+    }
+    router.send_to(peer, hello);
+}
+
 /// Markers carry the flight controller's time since boot, as all its telemetry does, so that
 /// a companion reads one clock (a reboot sets both back to 0).
-fn on_marker(vehicle: &mut Vehicle, router: &Router, ls: &Lockstep, peer: PeerId, m: &Marker) {
+fn on_marker(vehicle: &mut Vehicle, router: &Peers, ls: &Lockstep, peer: PeerKey, m: &Marker) {
     let since_boot = vehicle.since_boot_us();
     match ls.decide(m, since_boot) {
         Decision::AdvanceTo(t) => {

@@ -59,11 +59,11 @@ use mavlink::dialects::ardupilotmega::{
 use mavlink::{MavHeader, MessageData};
 use tokio::io::AsyncWriteExt;
 use tokio::net::tcp::{OwnedReadHalf, OwnedWriteHalf};
-use tokio::net::{TcpListener, TcpStream, UdpSocket};
+use tokio::net::{TcpStream, UdpSocket};
 use tokio::sync::{mpsc, watch};
 use tokio::time::Instant;
 
-use crate::link::{Decoder, Endpoint, Framer};
+use crate::link::{Endpoint, Framer};
 use crate::model::Input;
 use crate::params::{ParamDef, ParamKind, ParamStore};
 use crate::protocol::lockstep::Marker;
@@ -198,7 +198,6 @@ pub struct VehicleLink {
     endpoint: String,
     cfg: LinkConfig,
     source: Source,
-    decoder: Decoder,
     out: mpsc::UnboundedSender<Out>,
     writer: tokio::task::JoinHandle<()>,
     tap: Option<mpsc::Sender<LinkFrame>>,
@@ -261,7 +260,6 @@ impl VehicleLink {
             endpoint: name,
             cfg,
             source,
-            decoder: Decoder::new(),
             out,
             writer,
             tap: None,

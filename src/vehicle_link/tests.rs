@@ -1,6 +1,7 @@
 //! The vehicle link's settings and messages, without a socket.
 
 use super::*;
+use crate::link::Decoder;
 use crate::protocol::servo::ServoMap as EmulatorServo;
 
 #[test]

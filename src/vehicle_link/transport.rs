@@ -1,8 +1,11 @@
-//! The socket under a vehicle link: opening the endpoint (TCP out with retries, TCP in, UDP
-//! in or out), the writer task (framing, the wall-clock HEARTBEAT, the frame tap), and reading
-//! bytes into the decoder with UDP's peer rules.
+//! The socket under a vehicle link: opening the endpoint (with [`Endpoint::connect`]'s retries
+//! for tcpout, [`Endpoint::bind`] for the others, waiting for one connection on tcpin), the
+//! writer task (framing, the wall-clock HEARTBEAT, the frame tap), and reading bytes through a
+//! one-peer [`PeerTable`]: the vehicle is the udpout target, the TCP connection's other end, or
+//! on udpin the first sender of valid MAVLink; anyone else is not read.
 
 use super::*;
+use crate::link::{nodelay, Bound, Frame, PeerRules, PeerTable};
 
 /// Which way a frame went.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -46,14 +49,65 @@ pub(super) fn unix_us_now() -> u64 {
         .map_or(0, |d| d.as_micros() as u64)
 }
 
-pub(super) enum Source {
-    Tcp(OwnedReadHalf),
-    Udp {
-        socket: Arc<UdpSocket>,
-        peer: Option<SocketAddr>,
-        candidate: Option<SocketAddr>,
-        announce: watch::Sender<Option<SocketAddr>>,
+/// The vehicle link's peer rules: one peer, the vehicle (the udpout target, the TCP
+/// connection's other end, or on udpin the first sender of valid MAVLink), never forgotten.
+const RULES: PeerRules = PeerRules {
+    expiry: None,
+    most: 1,
+};
+
+/// The reading side: the socket, the table that says whose bytes count, and what they decoded
+/// to, waiting to be folded.
+pub(super) struct Source {
+    read: Read,
+    peers: PeerTable<SocketAddr>,
+    /// Tells the writer where the vehicle is once it is heard (udpin).
+    announce: Option<watch::Sender<Option<SocketAddr>>>,
+    decoded: VecDeque<(MavHeader, MavMessage, Vec<u8>)>,
+}
+
+enum Read {
+    Tcp {
+        half: OwnedReadHalf,
+        /// The other end: the table's one peer.
+        peer: SocketAddr,
     },
+    Udp(Arc<UdpSocket>),
+}
+
+impl Source {
+    fn new(read: Read, fixed: Option<SocketAddr>) -> Source {
+        let mut peers = PeerTable::new(RULES);
+        if let Some(f) = fixed {
+            peers.join(f);
+        }
+        Source {
+            read,
+            peers,
+            announce: None,
+            decoded: VecDeque::new(),
+        }
+    }
+
+    /// Takes what `from` sent; false when it is not the vehicle (the bytes are dropped).
+    fn take(&mut self, from: SocketAddr, bytes: &[u8]) -> bool {
+        let got = self
+            .peers
+            .receive(from, bytes, std::time::Instant::now(), |f| {
+                matches!(f, Frame::Message(..))
+            });
+        if got.joined {
+            if let Some(a) = &self.announce {
+                let _ = a.send(Some(from));
+            }
+        }
+        for f in got.frames {
+            if let Frame::Message(h, m, b) = f {
+                self.decoded.push_back((h, m, b));
+            }
+        }
+        got.peer
+    }
 }
 
 pub(super) enum Sink {
@@ -100,69 +154,40 @@ pub(super) async fn open(
         reason,
     };
     let tcp = |stream: TcpStream| {
-        // Commands and markers are small frames; Nagle would hold them back.
-        let _ = stream.set_nodelay(true);
-        let (r, w) = stream.into_split();
-        (Source::Tcp(r), Sink::Tcp(w))
+        let stream = nodelay(stream).map_err(|e| failed(e.to_string()))?;
+        let peer = stream.peer_addr().map_err(|e| failed(e.to_string()))?;
+        let (half, w) = stream.into_split();
+        Ok((
+            Source::new(Read::Tcp { half, peer }, Some(peer)),
+            Sink::Tcp(w),
+        ))
     };
     match endpoint {
-        Endpoint::TcpOut(addr) => {
-            let mut last = String::from("timed out");
-            loop {
-                match tokio::time::timeout_at(deadline, TcpStream::connect(addr.as_str())).await {
-                    Ok(Ok(stream)) => return Ok(tcp(stream)),
-                    Ok(Err(e)) => last = e.to_string(),
-                    Err(_) => return Err(failed(last)),
-                }
-                if Instant::now() + RETRY >= deadline {
-                    return Err(failed(last));
-                }
-                tokio::time::sleep(RETRY).await;
-            }
-        }
-        Endpoint::TcpIn(addr) => {
-            let listener = TcpListener::bind(addr.as_str())
+        Endpoint::TcpOut(_) => match endpoint.connect(deadline, RETRY).await {
+            Ok(stream) => tcp(stream),
+            Err(e) => Err(failed(e.to_string())),
+        },
+        Endpoint::TcpIn(_) | Endpoint::UdpIn(_) | Endpoint::UdpOut(_) => {
+            let bound = endpoint
+                .bind()
                 .await
                 .map_err(|e| failed(format!("cannot listen: {e}")))?;
-            match tokio::time::timeout_at(deadline, listener.accept()).await {
-                Ok(Ok((stream, _))) => Ok(tcp(stream)),
-                Ok(Err(e)) => Err(failed(e.to_string())),
-                Err(_) => Err(failed("the vehicle did not connect".into())),
+            match bound {
+                Bound::Tcp(listener) => {
+                    match tokio::time::timeout_at(deadline, listener.accept()).await {
+                        Ok(Ok((stream, _))) => tcp(stream),
+                        Ok(Err(e)) => Err(failed(e.to_string())),
+                        Err(_) => Err(failed("the vehicle did not connect".into())),
+                    }
+                }
+                Bound::Udp { socket, fixed } => {
+                    let socket = Arc::new(socket);
+                    let (announce, peer) = watch::channel(fixed);
+                    let mut source = Source::new(Read::Udp(socket.clone()), fixed);
+                    source.announce = Some(announce);
+                    Ok((source, Sink::Udp { socket, peer }))
+                }
             }
-        }
-        Endpoint::UdpIn(addr) | Endpoint::UdpOut(addr) => {
-            let fixed = if let Endpoint::UdpOut(_) = endpoint {
-                let peer = tokio::net::lookup_host(addr.as_str())
-                    .await
-                    .map_err(|e| failed(e.to_string()))?
-                    .next()
-                    .ok_or_else(|| failed("no address".into()))?;
-                Some(peer)
-            } else {
-                None
-            };
-            let bind: SocketAddr = match fixed {
-                Some(p) if p.is_ipv6() => ([0u16; 8], 0).into(),
-                Some(_) => ([0, 0, 0, 0], 0).into(),
-                None => addr
-                    .parse()
-                    .map_err(|e| failed(format!("cannot listen on {addr}: {e}")))?,
-            };
-            let socket = Arc::new(
-                UdpSocket::bind(bind)
-                    .await
-                    .map_err(|e| failed(format!("cannot bind {bind}: {e}")))?,
-            );
-            let (announce, peer) = watch::channel(fixed);
-            Ok((
-                Source::Udp {
-                    socket: socket.clone(),
-                    peer: fixed,
-                    candidate: None,
-                    announce,
-                },
-                Sink::Udp { socket, peer },
-            ))
         }
     }
 }
@@ -232,19 +257,7 @@ impl VehicleLink {
     }
 
     pub(super) fn pop_decoded(&mut self) -> Option<(MavHeader, MavMessage)> {
-        let (header, msg, bytes) = self.decoder.next_message_with_bytes()?;
-        if let Source::Udp {
-            peer,
-            candidate,
-            announce,
-            ..
-        } = &mut self.source
-        {
-            if peer.is_none() {
-                *peer = *candidate;
-                let _ = announce.send(*peer);
-            }
-        }
+        let (header, msg, bytes) = self.source.decoded.pop_front()?;
         if let Some(tap) = &self.tap {
             let frame = LinkFrame {
                 unix_us: unix_us_now(),
@@ -265,81 +278,64 @@ impl VehicleLink {
         }
     }
 
-    /// Waits for bytes from the vehicle and buffers them.
+    /// Waits for bytes from the vehicle and decodes them.
     pub(super) async fn fill(&mut self) -> Result<(), VehicleLinkError> {
-        let n = match &mut self.source {
-            Source::Tcp(r) => {
-                r.readable().await.map_err(|e| VehicleLinkError::Io {
+        let (n, from) = match &mut self.source.read {
+            Read::Tcp { half, peer } => {
+                let peer = *peer;
+                half.readable().await.map_err(|e| VehicleLinkError::Io {
                     endpoint: self.endpoint.clone(),
                     source: e,
                 })?;
-                match r.try_read(&mut self.buf) {
+                match half.try_read(&mut self.buf) {
                     Ok(0) => {
                         return Err(VehicleLinkError::Closed {
                             endpoint: self.endpoint.clone(),
                         })
                     }
-                    Ok(n) => n,
+                    Ok(n) => (n, peer),
                     Err(e) if e.kind() == io::ErrorKind::WouldBlock => return Ok(()),
                     Err(e) => return Err(self.io_error(e)),
                 }
             }
-            Source::Udp { socket, .. } => {
+            Read::Udp(socket) => {
                 let socket = socket.clone();
-                let (n, from) = socket
+                socket
                     .recv_from(&mut self.buf)
                     .await
-                    .map_err(|e| self.io_error(e))?;
-                if !self.accept_datagram(from) {
-                    return Ok(());
-                }
-                n
+                    .map_err(|e| self.io_error(e))?
             }
         };
-        let bytes = &self.buf[..n];
-        self.decoder.push(bytes);
+        self.source.take(from, &self.buf[..n]);
         Ok(())
     }
 
-    /// Buffers whatever has already arrived without waiting; false when nothing had.
+    /// Decodes whatever has already arrived without waiting; false when nothing had.
     pub(super) fn try_fill(&mut self) -> Result<bool, VehicleLinkError> {
-        let got = match &mut self.source {
-            Source::Tcp(r) => match r.try_read(&mut self.buf) {
+        let got = match &mut self.source.read {
+            Read::Tcp { half, peer } => match half.try_read(&mut self.buf) {
                 Ok(0) => {
                     return Err(VehicleLinkError::Closed {
                         endpoint: self.endpoint.clone(),
                     })
                 }
-                Ok(n) => Some(n),
+                Ok(n) => Some((n, *peer)),
                 Err(e) if e.kind() == io::ErrorKind::WouldBlock => None,
                 Err(e) => return Err(self.io_error(e)),
             },
-            Source::Udp { socket, .. } => match socket.clone().try_recv_from(&mut self.buf) {
-                Ok((n, from)) => self.accept_datagram(from).then_some(n).or(Some(0)),
+            Read::Udp(socket) => match socket.clone().try_recv_from(&mut self.buf) {
+                Ok(got) => Some(got),
                 Err(e) if e.kind() == io::ErrorKind::WouldBlock => None,
                 Err(e) => return Err(self.io_error(e)),
             },
         };
         match got {
             None => Ok(false),
-            Some(n) => {
-                let bytes = &self.buf[..n];
-                self.decoder.push(bytes);
+            Some((n, from)) => {
+                // A stranger's datagram still counts as something having arrived.
+                self.source.take(from, &self.buf[..n]);
                 Ok(true)
             }
-        }
-    }
-
-    /// Whether a datagram from `from` is the vehicle's (the first sender of valid MAVLink
-    /// becomes the vehicle on udpin).
-    pub(super) fn accept_datagram(&mut self, from: SocketAddr) -> bool {
-        match &mut self.source {
-            Source::Udp { peer: Some(p), .. } => *p == from,
-            Source::Udp { candidate, .. } => {
-                *candidate = Some(from);
-                true
-            }
-            Source::Tcp(_) => true,
         }
     }
 
@@ -354,5 +350,60 @@ impl VehicleLink {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod peer_tests {
+    use super::*;
+
+    fn heartbeat_from(sys: u8, comp: u8) -> Vec<u8> {
+        Framer::new(sys, comp).frame(&heartbeat())
+    }
+
+    async fn udp_source(
+        fixed: Option<SocketAddr>,
+    ) -> (Source, watch::Receiver<Option<SocketAddr>>) {
+        let socket = Arc::new(UdpSocket::bind("127.0.0.1:0").await.expect("bind"));
+        let (announce, peer) = watch::channel(fixed);
+        let mut source = Source::new(Read::Udp(socket), fixed);
+        source.announce = Some(announce);
+        (source, peer)
+    }
+
+    #[tokio::test]
+    async fn on_udpin_the_first_sender_of_mavlink_is_the_vehicle_and_no_one_else() {
+        let (mut source, peer) = udp_source(None).await;
+        let (junk, vehicle, other): (SocketAddr, SocketAddr, SocketAddr) = (
+            "127.0.0.1:1001".parse().expect("addr"),
+            "127.0.0.1:1002".parse().expect("addr"),
+            "127.0.0.1:1003".parse().expect("addr"),
+        );
+        let hb = heartbeat_from(1, 1);
+        // A stranger's half frame names no vehicle, and is dropped with the stranger.
+        assert!(!source.take(junk, &hb[..6]));
+        assert_eq!(*peer.borrow(), None, "junk names no vehicle");
+        assert!(source.take(vehicle, &hb));
+        assert_eq!(*peer.borrow(), Some(vehicle));
+        assert_eq!(source.decoded.len(), 1, "the vehicle's first frame, whole");
+        assert!(!source.take(other, &heartbeat_from(2, 1)), "one vehicle");
+        assert!(!source.take(junk, &hb[6..]));
+        assert_eq!(source.decoded.len(), 1);
+        assert_eq!(*peer.borrow(), Some(vehicle));
+    }
+
+    #[tokio::test]
+    async fn on_udpout_only_the_target_is_read() {
+        let target: SocketAddr = "127.0.0.1:1002".parse().expect("addr");
+        let (mut source, peer) = udp_source(Some(target)).await;
+        assert!(!source.take(
+            "127.0.0.1:1001".parse().expect("addr"),
+            &heartbeat_from(1, 1)
+        ));
+        assert!(source.decoded.is_empty());
+        assert!(source.take(target, b"junk"), "the target stays the vehicle");
+        assert!(source.take(target, &heartbeat_from(1, 1)));
+        assert_eq!(source.decoded.len(), 1);
+        assert_eq!(*peer.borrow(), Some(target));
     }
 }
