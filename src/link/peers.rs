@@ -119,7 +119,8 @@ impl Peer {
 pub struct Received {
     /// The frames the caller admitted, in order.
     pub frames: Vec<Frame>,
-    /// Frames with a valid checksum, admitted or not (0: the bytes held no MAVLink).
+    /// Frames with a valid checksum, admitted or not (0: the bytes held no MAVLink, or they
+    /// came from a stranger the full table did not read).
     pub valid: usize,
     /// The sender became a peer with these bytes.
     pub joined: bool,
