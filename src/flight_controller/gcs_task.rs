@@ -17,7 +17,7 @@ use super::gcs_link::GcsLink;
 use super::routing::{route, target_of};
 use super::shared::{lock, Core};
 use super::telemetry;
-use super::tlog::Tlog;
+use crate::link::Tlog;
 
 /// Which link the GCS task sends a message on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

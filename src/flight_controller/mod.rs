@@ -17,7 +17,7 @@
 //!   ArduPilot's `MAVLink_routing` does; [`servo_gate`] lays the companion's MAV_CMD_USER_1
 //!   pulses over the flight controller's outputs only while armed in AUTO.
 //! - [`persist`] keeps the mission and parameters across restarts, [`resume`] the mission
-//!   progress (carrying on after a crash); [`tlog`] writes the telemetry log; [`summary`]
+//!   progress (carrying on after a crash); [`summary`]
 //!   writes a run's track and report.
 //!
 //! It reaches the physics (or any vehicle stand-in) through [`crate::vehicle_link`]; it never
@@ -39,4 +39,3 @@ mod status_line;
 pub mod streams;
 pub mod summary;
 pub mod telemetry;
-pub mod tlog;

@@ -40,7 +40,7 @@ use super::resume::{self, Recorder};
 use super::shared::{lock, Core};
 pub use super::summary::{RunSummary, TrackPoint};
 use super::telemetry::Snapshot;
-use super::tlog::Tlog;
+use crate::link::Tlog;
 
 /// GCS_COMP_ID: the companion's component id on the GCS link.
 pub const GCS_COMP_ID: ParamDef = ParamDef::int(

@@ -1,5 +1,6 @@
 //! MAVLink transport pieces shared by every socket edge: endpoint strings and their opening,
-//! the table of peers behind an endpoint, framing and MAVLink 2 message signing.
+//! the table of peers behind an endpoint, framing, MAVLink 2 message signing and the `.tlog`
+//! record.
 //!
 //! The `mavlink` crate is used for framing only (its `udpin` mixes peers and answers whoever
 //! sent last), so each edge owns its sockets, opens them with [`Endpoint::bind`] or
@@ -10,7 +11,9 @@ pub mod endpoint;
 pub mod framing;
 pub mod peers;
 pub mod signing;
+pub mod tlog;
 
 pub use endpoint::{nodelay, Bound, Endpoint};
 pub use framing::{Decoder, Frame, Framer, RawFrame};
 pub use peers::{Match, PeerRules, PeerTable, Received, Routing, Unknown};
+pub use tlog::Tlog;

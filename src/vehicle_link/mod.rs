@@ -33,7 +33,7 @@
 //!   t_0 + k * period; a late caller gets one tick at once and the missed ones are skipped.
 //!
 //! Every frame received (and sent) can be tapped for a `.tlog` ([`VehicleLink::tap_frames`],
-//! [`tlog_record`]). STATUSTEXT and COMMAND_ACKs for commands the link did not send itself are
+//! [`crate::link::tlog::record`]). STATUSTEXT and COMMAND_ACKs for commands the link did not send itself are
 //! handed to the caller in each [`Tick`] for forwarding, and messages addressed to the
 //! companion's component in its inbox; the link's own news (a refused servo or stream
 //! request, the servo contract accepted or refused, a reboot) comes as [`Notice`]s with a text

@@ -75,7 +75,7 @@ fn rc_override_leaves_other_channels_alone() {
 fn tlog_records_are_a_big_endian_time_then_the_frame() {
     let mut framer = Framer::new(1, 191);
     let frame = framer.frame(&heartbeat());
-    let rec = tlog_record(0x0102_0304_0506_0708, &frame);
+    let rec = crate::link::tlog::record(0x0102_0304_0506_0708, &frame);
     assert_eq!(&rec[..8], &[1, 2, 3, 4, 5, 6, 7, 8]);
     assert_eq!(&rec[8..], &frame[..]);
     let mut d = Decoder::new();

@@ -28,19 +28,10 @@ pub struct LinkFrame {
 }
 
 impl LinkFrame {
-    /// The frame as a `.tlog` record (see [`tlog_record`]).
+    /// The frame as a `.tlog` record ([`crate::link::tlog::record`]).
     pub fn tlog_record(&self) -> Vec<u8> {
-        tlog_record(self.unix_us, &self.bytes)
+        crate::link::tlog::record(self.unix_us, &self.bytes)
     }
-}
-
-/// A `.tlog` record as pymavlink and MAVProxy write them: the time in microseconds since the
-/// Unix epoch as 8 big-endian bytes, then the raw frame.
-pub fn tlog_record(unix_us: u64, frame: &[u8]) -> Vec<u8> {
-    let mut out = Vec::with_capacity(8 + frame.len());
-    out.extend_from_slice(&unix_us.to_be_bytes());
-    out.extend_from_slice(frame);
-    out
 }
 
 pub(super) fn unix_us_now() -> u64 {

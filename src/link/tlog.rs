@@ -1,9 +1,10 @@
 //! Telemetry logs in the `.tlog` format that MAVProxy writes and pymavlink's tools
 //! (`mavlogdump.py`, `mavlink_connection("x.tlog")`) read: each record is the time as a
-//! big-endian u64 of microseconds since the Unix epoch, then one MAVLink frame.
+//! big-endian u64 of microseconds since the Unix epoch, then one MAVLink frame ([`record`], the
+//! one encoder of it: the flight controller's log and the vehicle link's tap both use it).
 //!
-//! The time written is the vehicle's clock from `epoch_us` on, not the wall clock, so that a log
-//! of a lockstep run at 300x plays back at the pace the boat sailed.
+//! [`Tlog`] writes the vehicle's clock from `epoch_us` on, not the wall clock, so that a log of
+//! a lockstep run at 300x plays back at the pace the boat sailed.
 
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
@@ -11,6 +12,15 @@ use std::path::Path;
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::MavHeader;
+
+/// One `.tlog` record: the time in microseconds since the Unix epoch as 8 big-endian bytes,
+/// then the frame.
+pub fn record(unix_us: u64, frame: &[u8]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(8 + frame.len());
+    out.extend_from_slice(&unix_us.to_be_bytes());
+    out.extend_from_slice(frame);
+    out
+}
 
 /// A `.tlog` being written.
 pub struct Tlog {
@@ -33,8 +43,7 @@ impl Tlog {
     /// Appends one frame (already encoded) at vehicle time `time_ms`.
     pub fn frame(&mut self, time_ms: u64, bytes: &[u8]) -> io::Result<()> {
         self.out
-            .write_all(&(self.epoch_us + time_ms * 1000).to_be_bytes())?;
-        self.out.write_all(bytes)
+            .write_all(&record(self.epoch_us + time_ms * 1000, bytes))
     }
 
     /// Appends a decoded message with its sender's header, re-encoded as MAVLink 2. A
@@ -64,7 +73,7 @@ mod tests {
     fn records_are_a_timestamp_then_a_frame() {
         let path = std::env::temp_dir().join(format!("sailmpc-tlog-{}.tlog", std::process::id()));
         let mut log = Tlog::create(&path, 1_700_000_000_000_000).expect("create");
-        let hb = crate::flight_controller::telemetry::named_float(5, "X", 1.5);
+        let hb = crate::protocol::named_value::named_float(5, "X", 1.5);
         let header = MavHeader {
             system_id: 1,
             component_id: 1,
