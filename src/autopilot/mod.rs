@@ -14,16 +14,18 @@
 //! - Disarmed: no servo commands in any mode.
 
 mod checkpoint;
+mod course;
 pub mod failsafe;
 pub mod guard;
 mod mode;
 
 pub use checkpoint::Checkpoint;
+pub use course::scenario_mission;
 pub use mode::{Decision, Event, Mode, NavStatus, Progress};
 
 use crate::control::{Controller, ControllerKind};
 use crate::guidance::geo::GeoOrigin;
-use crate::guidance::{Leg, Navigator, Point, Situation, WP_RADIUS};
+use crate::guidance::{Leg, Navigator, Point, SailingStats, Situation, WP_RADIUS};
 use crate::model::{Boat, Input, State, TrueWind};
 use crate::params::{ParamDef, ParamStore};
 use crate::protocol::mission::{Mission, MissionItem};
@@ -91,6 +93,13 @@ impl Autopilot {
     /// A disarmed autopilot in HOLD with no mission, flying the controller CTRL_TYPE selects.
     pub fn new(boat: Boat, params: ParamStore) -> Self {
         let kind = ControllerKind::from_params(&params);
+        Self::with_controller(boat, params, kind)
+    }
+
+    /// As [`Autopilot::new`], flying `kind` whatever CTRL_TYPE says: the experiments name the
+    /// controller of each run, and their parameter stores need not hold CTRL_TYPE at all.
+    /// [`Autopilot::set_params`] goes back to CTRL_TYPE's choice.
+    pub fn with_controller(boat: Boat, params: ParamStore, kind: ControllerKind) -> Self {
         let controller = kind.build(&boat, &params);
         let nav = Navigator::new(&boat, &params);
         Autopilot {
@@ -168,6 +177,11 @@ impl Autopilot {
     /// Periods the controller fell back to its baseline.
     pub fn fallbacks(&self) -> u64 {
         self.controller.fallback_count()
+    }
+
+    /// What the sailing guidance has done so far (tacks, gybes, irons).
+    pub fn sailing_stats(&self) -> SailingStats {
+        self.nav.stats()
     }
 
     /// Whether the companion may command the servos.
@@ -450,8 +464,9 @@ impl Autopilot {
         };
         let mut nav = None;
         let mut heading_ref = None;
-        // Arriving hands over to the next item within the same period, as the experiment's
-        // waypoint tracker does; the bound stops a mission of coincident points from spinning.
+        // Arriving hands over to the next item within the same period, so the period a mark is
+        // reached already steers for the next one; the bound stops a mission of coincident
+        // points from spinning.
         for _ in 0..=self.mission.items.len() {
             let Some(target) = self.target else { break };
             let pos = target.leg.locate(&self.position);

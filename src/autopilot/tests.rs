@@ -387,3 +387,106 @@ fn set_current_skips_ahead() {
     let log = sail(&mut ap, start, TrueWind::from_degrees(3.0, 270.0), 400.0);
     assert_eq!(reached(&log), vec![3, 4]);
 }
+
+// The sequencing the experiments' waypoint tracker had, now the autopilot's (the one sequencer
+// of the flight controller, the companion, the experiments and the sweep).
+
+/// From the origin to (100, 100) with the default radius, then (200, 0) with a 5 m radius.
+fn square() -> Autopilot {
+    let wp = MavCmd::MAV_CMD_NAV_WAYPOINT;
+    let mut last = item(2, wp, 200.0, 0.0);
+    last.param2 = 5.0;
+    let mut ap = armed_in_auto(Mission::new(vec![
+        item(0, wp, 0.0, 0.0),
+        item(1, wp, 100.0, 100.0),
+        last,
+    ]));
+    // Home at the origin itself (not its degE7 neighbour), so the origin is (0, 0) exactly.
+    ap.set_home(origin());
+    // The first leg starts where the boat is at the first step.
+    at(&mut ap, 0.0, 0.0, 0.0);
+    ap
+}
+
+/// One step at time `t` with the boat at `north`, `east`, in a calm: no sailing guidance,
+/// plain LOS.
+fn at(ap: &mut Autopilot, t: f64, north: f64, east: f64) -> Decision {
+    let state = State {
+        north,
+        east,
+        ..Default::default()
+    };
+    let (lat, lon) = origin().to_global(north, east);
+    ap.step(t, &state, lat, lon, &TrueWind::from_degrees(0.0, 0.0))
+}
+
+/// Where mission item `seq` is in the local frame (its degE7 position, to the centimetre).
+fn mark(ap: &Autopilot, seq: u16) -> Point {
+    let it = ap.item(seq).expect("item");
+    ap.local(it.x, it.y).expect("home")
+}
+
+/// The LOS heading (Fossen's) for a boat at `p` on the leg `from` -> `to`, deg.
+fn los_deg(from: Point, to: Point, p: Point) -> f64 {
+    let pos = Leg { from, to }.locate(&p);
+    let lookahead = crate::guidance::LOS_LOOKAHEAD.default_value();
+    crate::model::wrap_2pi(pos.course - (pos.cross_track / lookahead).atan()).to_degrees()
+}
+
+fn heading_deg(d: &Decision) -> f64 {
+    d.nav.expect("steering").heading_ref.to_degrees()
+}
+
+#[test]
+fn switches_inside_the_acceptance_radius() {
+    let mut ap = square();
+    let d = at(&mut ap, 0.5, 50.0, 50.0);
+    assert_eq!((ap.current_item(), reached_now(&d)), (1, None));
+    // At the position the autopilot has from the fix (lat/lon and back: within a nanometre).
+    let expected = los_deg(Point::new(0.0, 0.0), mark(&ap, 1), ap.position);
+    assert!((heading_deg(&d) - expected).abs() < 1e-9);
+    // The degE7 waypoint is within a centimetre of (100, 100): the leg's course is 45 deg.
+    assert!((heading_deg(&d) - 45.0).abs() < 1e-2, "{}", heading_deg(&d));
+    let d = at(&mut ap, 1.0, 93.0, 93.0);
+    assert_eq!((ap.current_item(), reached_now(&d)), (2, Some(1)));
+    // On the new leg (course 315) the boat is 9.9 m left of the line: LOS steers right of it.
+    let expected = los_deg(mark(&ap, 1), mark(&ap, 2), ap.position);
+    assert!(
+        (heading_deg(&d) - expected).abs() < 1e-6,
+        "{}",
+        heading_deg(&d)
+    );
+    let paper = 315.0 + (7.0 * 2f64.sqrt() / 20.0).atan().to_degrees();
+    assert!((expected - paper).abs() < 1e-2, "{expected} {paper}");
+}
+
+#[test]
+fn per_waypoint_radius_and_completion() {
+    let mut ap = square();
+    at(&mut ap, 0.5, 100.0, 100.0);
+    // 6 m short of the second waypoint, whose radius is 5 m: not yet.
+    assert_eq!(reached_now(&at(&mut ap, 1.0, 195.76, 4.24)), None);
+    let d = at(&mut ap, 1.5, 198.0, 2.0);
+    assert_eq!(reached_now(&d), Some(2));
+    assert!(d.events.contains(&Event::MissionComplete));
+    assert_eq!(ap.progress(), Progress::Complete);
+    // Complete: nothing left to steer for, and no arrival again.
+    let d = at(&mut ap, 2.0, 198.0, 2.0);
+    assert!(d.nav.is_none() && reached_now(&d).is_none(), "{d:?}");
+}
+
+#[test]
+fn passing_the_waypoint_abeam_counts_as_reached() {
+    let mut ap = square();
+    // 20 m to the side of waypoint 1 but past the line square to the leg through it.
+    let d = at(&mut ap, 0.5, 115.0, 86.0);
+    assert_eq!(reached_now(&d), Some(1));
+}
+
+/// The item this step reached, if any.
+fn reached_now(d: &Decision) -> Option<u16> {
+    d.events.iter().find_map(|e| match e {
+        Event::ItemReached(s) => Some(*s),
+        _ => None,
+    })
+}

@@ -8,14 +8,13 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::Args;
-use mavlink::dialects::ardupilotmega::{MavCmd, MavFrame};
 
+use sailmpc::autopilot::scenario_mission;
 use sailmpc::companion::behind::{self, BehindConfig};
 use sailmpc::flight_controller::run::{run, CompanionConfig, CompanionPort, RunSummary, StopWhen};
 use sailmpc::flight_controller::summary;
-use sailmpc::guidance::geo::{to_deg_e7, GeoOrigin};
+use sailmpc::guidance::geo::GeoOrigin;
 use sailmpc::link::Endpoint;
-use sailmpc::protocol::mission::{Mission, MissionItem};
 use sailmpc::scenario::Scenario;
 use sailmpc::sitl::vehicle::{DEFAULT_EPOCH_UNIX_US, DEFAULT_HOME};
 use sailmpc::sitl::{params as sitl_params, Server, TimeMode, Vehicle, VehicleConfig};
@@ -75,29 +74,6 @@ pub struct SimArgs {
     params: ParamArgs,
     #[command(flatten)]
     signing: SigningArgs,
-}
-
-/// The scenario's waypoints as a mission: item 0 is home, then one NAV_WAYPOINT each with the
-/// scenario's acceptance radius.
-pub fn scenario_mission(scenario: &Scenario, home: &GeoOrigin) -> Mission {
-    let item = |seq: u16, north: f64, east: f64, radius: f32| {
-        let (lat, lon) = home.to_global(north, east);
-        let mut it = MissionItem::waypoint(seq, to_deg_e7(lat), to_deg_e7(lon));
-        it.frame = if seq == 0 {
-            MavFrame::MAV_FRAME_GLOBAL
-        } else {
-            MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT
-        };
-        it.command = MavCmd::MAV_CMD_NAV_WAYPOINT;
-        it.param2 = radius;
-        it
-    };
-    let mut items = vec![item(0, 0.0, 0.0, 0.0)];
-    let radius = scenario.course.acceptance_radius_m as f32;
-    for (i, w) in scenario.course.waypoints.iter().enumerate() {
-        items.push(item(i as u16 + 1, w.north, w.east, radius));
-    }
-    Mission::new(items)
 }
 
 fn write_outputs(dir: &Path, name: &str, s: &RunSummary) -> anyhow::Result<()> {
