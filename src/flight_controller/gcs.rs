@@ -6,8 +6,9 @@
 //! (telemetry rates are the vehicle's, so they hold in lockstep).
 
 use mavlink::dialects::ardupilotmega::{
-    MavCmd, MavMessage, MavResult, MavSeverity, MissionState, AUTOPILOT_VERSION_DATA,
-    HEARTBEAT_DATA, HOME_POSITION_DATA, MISSION_CURRENT_DATA,
+    MavMessage, MavResult, MavSeverity, MissionState, AUTOPILOT_VERSION_DATA, COMMAND_INT_DATA,
+    COMMAND_LONG_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA, MISSION_CURRENT_DATA,
+    MISSION_ITEM_INT_DATA,
 };
 use mavlink::MessageData;
 
@@ -20,9 +21,9 @@ use crate::protocol::{status_text, Address, Outgoing};
 mod reports;
 
 use super::servo_gate::{may_steer, ServoGate};
-use super::streams::Schedule;
 use super::telemetry::{self, Snapshot};
 use crate::autopilot::{Autopilot, Event, Mode, Progress};
+use crate::protocol::streams::Schedule;
 
 /// The links of the vehicle, each with its own stream rates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -110,8 +111,8 @@ impl GcsSession {
             missions,
             params: ParamServer::new(own, params),
             ftp: Default::default(),
-            schedule: Schedule::default(),
-            port_schedule: Schedule::default(),
+            schedule: super::streams::schedule(),
+            port_schedule: super::streams::schedule(),
             home_sent: false,
             fallbacks_reported: 0,
             sail_texts: Default::default(),
@@ -146,111 +147,86 @@ impl GcsSession {
             ap.set_params(self.params.store().clone());
             fx.params_changed = true;
         }
-        if let Some(out) = self
-            .companion_servos(from, msg, ap, snap)
-            .or_else(|| self.ardupilot_rules(from, msg))
-        {
+        if let Some(out) = self.rc_override(from, msg) {
             fx.out.extend(out);
             return fx;
         }
         if let Some(decoded) = commands::decode(self.own, msg) {
-            let (result, mut extra) = self.apply(from, decoded.request, ap, snap);
-            if let Some(cmd) = decoded.ack {
-                fx.out.push(commands::ack(from, cmd, result));
+            let first = decoded.request.reply_precedes_ack();
+            let (result, extra) = self.apply(from, decoded.request, ap, snap);
+            let ack = decoded.ack.map(|cmd| commands::ack(from, cmd, result));
+            if first {
+                fx.out.extend(extra.into_iter().chain(ack));
+            } else {
+                fx.out.extend(ack.into_iter().chain(extra));
             }
-            fx.out.append(&mut extra);
             // DO_SET_MISSION_CURRENT goes through the mission server, which queues the event.
             self.mission_events(ap, &mut fx);
         }
         fx
     }
 
-    /// MAV_CMD_USER_1 (COMMAND_LONG, as the script takes it): the companion's servo pulses,
-    /// taken only while it may steer; None for any other message.
-    fn companion_servos(
-        &mut self,
-        from: Address,
-        msg: &MavMessage,
-        ap: &Autopilot,
-        snap: &Snapshot,
-    ) -> Option<Vec<Outgoing>> {
-        let MavMessage::COMMAND_LONG(c) = msg else {
+    /// RC_CHANNELS_OVERRIDE as ArduPilot takes it (the emulated flight controller's
+    /// SYSID_MYGCS, when its parameters have it): from the ground station alone, dropped
+    /// without a word otherwise; 0 releases a channel, UINT16_MAX leaves it alone. None: not
+    /// an override for this vehicle.
+    fn rc_override(&mut self, from: Address, msg: &MavMessage) -> Option<Vec<Outgoing>> {
+        use crate::protocol::outputs;
+        let MavMessage::RC_CHANNELS_OVERRIDE(m) = msg else {
             return None;
         };
-        let for_us = crate::protocol::addressed_to(self.own, c.target_system, c.target_component);
-        if !for_us || c.command != MavCmd::MAV_CMD_USER_1 {
+        if !crate::protocol::addressed_to(self.own, m.target_system, m.target_component) {
             return None;
         }
-        let allowed = may_steer(ap.armed(), ap.mode());
-        let now_us = snap.time_ms * 1000;
-        let (result, text) = self
-            .servos
-            .command([c.param1, c.param2, c.param3], allowed, now_us);
-        let mut out = vec![commands::ack(from, c.command, result)];
-        out.extend(text.map(|t| status_text(MavSeverity::MAV_SEVERITY_INFO, t)));
-        Some(out)
+        let store = self.params.store();
+        // ArduPilot takes overrides from its ground station only (`msg.sysid !=
+        // sysid_my_gcs()`: dropped without a word).
+        if store.get(outputs::SYSID_MYGCS).is_some() && from.0 == outputs::sysid_mygcs(store) {
+            let set = |now: Option<u16>, pwm: u16| match pwm {
+                0 => None,
+                u16::MAX => now,
+                p => Some(p),
+            };
+            self.rc_override = RcOverride {
+                rudder: set(self.rc_override.rudder, m.chan1_raw),
+                sail: set(self.rc_override.sail, m.chan4_raw),
+            };
+        }
+        Some(Vec::new())
     }
 
-    /// What ArduPilot answers from its servo, RC and stream code (the emulated flight
-    /// controller's SERVOn_FUNCTION and SYSID_MYGCS, when its parameters have them):
-    /// DO_SET_SERVO refused on an output a function drives, RC_CHANNELS_OVERRIDE taken from
-    /// the ground station alone, no interval for a message it cannot stream. None: not one of
-    /// these.
-    fn ardupilot_rules(&mut self, from: Address, msg: &MavMessage) -> Option<Vec<Outgoing>> {
+    /// MAV_CMD_USER_1 (as the script takes it): the companion's servo pulses, taken only while
+    /// it may steer; the result and the script's STATUSTEXT.
+    fn companion_servos(
+        &mut self,
+        params: [f32; 3],
+        ap: &Autopilot,
+        snap: &Snapshot,
+    ) -> (MavResult, Vec<Outgoing>) {
+        let allowed = may_steer(ap.armed(), ap.mode());
+        let now_us = snap.time_ms * 1000;
+        let (result, text) = self.servos.command(params, allowed, now_us);
+        let text = text.map(|t| status_text(MavSeverity::MAV_SEVERITY_INFO, t));
+        (result, text.into_iter().collect())
+    }
+
+    /// MAV_CMD_DO_SET_SERVO as ArduPilot answers it from its servo code (the emulated flight
+    /// controller's SERVOn_FUNCTION, when its parameters have them): refused on an output a
+    /// function drives, accepted on a free one, which drives nothing on this boat. Without
+    /// the parameters: not implemented.
+    fn set_servo(&self, channel: f32, pwm: f32) -> (MavResult, Vec<Outgoing>) {
         use crate::protocol::outputs;
         let store = self.params.store();
-        let for_us = |s, c| crate::protocol::addressed_to(self.own, s, c);
-        match msg {
-            MavMessage::COMMAND_LONG(c) if for_us(c.target_system, c.target_component) => {
-                let result = match c.command {
-                    MavCmd::MAV_CMD_DO_SET_SERVO
-                        if store.get(outputs::SERVO_FUNCTIONS[0]).is_some() =>
-                    {
-                        // Accepted on a free output, which drives nothing on this boat (its
-                        // rudder and sail outputs have functions, so they are refused).
-                        outputs::do_set_servo(&outputs::servo_functions(store), c.param1, c.param2)
-                            .map_or_else(
-                                |refused| refused,
-                                |_| (MavResult::MAV_RESULT_ACCEPTED, None),
-                            )
-                    }
-                    MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
-                        let id =
-                            (c.param1.is_finite() && c.param1 >= 0.0).then_some(c.param1 as u32);
-                        let text = id.and_then(outputs::no_ap_message_text)?;
-                        (MavResult::MAV_RESULT_DENIED, Some(text))
-                    }
-                    _ => return None,
-                };
-                let mut out = vec![commands::ack(from, c.command, result.0)];
-                out.extend(
-                    result
-                        .1
-                        .map(|t| status_text(MavSeverity::MAV_SEVERITY_INFO, &t)),
-                );
-                Some(out)
-            }
-            MavMessage::RC_CHANNELS_OVERRIDE(m) if for_us(m.target_system, m.target_component) => {
-                // ArduPilot takes overrides from its ground station only (`msg.sysid !=
-                // sysid_my_gcs()`: dropped without a word); 0 releases a channel, UINT16_MAX
-                // leaves it alone.
-                if store.get(outputs::SYSID_MYGCS).is_some()
-                    && from.0 == outputs::sysid_mygcs(store)
-                {
-                    let set = |now: Option<u16>, pwm: u16| match pwm {
-                        0 => None,
-                        u16::MAX => now,
-                        p => Some(p),
-                    };
-                    self.rc_override = RcOverride {
-                        rudder: set(self.rc_override.rudder, m.chan1_raw),
-                        sail: set(self.rc_override.sail, m.chan4_raw),
-                    };
-                }
-                Some(Vec::new())
-            }
-            _ => None,
+        if store.get(outputs::SERVO_FUNCTIONS[0]).is_none() {
+            return (MavResult::MAV_RESULT_UNSUPPORTED, Vec::new());
         }
+        let (result, text) = outputs::do_set_servo(&outputs::servo_functions(store), channel, pwm)
+            .map_or_else(
+                |refused| refused,
+                |_| (MavResult::MAV_RESULT_ACCEPTED, None),
+            );
+        let text = text.map(|t| status_text(MavSeverity::MAV_SEVERITY_INFO, &t));
+        (result, text.into_iter().collect())
     }
 
     /// Hands the mission server's events to the autopilot.
@@ -284,17 +260,25 @@ impl GcsSession {
     /// A valid frame from `from` whose content the dialect does not know: a COMMAND_LONG or
     /// COMMAND_INT with an unnamed command still gets its UNSUPPORTED, and a mission item with
     /// an unnamed command or frame ends the upload with the specific result.
+    // MISSION_ITEM is deprecated, but old ground stations still upload with it.
+    #[allow(deprecated)]
     pub fn undecodable(&mut self, from: Address, frame: &crate::link::RawFrame) -> Undecodable {
         use mavlink::dialects::ardupilotmega::MavMissionResult;
         let for_us = |sys: u8, comp: u8| crate::protocol::addressed_to(self.own, sys, comp);
         match frame.message_id {
-            // COMMAND_INT (75) and COMMAND_LONG (76): command u16 at 28, targets at 30 and 31.
-            75 | 76 if for_us(frame.byte(30), frame.byte(31)) => Undecodable::Command {
-                command: frame.u16_at(28),
-                result: MavResult::MAV_RESULT_UNSUPPORTED,
-            },
-            // MISSION_ITEM (39) and MISSION_ITEM_INT (73): seq at 28, targets 32 and 33, frame 34.
-            39 | 73 if for_us(frame.byte(32), frame.byte(33)) => {
+            // COMMAND_INT and COMMAND_LONG: command u16 at 28, targets at 30 and 31.
+            COMMAND_INT_DATA::ID | COMMAND_LONG_DATA::ID
+                if for_us(frame.byte(30), frame.byte(31)) =>
+            {
+                Undecodable::Command {
+                    command: frame.u16_at(28),
+                    result: MavResult::MAV_RESULT_UNSUPPORTED,
+                }
+            }
+            // MISSION_ITEM and MISSION_ITEM_INT: seq at 28, targets 32 and 33, frame 34.
+            mavlink::dialects::ardupilotmega::MISSION_ITEM_DATA::ID | MISSION_ITEM_INT_DATA::ID
+                if for_us(frame.byte(32), frame.byte(33)) =>
+            {
                 let result = if GLOBAL_FRAMES.contains(&frame.byte(34)) {
                     MavMissionResult::MAV_MISSION_UNSUPPORTED
                 } else {
@@ -370,15 +354,21 @@ impl GcsSession {
                 (MAV_RESULT_DENIED, vec![])
             }
             Request::MessageInterval { id, interval_us } => {
-                if self
-                    .schedule_for(from)
-                    .set_interval(id, interval_us, snap.time_ms)
-                {
-                    (MAV_RESULT_ACCEPTED, vec![])
-                } else {
-                    (MAV_RESULT_DENIED, vec![])
-                }
+                let now_us = snap.time_ms * 1000;
+                let (result, text) =
+                    self.schedule_for(from)
+                        .set_message_interval(id, interval_us, now_us);
+                let text = text.map(|t| status_text(MavSeverity::MAV_SEVERITY_INFO, &t));
+                (result, text.into_iter().collect())
             }
+            Request::GetMessageInterval(id) => {
+                let (result, reply) = self.schedule_for(from).message_interval(id);
+                (result, vec![Outgoing::to(from, reply)])
+            }
+            Request::SetServo { channel, pwm } => self.set_servo(channel, pwm),
+            Request::ServoContract(params) => self.companion_servos(params, ap, snap),
+            // The emulated flight controller does not reboot (its state is the sim's).
+            Request::Reboot { .. } => (MAV_RESULT_UNSUPPORTED, vec![]),
             Request::RequestMessage(id) => match self.one_message(id, ap, snap) {
                 Some(msgs) => (MAV_RESULT_ACCEPTED, msgs),
                 None => (MAV_RESULT_DENIED, vec![]),
@@ -409,11 +399,9 @@ impl GcsSession {
                 start,
             } => {
                 // One group's messages only, as ArduPilot: QGC sends seven groups in a row.
-                self.schedule_for(from).set_group(
-                    stream,
-                    if start { rate_hz } else { 0 },
-                    snap.time_ms,
-                );
+                let now_us = snap.time_ms * 1000;
+                self.schedule_for(from)
+                    .request_data_stream(stream, rate_hz, start, now_us);
                 (MAV_RESULT_ACCEPTED, vec![])
             }
             Request::Denied => (MAV_RESULT_DENIED, vec![]),

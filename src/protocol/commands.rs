@@ -1,8 +1,10 @@
 //! The command microservice, vehicle side: COMMAND_LONG, COMMAND_INT and the legacy SET_MODE,
-//! REQUEST_DATA_STREAM and SET_POSITION_TARGET_GLOBAL_INT messages, decoded into requests the
-//! companion acts on, and the COMMAND_ACK that answers each command. Every command gets an
-//! ACK; one this vehicle does not implement gets MAV_RESULT_UNSUPPORTED at once (QGC sends
-//! several on connect and waits on each).
+//! REQUEST_DATA_STREAM and SET_POSITION_TARGET_GLOBAL_INT messages, decoded into requests, and
+//! the COMMAND_ACK that answers each command. This is the one decoder of every MAVLink face
+//! here: the flight controller's ground-station session and the boat physics' own face both
+//! decode through [`decode`], and each acts on the requests it implements in its own way.
+//! Every command gets an ACK; one a vehicle does not implement gets MAV_RESULT_UNSUPPORTED at
+//! once (QGC sends several on connect and waits on each).
 
 // SET_MODE and REQUEST_DATA_STREAM are deprecated in the spec but still what pymavlink's
 // helpers and MAVProxy send.
@@ -10,13 +12,19 @@
 
 use mavlink::dialects::ardupilotmega::{
     MavCmd, MavDataStream, MavFrame, MavMessage, MavModeFlag, MavResult, COMMAND_ACK_DATA,
-    COMMAND_INT_DATA, COMMAND_LONG_DATA, SET_POSITION_TARGET_GLOBAL_INT_DATA,
+    COMMAND_INT_DATA, COMMAND_LONG_DATA, MESSAGE_INTERVAL_DATA,
+    SET_POSITION_TARGET_GLOBAL_INT_DATA,
 };
+use mavlink::MessageData;
 
 use super::{addressed_to, Address, Outgoing};
 
 /// Param 2 of ARM_DISARM that forces arming or disarming past the checks (ArduPilot's magic).
 pub const FORCE_MAGIC: f32 = 21196.0;
+
+/// Param 6 (COMMAND_INT's y) of PREFLIGHT_REBOOT_SHUTDOWN that makes ArduPilot reboot while
+/// armed (`magic_force_reboot_value` in `GCS_MAVLINK::handle_preflight_reboot`).
+pub const FORCE_REBOOT_MAGIC: i32 = 20_190_226;
 
 /// What a ground station asked for.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -57,13 +65,19 @@ pub enum Request {
     /// SET_POSITION_TARGET_GLOBAL_INT without ACC_IGNORE in its type_mask: ArduPilot Rover
     /// ignores it and, in GUIDED, says why.
     SetpointNeedsAccIgnore,
-    /// Set how often message `id` streams: microseconds, -1 off, 0 default.
+    /// SET_MESSAGE_INTERVAL: how often message `id` streams, microseconds, -1 off, 0 default
+    /// (the rule is [`crate::protocol::streams::Schedule::set_message_interval`]). Both are
+    /// the params as ArduPilot's C casts read them: truncated, a parameter out of range (NaN
+    /// included) an id no message has or an interval of `i32::MIN`, which the rule refuses.
     MessageInterval {
-        /// Message id.
+        /// Message id (param 1).
         id: u32,
-        /// Interval, us.
-        interval_us: i64,
+        /// Interval, us (param 2).
+        interval_us: i32,
     },
+    /// GET_MESSAGE_INTERVAL (or REQUEST_MESSAGE of MESSAGE_INTERVAL, whose param 2 is the id,
+    /// as ArduPilot takes it): answer with MESSAGE_INTERVAL for message `id`, cast as above.
+    GetMessageInterval(u32),
     /// Send message `id` once.
     RequestMessage(u32),
     /// Send AUTOPILOT_VERSION.
@@ -79,6 +93,7 @@ pub enum Request {
         reset: f32,
     },
     /// REQUEST_DATA_STREAM: a legacy stream group at `rate_hz` (0 or `start` false stops it).
+    /// A start_stop other than 0 or 1 is no request (ArduPilot returns without a word).
     DataStream {
         /// The legacy stream group (MAV_DATA_STREAM_ALL = every group).
         stream: MavDataStream,
@@ -87,11 +102,40 @@ pub enum Request {
         /// Start (true) or stop.
         start: bool,
     },
+    /// MAV_CMD_DO_SET_SERVO: output `channel` (param 1) to `pwm` us (param 2), for
+    /// [`crate::protocol::outputs::do_set_servo`], which owns the rule.
+    SetServo {
+        /// Param 1, the output number.
+        channel: f32,
+        /// Param 2, the pulse, us.
+        pwm: f32,
+    },
+    /// MAV_CMD_USER_1, the companion's servo contract (params 1-3: rudder us, mainsail us, hold
+    /// ms; [`crate::protocol::outputs::parse_request`] owns the rule). COMMAND_LONG only, as
+    /// the script on a real ArduPilot takes it; as COMMAND_INT it is [`Request::Unsupported`].
+    ServoContract([f32; 3]),
+    /// MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: param 1 (1 reboot, 3 to the bootloader) and whether
+    /// param 6 (COMMAND_INT's y) carries ArduPilot's force value for a reboot while armed.
+    Reboot {
+        /// Param 1.
+        param1: f32,
+        /// Param 6 was [`FORCE_REBOOT_MAGIC`].
+        forced: bool,
+    },
     /// A command this vehicle implements, with parameters ArduPilot refuses (MAV_RESULT_DENIED):
     /// a DO_SET_MODE without MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, a DO_REPOSITION to 0,0.
     Denied,
     /// A command this vehicle does not implement.
     Unsupported,
+}
+
+impl Request {
+    /// Whether the reply goes out before the COMMAND_ACK: ArduPilot sends MESSAGE_INTERVAL from
+    /// inside its GET_MESSAGE_INTERVAL handler, and the ACK after it returns (measured on its
+    /// SITL); the messages other commands ask for are queued and follow their ACK.
+    pub fn reply_precedes_ack(&self) -> bool {
+        matches!(self, Request::GetMessageInterval(_))
+    }
 }
 
 /// A decoded request with what the ACK needs: the command and who asked (None for messages
@@ -128,14 +172,15 @@ pub fn decode(own: Address, msg: &MavMessage) -> Option<Decoded> {
                 ack: None,
             })
         }
+        // ArduPilot's handle_request_data_stream takes start_stop 0 and 1 and ignores the rest.
         MavMessage::REQUEST_DATA_STREAM(r)
-            if addressed_to(own, r.target_system, r.target_component) =>
+            if addressed_to(own, r.target_system, r.target_component) && r.start_stop <= 1 =>
         {
             Some(Decoded {
                 request: Request::DataStream {
                     stream: r.req_stream_id,
                     rate_hz: r.req_message_rate,
-                    start: r.start_stop != 0,
+                    start: r.start_stop == 1,
                 },
                 ack: None,
             })
@@ -169,6 +214,12 @@ fn long(c: &COMMAND_LONG_DATA) -> Request {
             };
             reposition(p[1], deg_e7(p[4]), deg_e7(p[5]), p[6], true)
         }
+        MavCmd::MAV_CMD_USER_1 => Request::ServoContract([p[0], p[1], p[2]]),
+        // ArduPilot turns COMMAND_LONG into COMMAND_INT with y = (int32_t)param6.
+        MavCmd::MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN => Request::Reboot {
+            param1: p[0],
+            forced: ap_i32(p[5]) == FORCE_REBOOT_MAGIC,
+        },
         _ => Request::Unsupported,
     })
 }
@@ -194,6 +245,10 @@ fn int(c: &COMMAND_INT_DATA) -> Request {
     );
     common(c.command, &p).unwrap_or_else(|| match c.command {
         MavCmd::MAV_CMD_DO_REPOSITION => reposition(c.param2, c.x, c.y, c.z, global),
+        MavCmd::MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN => Request::Reboot {
+            param1: c.param1,
+            forced: c.y == FORCE_REBOOT_MAGIC,
+        },
         _ => Request::Unsupported,
     })
 }
@@ -303,11 +358,21 @@ fn common(command: MavCmd, p: &[f32; 7]) -> Option<Request> {
         MAV_CMD_MISSION_START => Request::MissionStart,
         MAV_CMD_NAV_RETURN_TO_LAUNCH => Request::ReturnToLaunch,
         MAV_CMD_NAV_LOITER_UNLIM => Request::LoiterUnlimited,
-        MAV_CMD_SET_MESSAGE_INTERVAL if p[1].is_finite() => Request::MessageInterval {
-            id: whole(p[0])?,
-            interval_us: p[1] as i64,
+        MAV_CMD_SET_MESSAGE_INTERVAL => Request::MessageInterval {
+            id: ap_u32(p[0]),
+            interval_us: ap_i32(p[1]),
         },
+        MAV_CMD_GET_MESSAGE_INTERVAL => Request::GetMessageInterval(ap_u32(p[0])),
+        // ArduPilot answers REQUEST_MESSAGE of MESSAGE_INTERVAL as GET_MESSAGE_INTERVAL of the
+        // message in param 2 (handle_command_request_message).
+        MAV_CMD_REQUEST_MESSAGE if whole(p[0]) == Some(MESSAGE_INTERVAL_DATA::ID) => {
+            Request::GetMessageInterval(ap_u32(p[1]))
+        }
         MAV_CMD_REQUEST_MESSAGE => Request::RequestMessage(whole(p[0])?),
+        MAV_CMD_DO_SET_SERVO => Request::SetServo {
+            channel: p[0],
+            pwm: p[1],
+        },
         MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => Request::Capabilities,
         MAV_CMD_GET_HOME_POSITION => Request::HomePosition,
         MAV_CMD_DO_SET_MISSION_CURRENT => Request::SetMissionCurrent {
@@ -316,6 +381,27 @@ fn common(command: MavCmd, p: &[f32; 7]) -> Option<Request> {
         },
         _ => return None,
     })
+}
+
+/// A float parameter as C's `(uint32_t)` cast reads it (truncated); out of range, which is
+/// undefined in C, `u32::MAX`, an id no message has.
+fn ap_u32(v: f32) -> u32 {
+    if v.is_finite() && v > -1.0 && v < 4_294_967_296.0 {
+        // In range, so the truncating cast is C's.
+        v as u32
+    } else {
+        u32::MAX
+    }
+}
+
+/// A float parameter as C's `(int32_t)` cast reads it (truncated); out of range or NaN, which
+/// is undefined in C, `i32::MIN`, what x86's conversion gives and every rule here refuses.
+fn ap_i32(v: f32) -> i32 {
+    if v.is_finite() && v >= -2_147_483_648.0 && v < 2_147_483_648.0 {
+        v as i32
+    } else {
+        i32::MIN
+    }
 }
 
 /// The COMMAND_ACK for `command` from `to` with `result`.
@@ -705,6 +791,124 @@ mod tests {
         assert_eq!(legacy(1), Some((Request::SetMode(15), None)));
         assert_eq!(legacy(0), Some((Request::Denied, None)));
         assert_eq!(legacy(128 | 16), Some((Request::Denied, None)));
+    }
+
+    #[test]
+    fn interval_commands_read_their_params_as_ardupilots_casts() {
+        let set = |p1: f32, p2: f32| {
+            req(&long_cmd(
+                MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+                [p1, p2, 0.0, 0.0, 0.0, 0.0, 0.0],
+            ))
+        };
+        let interval = |id, interval_us| Request::MessageInterval { id, interval_us };
+        assert_eq!(set(30.0, 100_000.0), interval(30, 100_000));
+        // (uint32_t)30.5 is 30, (int32_t)-1.5 is -1: truncated, as ArduPilot.
+        assert_eq!(set(30.5, -1.5), interval(30, -1));
+        // Out of range or NaN: an id no message has, an interval every rule refuses.
+        assert_eq!(set(f32::NAN, 0.0), interval(u32::MAX, 0));
+        assert_eq!(set(-3.0, 0.0), interval(u32::MAX, 0));
+        assert_eq!(set(30.0, f32::NAN), interval(30, i32::MIN));
+        assert_eq!(set(30.0, 3e9), interval(30, i32::MIN));
+        assert_eq!(
+            req(&long_cmd(MavCmd::MAV_CMD_GET_MESSAGE_INTERVAL, [30.0; 7])),
+            Request::GetMessageInterval(30)
+        );
+        // REQUEST_MESSAGE of MESSAGE_INTERVAL (244) asks for param 2's interval.
+        let mut p = [0.0; 7];
+        (p[0], p[1]) = (244.0, 33.0);
+        let d = decode(OWN, &long_cmd(MavCmd::MAV_CMD_REQUEST_MESSAGE, p)).expect("for us");
+        assert_eq!(d.request, Request::GetMessageInterval(33));
+        assert!(d.request.reply_precedes_ack());
+        assert!(!Request::RequestMessage(33).reply_precedes_ack());
+        assert_eq!(d.ack, Some(MavCmd::MAV_CMD_REQUEST_MESSAGE));
+    }
+
+    #[test]
+    fn the_physics_faces_commands_decode_here_too() {
+        let mut p = [0.0; 7];
+        (p[0], p[1], p[2]) = (1.0, 1750.0, 300.0);
+        assert_eq!(
+            req(&long_cmd(MavCmd::MAV_CMD_DO_SET_SERVO, p)),
+            Request::SetServo {
+                channel: 1.0,
+                pwm: 1750.0
+            }
+        );
+        assert_eq!(
+            req(&long_cmd(MavCmd::MAV_CMD_USER_1, p)),
+            Request::ServoContract([1.0, 1750.0, 300.0])
+        );
+        let int = |command, param1: f32, y: i32| {
+            MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+                param1,
+                param2: 1750.0,
+                y,
+                command,
+                target_system: 1,
+                target_component: 1,
+                ..Default::default()
+            })
+        };
+        // DO_SET_SERVO in both encodings; the servo contract as COMMAND_LONG only (the script
+        // on a real ArduPilot reads COMMAND_LONG; ArduPilot itself has no USER_1).
+        assert_eq!(
+            req(&int(MavCmd::MAV_CMD_DO_SET_SERVO, 4.0, 0)),
+            Request::SetServo {
+                channel: 4.0,
+                pwm: 1750.0
+            }
+        );
+        assert_eq!(
+            req(&int(MavCmd::MAV_CMD_USER_1, 1.0, 0)),
+            Request::Unsupported
+        );
+        // The reboot's force value: param 6 of COMMAND_LONG, y of COMMAND_INT.
+        let mut p = [0.0; 7];
+        (p[0], p[5]) = (1.0, 20_190_226.0);
+        let forced = |param1, forced| Request::Reboot { param1, forced };
+        assert_eq!(
+            req(&long_cmd(MavCmd::MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, p)),
+            forced(1.0, true)
+        );
+        p[5] = 20_190_227.0;
+        assert_eq!(
+            req(&long_cmd(MavCmd::MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, p)),
+            forced(1.0, false)
+        );
+        let reboot = MavCmd::MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN;
+        assert_eq!(
+            req(&int(reboot, 3.0, FORCE_REBOOT_MAGIC)),
+            forced(3.0, true)
+        );
+        assert_eq!(req(&int(reboot, 3.0, 0)), forced(3.0, false));
+    }
+
+    #[test]
+    fn request_data_stream_ignores_a_start_stop_past_1() {
+        use mavlink::dialects::ardupilotmega::REQUEST_DATA_STREAM_DATA;
+        let rds = |start_stop| {
+            decode(
+                OWN,
+                &MavMessage::REQUEST_DATA_STREAM(REQUEST_DATA_STREAM_DATA {
+                    req_message_rate: 4,
+                    target_system: 1,
+                    target_component: 1,
+                    req_stream_id: MavDataStream::MAV_DATA_STREAM_EXTRA1,
+                    start_stop,
+                }),
+            )
+            .map(|d| d.request)
+        };
+        let group = |start| Request::DataStream {
+            stream: MavDataStream::MAV_DATA_STREAM_EXTRA1,
+            rate_hz: 4,
+            start,
+        };
+        assert_eq!(rds(1), Some(group(true)));
+        assert_eq!(rds(0), Some(group(false)));
+        // ArduPilot's SITL: start_stop 2 left EXTRA1 as it was.
+        assert_eq!(rds(2), None);
     }
 
     #[test]

@@ -1,6 +1,8 @@
 //! MAVLink microservices of the vehicle side as explicit state machines, and the conventions
 //! the emulator, the flight controller and the companion share (servo map, output rules and
-//! the servo contract, the lockstep handshake, NAMED_VALUE_FLOAT names).
+//! the servo contract, the lockstep handshake, NAMED_VALUE_FLOAT names). The command decoder
+//! ([`commands`]) and the stream scheduler ([`streams`]) are the one copy of each for every
+//! MAVLink face: the flight controller's and the boat physics'.
 //!
 //! Nothing here touches sockets, clocks or tasks: inputs are decoded messages with the sender's
 //! `(system, component)` id and the time as `now_ms`, outputs are [`Outgoing`] messages for the
@@ -20,6 +22,7 @@ pub mod outputs;
 pub mod param_pack;
 pub mod params;
 pub mod servo;
+pub mod streams;
 pub mod text_limit;
 pub use crate::params::parm_file;
 

@@ -1,12 +1,23 @@
-//! The telemetry the emulator streams and how often, on simulated time: a default interval per
-//! message, changed by MAV_CMD_SET_MESSAGE_INTERVAL (-1 disables, 0 restores the default) or by
-//! the legacy REQUEST_DATA_STREAM groups of ArduPilot Rover. Due times are whole microseconds,
-//! so schedules repeat exactly; a message goes out at most once per integration step.
+//! The telemetry the boat physics' own MAVLink face streams and how often, on simulated time:
+//! its table ([`STREAMS`]: HEARTBEAT, the state, the servos, the wind, each with its default
+//! and ArduPilot Rover's REQUEST_DATA_STREAM group) over the one scheduler,
+//! [`crate::protocol::streams::Schedule`], which keeps ArduPilot's rules (SET_MESSAGE_INTERVAL,
+//! REQUEST_DATA_STREAM, GET_MESSAGE_INTERVAL, due times in whole microseconds, so schedules
+//! repeat exactly). [`Stream`] names the entries for the telemetry builder; a message goes out
+//! at most once per integration step.
 
 // REQUEST_DATA_STREAM is deprecated in the spec but still what MAVProxy and pymavlink send.
 #![allow(deprecated)]
 
-use mavlink::dialects::ardupilotmega::MavDataStream;
+use mavlink::dialects::ardupilotmega::{
+    MavDataStream, ATTITUDE_DATA, GLOBAL_POSITION_INT_DATA, GPS_RAW_INT_DATA, HEARTBEAT_DATA,
+    LOCAL_POSITION_NED_DATA, NAMED_VALUE_FLOAT_DATA, SERVO_OUTPUT_RAW_DATA, SYSTEM_TIME_DATA,
+    SYS_STATUS_DATA, WIND_DATA,
+};
+use mavlink::MessageData;
+
+pub use crate::protocol::streams::Interval;
+use crate::protocol::streams::{stream, Schedule, StreamDef};
 
 /// A streamed message (AppWind is the pair of NAMED_VALUE_FLOATs AppWndSpd and AppWndDir,
 /// which go out with every WIND as `AP_WindVane::send_wind` sends them, never on their own).
@@ -35,16 +46,25 @@ pub enum Stream {
     AppWind,
 }
 
-/// How often a stream goes out.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Interval {
-    /// The stream's default.
-    Default,
-    /// Not at all.
-    Disabled,
-    /// Every this many microseconds.
-    Every(u64),
-}
+use MavDataStream::{
+    MAV_DATA_STREAM_EXTENDED_STATUS as EXT_STAT, MAV_DATA_STREAM_EXTRA1 as EXTRA1,
+    MAV_DATA_STREAM_EXTRA3 as EXTRA3, MAV_DATA_STREAM_POSITION as POSITION,
+    MAV_DATA_STREAM_RC_CHANNELS as RC_CHAN,
+};
+
+/// The physics face's streams, in [`Stream::ALL`]'s order (a batch due at one instant goes out
+/// in this order), with their defaults and ArduPilot Rover's groups (HEARTBEAT: none).
+pub const STREAMS: &[StreamDef] = &[
+    stream::<HEARTBEAT_DATA>(Some(1000), None),
+    stream::<SYS_STATUS_DATA>(Some(1000), Some(EXT_STAT)),
+    stream::<SYSTEM_TIME_DATA>(Some(1000), Some(EXTRA3)),
+    stream::<GPS_RAW_INT_DATA>(Some(200), Some(EXT_STAT)),
+    stream::<ATTITUDE_DATA>(Some(100), Some(EXTRA1)),
+    stream::<LOCAL_POSITION_NED_DATA>(Some(200), Some(POSITION)),
+    stream::<GLOBAL_POSITION_INT_DATA>(Some(200), Some(POSITION)),
+    stream::<SERVO_OUTPUT_RAW_DATA>(Some(200), Some(RC_CHAN)),
+    stream::<WIND_DATA>(Some(500), Some(EXTRA3)),
+];
 
 impl Stream {
     /// Every scheduled stream, in the order a batch due at one instant is sent.
@@ -63,16 +83,16 @@ impl Stream {
     /// The MAVLink message id.
     pub fn message_id(self) -> u32 {
         match self {
-            Stream::Heartbeat => 0,
-            Stream::SysStatus => 1,
-            Stream::SystemTime => 2,
-            Stream::GpsRawInt => 24,
-            Stream::Attitude => 30,
-            Stream::LocalPositionNed => 32,
-            Stream::GlobalPositionInt => 33,
-            Stream::ServoOutputRaw => 36,
-            Stream::Wind => 168,
-            Stream::AppWind => 251,
+            Stream::Heartbeat => HEARTBEAT_DATA::ID,
+            Stream::SysStatus => SYS_STATUS_DATA::ID,
+            Stream::SystemTime => SYSTEM_TIME_DATA::ID,
+            Stream::GpsRawInt => GPS_RAW_INT_DATA::ID,
+            Stream::Attitude => ATTITUDE_DATA::ID,
+            Stream::LocalPositionNed => LOCAL_POSITION_NED_DATA::ID,
+            Stream::GlobalPositionInt => GLOBAL_POSITION_INT_DATA::ID,
+            Stream::ServoOutputRaw => SERVO_OUTPUT_RAW_DATA::ID,
+            Stream::Wind => WIND_DATA::ID,
+            Stream::AppWind => NAMED_VALUE_FLOAT_DATA::ID,
         }
     }
 
@@ -81,49 +101,20 @@ impl Stream {
         Stream::ALL.into_iter().find(|s| s.message_id() == id)
     }
 
-    /// The default interval, us.
-    pub fn default_interval_us(self) -> u64 {
-        let hz = match self {
-            Stream::Heartbeat | Stream::SysStatus | Stream::SystemTime => 1,
-            Stream::Wind | Stream::AppWind => 2,
-            Stream::GpsRawInt
-            | Stream::LocalPositionNed
-            | Stream::GlobalPositionInt
-            | Stream::ServoOutputRaw => 5,
-            Stream::Attitude => 10,
-        };
-        1_000_000 / hz
-    }
-
-    /// The REQUEST_DATA_STREAM group that carries it, as in ArduPilot Rover (HEARTBEAT: none).
-    pub fn data_stream(self) -> Option<MavDataStream> {
-        use MavDataStream::*;
+    /// The id whose schedule the stream follows: AppWind rides on WIND's.
+    fn scheduled_id(self) -> u32 {
         match self {
-            Stream::Heartbeat => None,
-            Stream::SysStatus | Stream::GpsRawInt => Some(MAV_DATA_STREAM_EXTENDED_STATUS),
-            Stream::ServoOutputRaw => Some(MAV_DATA_STREAM_RC_CHANNELS),
-            Stream::LocalPositionNed | Stream::GlobalPositionInt => Some(MAV_DATA_STREAM_POSITION),
-            Stream::Attitude => Some(MAV_DATA_STREAM_EXTRA1),
-            Stream::SystemTime | Stream::Wind | Stream::AppWind => Some(MAV_DATA_STREAM_EXTRA3),
+            Stream::AppWind => WIND_DATA::ID,
+            s => s.message_id(),
         }
-    }
-
-    fn index(self) -> usize {
-        // AppWind rides on WIND's schedule.
-        let s = if self == Stream::AppWind {
-            Stream::Wind
-        } else {
-            self
-        };
-        Stream::ALL.iter().position(|&x| x == s).unwrap_or(0)
     }
 }
 
-/// The stream-rate table and the next due time of each stream.
+/// The physics face's schedule, by [`Stream`]: a thin wrapper of [`Schedule`] over
+/// [`STREAMS`].
 #[derive(Debug, Clone)]
 pub struct Streams {
-    interval_us: [Option<u64>; Stream::ALL.len()],
-    next_due_us: [u64; Stream::ALL.len()],
+    schedule: Schedule,
 }
 
 impl Default for Streams {
@@ -141,31 +132,29 @@ impl Streams {
     /// Every stream at its default interval, first due one interval after a boot at `boot_us`
     /// (simulated time): what a flight controller restarts with.
     pub fn booted_at(boot_us: u64) -> Self {
-        let interval_us = Stream::ALL.map(|s| Some(s.default_interval_us()));
-        let next_due_us = Stream::ALL.map(|s| boot_us + s.default_interval_us());
         Streams {
-            interval_us,
-            next_due_us,
+            schedule: Schedule::new(STREAMS, boot_us),
         }
+    }
+
+    /// The schedule by message id, for the protocol's rules.
+    pub fn schedule(&self) -> &Schedule {
+        &self.schedule
+    }
+
+    /// The same, to change.
+    pub fn schedule_mut(&mut self) -> &mut Schedule {
+        &mut self.schedule
     }
 
     /// The interval in force, us; `None` when disabled.
     pub fn interval_us(&self, stream: Stream) -> Option<u64> {
-        self.interval_us[stream.index()]
+        self.schedule.interval_us(stream.scheduled_id())
     }
 
     /// Changes a stream's interval at time `now_us`; the next one goes out an interval later.
     pub fn set(&mut self, stream: Stream, interval: Interval, now_us: u64) {
-        let us = match interval {
-            Interval::Default => Some(stream.default_interval_us()),
-            Interval::Disabled => None,
-            Interval::Every(us) => Some(us.max(1)),
-        };
-        let i = stream.index();
-        self.interval_us[i] = us;
-        if let Some(us) = us {
-            self.next_due_us[i] = now_us.saturating_add(us);
-        }
+        self.schedule.set(stream.scheduled_id(), interval, now_us);
     }
 
     /// Applies REQUEST_DATA_STREAM: `rate_hz` 0 or `start` false stops the group.
@@ -176,41 +165,24 @@ impl Streams {
         start: bool,
         now_us: u64,
     ) {
-        let interval = if start && rate_hz > 0 {
-            Interval::Every(1_000_000 / u64::from(rate_hz))
-        } else {
-            Interval::Disabled
-        };
-        for s in Stream::ALL {
-            let Some(g) = s.data_stream() else { continue };
-            if group == MavDataStream::MAV_DATA_STREAM_ALL || g == group {
-                self.set(s, interval, now_us);
-            }
-        }
+        self.schedule
+            .request_data_stream(group, rate_hz, start, now_us);
     }
 
-    /// The streams due at `now_us`, each rescheduled on its own grid (missed slots skipped).
+    /// The streams due at `now_us`.
     pub fn due(&mut self, now_us: u64) -> Vec<Stream> {
-        let mut out = Vec::new();
-        for s in Stream::ALL {
-            let i = s.index();
-            let Some(us) = self.interval_us[i] else {
-                continue;
-            };
-            if self.next_due_us[i] <= now_us {
-                out.push(s);
-                let behind = (now_us - self.next_due_us[i]) / us + 1;
-                self.next_due_us[i] += behind * us;
-            }
-        }
-        out
+        let due = self.schedule.due(now_us);
+        due.into_iter()
+            .filter_map(Stream::from_message_id)
+            .collect()
     }
 
     /// The enabled streams, for a snapshot to a newly connected peer.
     pub fn enabled(&self) -> Vec<Stream> {
-        Stream::ALL
+        let enabled = self.schedule.enabled();
+        enabled
             .into_iter()
-            .filter(|s| self.interval_us(*s).is_some())
+            .filter_map(Stream::from_message_id)
             .collect()
     }
 }
@@ -236,6 +208,13 @@ mod tests {
         assert_eq!(Stream::from_message_id(168), Some(Stream::Wind));
         assert_eq!(Stream::from_message_id(74), None);
         assert_eq!(Stream::from_message_id(251), None, "no interval of its own");
+    }
+
+    #[test]
+    fn the_table_is_the_enums_order() {
+        let ids: Vec<u32> = STREAMS.iter().map(|s| s.id).collect();
+        let all: Vec<u32> = Stream::ALL.iter().map(|s| s.message_id()).collect();
+        assert_eq!(ids, all);
     }
 
     #[test]

@@ -10,17 +10,19 @@
 //! MAV_CMD_USER_1 ([`crate::protocol::outputs`]), as a Lua script lets it on the real one.
 
 use mavlink::dialects::ardupilotmega::{
-    MavCmd, MavMessage, MavResult, COMMAND_ACK_DATA, MESSAGE_INTERVAL_DATA,
+    MavMessage, MavResult, AUTOPILOT_VERSION_DATA, HOME_POSITION_DATA,
 };
+use mavlink::MessageData;
 
 use crate::model::{rk4_step, Boat, Input, State, DEFAULT_STEP_S};
+use crate::protocol::commands::{self, Decoded, Request};
 use crate::protocol::params::{Pacing, ParamServer, ParamStore};
 use crate::protocol::{addressed_to, Address, Outgoing};
 use crate::scenario::{Scenario, WindField};
 
 use super::params;
 use super::sensors::{GeoOrigin, Sensors};
-use super::streams::{Interval, Stream, Streams};
+use super::streams::{Stream, Streams};
 use super::telemetry::{self, info_text, Truth};
 use crate::protocol::outputs::{self, function, Holds};
 use crate::protocol::servo::{Servo, ServoMap, RUDDER_CHANNEL, SAIL_CHANNEL};
@@ -30,14 +32,6 @@ pub const DEFAULT_HOME: (f64, f64) = (-35.363261, 149.165230);
 
 /// Unix time the simulated clock starts at unless told otherwise: 2025-01-01T00:00:00Z, us.
 pub const DEFAULT_EPOCH_UNIX_US: u64 = 1_735_689_600_000_000;
-
-/// HOME_POSITION message id (sent on request).
-const HOME_POSITION_ID: u32 = 242;
-/// AUTOPILOT_VERSION message id (sent on request).
-const AUTOPILOT_VERSION_ID: u32 = 148;
-
-/// MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN's param6 that makes ArduPilot reboot while armed.
-const FORCE_REBOOT_MAGIC: f32 = 20_190_226.0;
 
 /// Fixed settings of an emulated vehicle.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -311,26 +305,16 @@ impl Vehicle {
         self.advance_to(self.t_us + dt_us)
     }
 
-    /// Answers one message from `from`; commands get a COMMAND_ACK each.
-    // REQUEST_DATA_STREAM is deprecated but still in wide use (MAVProxy, pymavlink).
-    #[allow(deprecated)]
+    /// Answers one message from `from`; commands get a COMMAND_ACK each. Commands and the
+    /// legacy REQUEST_DATA_STREAM are decoded by [`commands::decode`], the flight controller's
+    /// decoder too; what is acted on, and how, is this face's.
     pub fn handle(&mut self, from: Address, msg: &MavMessage) -> Vec<Outgoing> {
         let own = self.ids();
+        if let Some(decoded) = commands::decode(own, msg) {
+            return self.command(from, decoded);
+        }
         let for_us = |system, component| addressed_to(own, system, component);
         match msg {
-            MavMessage::COMMAND_LONG(c) if for_us(c.target_system, c.target_component) => {
-                let p = [
-                    c.param1, c.param2, c.param3, c.param4, c.param5, c.param6, c.param7,
-                ];
-                self.command(from, c.command, p)
-            }
-            MavMessage::COMMAND_INT(c) if for_us(c.target_system, c.target_component) => {
-                // x and y are integers on the wire; as floats they compare as ArduPilot's do.
-                let p = [
-                    c.param1, c.param2, c.param3, c.param4, c.x as f32, c.y as f32, c.z,
-                ];
-                self.command(from, c.command, p)
-            }
             MavMessage::RC_CHANNELS_OVERRIDE(m) if for_us(m.target_system, m.target_component) => {
                 // ArduPilot takes overrides from its ground station only
                 // (`msg.sysid != sysid_my_gcs()`: dropped without a word).
@@ -355,13 +339,6 @@ impl Vehicle {
                 self.set_fc_outputs(m);
                 Vec::new()
             }
-            MavMessage::REQUEST_DATA_STREAM(m) if for_us(m.target_system, m.target_component) => {
-                let start = m.start_stop != 0;
-                let now = self.t_us;
-                self.streams
-                    .request_data_stream(m.req_stream_id, m.req_message_rate, start, now);
-                Vec::new()
-            }
             MavMessage::PARAM_REQUEST_LIST(_)
             | MavMessage::PARAM_REQUEST_READ(_)
             | MavMessage::PARAM_SET(_) => {
@@ -375,79 +352,79 @@ impl Vehicle {
         }
     }
 
-    // GET_MESSAGE_INTERVAL and REQUEST_AUTOPILOT_CAPABILITIES are deprecated; GCSs send them.
-    #[allow(deprecated)]
-    fn command(&mut self, from: Address, command: MavCmd, p: [f32; 7]) -> Vec<Outgoing> {
+    /// Acts on a decoded request: the COMMAND_ACK (when it is a command) with any reply, a
+    /// refusal's STATUSTEXT after it (to every link, as ArduPilot's queued text).
+    fn command(&mut self, from: Address, decoded: Decoded) -> Vec<Outgoing> {
         use MavResult::*;
-        let ack = |result| {
-            Outgoing::to(
-                from,
-                MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
-                    command,
-                    result,
-                    progress: 0,
-                    result_param2: 0,
-                    target_system: from.0,
-                    target_component: from.1,
-                }),
-            )
-        };
-        // A refusal's STATUSTEXT goes to every link after the ACK, as ArduPilot's queued text.
-        let with_text = |(result, text): (MavResult, Option<String>)| {
-            std::iter::once(ack(result))
-                .chain(text.map(|t| Outgoing::broadcast(info_text(&t))))
-                .collect::<Vec<_>>()
-        };
-        match command {
-            MavCmd::MAV_CMD_DO_SET_SERVO => with_text(self.set_servo(p[0], p[1])),
-            MavCmd::MAV_CMD_USER_1 => with_text(self.servo_contract(p[0], p[1], p[2])),
-            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => with_text(self.set_interval(p[0], p[1])),
-            MavCmd::MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN => {
-                let result = self.reboot(p[0], p[5]);
-                vec![ack(result)]
+        let now = self.t_us;
+        let (result, mut replies, text) = match decoded.request {
+            Request::SetServo { channel, pwm } => with_text(self.set_servo(channel, pwm)),
+            Request::ServoContract([rudder, sail, hold_ms]) => {
+                with_text(self.servo_contract(rudder, sail, hold_ms))
             }
-            MavCmd::MAV_CMD_GET_MESSAGE_INTERVAL => {
-                let Some(id) = message_id(p[0]) else {
-                    return vec![ack(MAV_RESULT_DENIED)];
-                };
-                let interval_us = match Stream::from_message_id(id) {
-                    // 0 says "not available", -1 "disabled" (MESSAGE_INTERVAL's definition).
-                    None => 0,
-                    Some(s) => self
-                        .streams
-                        .interval_us(s)
-                        .map_or(-1, |us| i32::try_from(us).unwrap_or(i32::MAX)),
-                };
-                let reply = MavMessage::MESSAGE_INTERVAL(MESSAGE_INTERVAL_DATA {
-                    interval_us,
-                    message_id: id as u16,
-                });
-                vec![ack(MAV_RESULT_ACCEPTED), Outgoing::to(from, reply)]
+            Request::MessageInterval { id, interval_us } => with_text(
+                self.streams
+                    .schedule_mut()
+                    .set_message_interval(id, interval_us, now),
+            ),
+            Request::GetMessageInterval(id) => {
+                let (result, reply) = self.streams.schedule().message_interval(id);
+                (result, vec![Outgoing::to(from, reply)], None)
             }
-            MavCmd::MAV_CMD_REQUEST_MESSAGE => {
-                let Some(id) = message_id(p[0]) else {
-                    return vec![ack(MAV_RESULT_DENIED)];
-                };
-                let msgs = match (id, Stream::from_message_id(id)) {
-                    (_, Some(s)) => self.stream_messages(s),
-                    (HOME_POSITION_ID, None) => vec![Outgoing::broadcast(
-                        telemetry::home_position(&self.config.home, self.t_us),
-                    )],
-                    (AUTOPILOT_VERSION_ID, None) => {
-                        vec![Outgoing::to(from, telemetry::autopilot_version())]
-                    }
-                    _ => return vec![ack(MAV_RESULT_DENIED)],
-                };
-                std::iter::once(ack(MAV_RESULT_ACCEPTED))
-                    .chain(msgs)
-                    .collect()
+            Request::DataStream {
+                stream,
+                rate_hz,
+                start,
+            } => {
+                self.streams
+                    .request_data_stream(stream, rate_hz, start, now);
+                (MAV_RESULT_ACCEPTED, Vec::new(), None)
             }
-            MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => vec![
-                ack(MAV_RESULT_ACCEPTED),
-                Outgoing::to(from, telemetry::autopilot_version()),
-            ],
+            Request::Reboot { param1, forced } => (self.reboot(param1, forced), Vec::new(), None),
+            Request::RequestMessage(id) => match self.one_message(from, id) {
+                Some(msgs) => (MAV_RESULT_ACCEPTED, msgs, None),
+                None => (MAV_RESULT_DENIED, Vec::new(), None),
+            },
+            Request::Capabilities => (
+                MAV_RESULT_ACCEPTED,
+                vec![Outgoing::to(from, telemetry::autopilot_version())],
+                None,
+            ),
+            // The rest is vehicle code (modes, arming, missions) the physics does not have.
             // QGC and MAVProxy probe with many commands on connect; say no at once.
-            _ => vec![ack(MAV_RESULT_UNSUPPORTED)],
+            _ => (MAV_RESULT_UNSUPPORTED, Vec::new(), None),
+        };
+        let Some(command) = decoded.ack else {
+            // SET_MODE, REQUEST_DATA_STREAM, SET_POSITION_TARGET_GLOBAL_INT: no ACK.
+            return Vec::new();
+        };
+        let ack = commands::ack(from, command, result);
+        let mut out = Vec::with_capacity(replies.len() + 2);
+        if decoded.request.reply_precedes_ack() {
+            out.append(&mut replies);
+            out.push(ack);
+        } else {
+            out.push(ack);
+            out.append(&mut replies);
+        }
+        out.extend(text.map(|t| Outgoing::broadcast(info_text(&t))));
+        out
+    }
+
+    /// The messages REQUEST_MESSAGE `id` asks for, if this face has them.
+    fn one_message(&mut self, from: Address, id: u32) -> Option<Vec<Outgoing>> {
+        if let Some(s) = Stream::from_message_id(id) {
+            return Some(self.stream_messages(s));
+        }
+        match id {
+            HOME_POSITION_DATA::ID => Some(vec![Outgoing::broadcast(telemetry::home_position(
+                &self.config.home,
+                self.t_us,
+            ))]),
+            AUTOPILOT_VERSION_DATA::ID => {
+                Some(vec![Outgoing::to(from, telemetry::autopilot_version())])
+            }
+            _ => None,
         }
     }
 
@@ -540,12 +517,13 @@ impl Vehicle {
     }
 
     /// MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN as `GCS_MAVLINK::handle_preflight_reboot`: refused
-    /// while armed (the emulator always is) unless param6 carries ArduPilot's force value;
+    /// while armed (the emulator always is) unless param6 carries ArduPilot's force value
+    /// ([`commands::FORCE_REBOOT_MAGIC`]);
     /// param1 other than 1 or 3 is unsupported. A reboot restarts the flight controller only:
     /// time_boot_ms from 0, streams at their defaults, companion holds dropped and the
     /// rudder and sail handed back; the boat sails on, parameters are kept.
-    fn reboot(&mut self, p1: f32, p6: f32) -> MavResult {
-        if p6 != FORCE_REBOOT_MAGIC {
+    fn reboot(&mut self, p1: f32, forced: bool) -> MavResult {
+        if !forced {
             return MavResult::MAV_RESULT_FAILED;
         }
         if p1 != 1.0 && p1 != 3.0 {
@@ -562,35 +540,13 @@ impl Vehicle {
         }
         MavResult::MAV_RESULT_ACCEPTED
     }
-
-    fn set_interval(&mut self, id: f32, interval_us: f32) -> (MavResult, Option<String>) {
-        if let Some(text) = message_id(id).and_then(outputs::no_ap_message_text) {
-            return (MavResult::MAV_RESULT_DENIED, Some(text));
-        }
-        (self.set_stream_interval(id, interval_us), None)
-    }
-
-    fn set_stream_interval(&mut self, id: f32, interval_us: f32) -> MavResult {
-        let Some(stream) = message_id(id).and_then(Stream::from_message_id) else {
-            return MavResult::MAV_RESULT_DENIED;
-        };
-        let interval = if interval_us == -1.0 {
-            Interval::Disabled
-        } else if interval_us == 0.0 {
-            Interval::Default
-        } else if interval_us.is_finite() && interval_us > 0.0 {
-            Interval::Every(interval_us.round() as u64)
-        } else {
-            return MavResult::MAV_RESULT_DENIED;
-        };
-        self.streams.set(stream, interval, self.t_us);
-        MavResult::MAV_RESULT_ACCEPTED
-    }
 }
 
-/// A message id carried in a float command parameter, if it is a whole number in range.
-fn message_id(p: f32) -> Option<u32> {
-    (p.is_finite() && p >= 0.0 && p.fract() == 0.0 && p < 16_777_216.0).then_some(p as u32)
+/// A refusal's result with its STATUSTEXT, and no reply.
+fn with_text(
+    (result, text): (MavResult, Option<String>),
+) -> (MavResult, Vec<Outgoing>, Option<String>) {
+    (result, Vec::new(), text)
 }
 
 #[cfg(test)]

@@ -103,7 +103,7 @@ impl GcsSession {
             Link::Gcs => &mut self.schedule,
             Link::Companion => &mut self.port_schedule,
         };
-        for id in schedule.due(snap.time_ms) {
+        for id in schedule.due(snap.time_ms * 1000) {
             if id == MISSION_CURRENT_DATA::ID {
                 out.push(self.missions.mission_current());
             } else if id == HOME_POSITION_DATA::ID {

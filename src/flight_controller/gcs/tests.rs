@@ -307,7 +307,8 @@ fn streams_go_at_their_interval_on_the_vehicle_clock() {
         Some(MavResult::MAV_RESULT_ACCEPTED)
     );
     let mut attitudes = 0;
-    for ms in (0..5000).step_by(50) {
+    // (0, 5 s]: the first goes out one interval after it was set, as ArduPilot's.
+    for ms in (50..=5000).step_by(50) {
         snap.time_ms = ms;
         attitudes += gcs
             .telemetry(&snap, &ap, &[])
@@ -509,7 +510,8 @@ fn each_link_has_its_own_stream_rates() {
     );
     gcs.handle(0, GCS, &off, &mut ap, &snap);
     let (mut to_gcs, mut to_companion) = (0, 0);
-    for t in (0..1000).step_by(50) {
+    // (0, 1 s]: the first goes out one interval after it was set, as ArduPilot's.
+    for t in (50..=1000).step_by(50) {
         snap.time_ms = t;
         to_gcs += count(&gcs.streams(Link::Gcs, &snap, &ap), 30);
         to_companion += count(&gcs.streams(Link::Companion, &snap, &ap), 30);
@@ -523,10 +525,12 @@ fn count(out: &[Outgoing], id: u32) -> usize {
 }
 
 /// Telemetry from 0 to `ms` (exclusive) of vehicle time in 50 ms steps: messages of `id`.
+/// Messages `id` sent over the next `ms` of vehicle time, (now, now + ms] in 50 ms ticks: a
+/// stream's first message goes out one interval after it is set (ArduPilot's phase).
 fn sent(gcs: &mut GcsSession, ap: &Autopilot, snap: &mut Snapshot, ms: u64, id: u32) -> usize {
     let start = snap.time_ms;
     let mut n = 0;
-    for t in (start..start + ms).step_by(50) {
+    for t in (start + 50..=start + ms).step_by(50) {
         snap.time_ms = t;
         n += count(&gcs.telemetry(snap, ap, &[]), id);
     }
@@ -574,9 +578,12 @@ fn gps_raw_int_streams_with_the_receivers_fix_and_follows_its_interval() {
         10,
         "5 Hz once asked"
     );
+    // The window above ended on one (its first was an interval after the request): the next.
+    snap.time_ms += 200;
+    let next = gcs.telemetry(&snap, &ap, &[]);
     let gps = out
         .iter()
-        .chain(gcs.telemetry(&snap, &ap, &[]).iter())
+        .chain(next.iter())
         .find_map(|o| match &o.msg {
             MavMessage::GPS_RAW_INT(g) => Some(g.clone()),
             _ => None,
@@ -709,4 +716,63 @@ fn request_data_stream_sets_one_groups_rates() {
         4,
         "GLOBAL_POSITION_INT untouched"
     );
+}
+
+#[test]
+fn get_message_interval_answers_before_its_ack_per_link() {
+    let (mut gcs, mut ap, snap) = fc_setup();
+    let get = |id: f32| {
+        command(
+            MavCmd::MAV_CMD_GET_MESSAGE_INTERVAL,
+            [id, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        )
+    };
+    gcs.handle(0, COMPANION, &interval(30.0, 100_000.0), &mut ap, &snap);
+    let answer = |fx: &Effects| match fx.out.as_slice() {
+        [Outgoing {
+            msg: MavMessage::MESSAGE_INTERVAL(m),
+            ..
+        }, Outgoing {
+            msg: MavMessage::COMMAND_ACK(a),
+            ..
+        }] => (m.message_id, m.interval_us, a.result),
+        other => panic!("{other:?}"),
+    };
+    use MavResult::*;
+    // Before: the FC had no GET_MESSAGE_INTERVAL (UNSUPPORTED). ArduPilot's SITL sends
+    // MESSAGE_INTERVAL, then the ACK; each link its own rate.
+    let fx = gcs.handle(0, GCS, &get(30.0), &mut ap, &snap);
+    assert_eq!(answer(&fx), (30, 250_000, MAV_RESULT_ACCEPTED));
+    let fx = gcs.handle(0, COMPANION, &get(30.0), &mut ap, &snap);
+    assert_eq!(answer(&fx), (30, 100_000, MAV_RESULT_ACCEPTED));
+    let fx = gcs.handle(0, GCS, &get(242.0), &mut ap, &snap);
+    assert_eq!(answer(&fx), (242, -1, MAV_RESULT_ACCEPTED), "not streaming");
+    let fx = gcs.handle(0, GCS, &get(251.0), &mut ap, &snap);
+    assert_eq!(answer(&fx), (251, 0, MAV_RESULT_FAILED), "no stream");
+}
+
+#[test]
+fn an_interval_faster_than_the_main_loop_is_denied_with_ardupilots_text() {
+    let (mut gcs, mut ap, snap) = fc_setup();
+    // Before: accepted and raised to 10 ms. ArduPilot Rover (50 Hz loop): below 25 ms DENIED.
+    let fx = gcs.handle(0, GCS, &interval(30.0, 20_000.0), &mut ap, &snap);
+    assert_eq!(ack_of(&fx), Some(MavResult::MAV_RESULT_DENIED));
+    let text = fx.out.iter().find_map(|o| match &o.msg {
+        MavMessage::STATUSTEXT(t) => Some(t.text.to_str().unwrap_or("").to_string()),
+        _ => None,
+    });
+    assert_eq!(
+        text.as_deref(),
+        Some("Requested rate for message ID 30 too fast. Increas"),
+        "ArduPilot's first chunk"
+    );
+    let fx = gcs.handle(0, GCS, &interval(30.0, 25_000.0), &mut ap, &snap);
+    assert_eq!(ack_of(&fx), Some(MavResult::MAV_RESULT_ACCEPTED));
+    // A reboot is still not this flight controller's to do.
+    let reboot = command(
+        MavCmd::MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN,
+        [1.0, 0.0, 0.0, 0.0, 0.0, 20_190_226.0, 0.0],
+    );
+    let fx = gcs.handle(0, GCS, &reboot, &mut ap, &snap);
+    assert_eq!(ack_of(&fx), Some(MavResult::MAV_RESULT_UNSUPPORTED));
 }

@@ -530,7 +530,10 @@ fn set_message_interval_changes_the_rate_on_sim_time() {
         GCS,
         &command(MavCmd::MAV_CMD_GET_MESSAGE_INTERVAL, 30.0, 0.0),
     );
-    assert!(matches!(&out[1].msg, MavMessage::MESSAGE_INTERVAL(m) if m.interval_us == 100_000));
+    // MESSAGE_INTERVAL before its ACK, as ArduPilot's SITL sends them.
+    assert!(matches!(&out[0].msg, MavMessage::MESSAGE_INTERVAL(m) if m.interval_us == 100_000));
+    assert!(matches!(&out[1].msg, MavMessage::COMMAND_ACK(a)
+        if a.result == MavResult::MAV_RESULT_ACCEPTED));
 }
 
 #[test]
@@ -637,4 +640,71 @@ fn noise_is_seeded() {
     assert_ne!(run(3), run(4));
     let clean = attitudes(&beam_reach().advance(5.0));
     assert_eq!(clean.len(), run(3).len());
+}
+
+#[test]
+fn interval_rules_are_ardupilots() {
+    let mut v = beam_reach();
+    // Before: 10 ms was taken (the physics had no minimum). ArduPilot Rover: DENIED below
+    // 25 ms, with its text.
+    let out = v.handle(
+        GCS,
+        &command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, 30.0, 10_000.0),
+    );
+    assert_eq!(ack_of(&out).1, MavResult::MAV_RESULT_DENIED);
+    assert_eq!(
+        texts(&out),
+        vec!["Requested rate for message ID 30 too fast. Increas"]
+    );
+    // A message it does not stream: "not available", FAILED (was ACCEPTED).
+    let out = v.handle(
+        GCS,
+        &command(MavCmd::MAV_CMD_GET_MESSAGE_INTERVAL, 74.0, 0.0),
+    );
+    assert!(matches!(&out[0].msg, MavMessage::MESSAGE_INTERVAL(m)
+        if m.interval_us == 0 && m.message_id == 74));
+    assert!(matches!(&out[1].msg, MavMessage::COMMAND_ACK(a)
+        if a.result == MavResult::MAV_RESULT_FAILED));
+    // REQUEST_DATA_STREAM's default: once a group's rate is set, SET_MESSAGE_INTERVAL 0 restores
+    // that rate (ArduPilot's default is the group's SRn_ rate).
+    let req = MavMessage::REQUEST_DATA_STREAM(REQUEST_DATA_STREAM_DATA {
+        req_message_rate: 4,
+        target_system: 1,
+        target_component: 1,
+        req_stream_id: MavDataStream::MAV_DATA_STREAM_EXTRA1,
+        start_stop: 1,
+    });
+    v.handle(GCS, &req);
+    v.handle(
+        GCS,
+        &command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, 30.0, 50_000.0),
+    );
+    v.handle(
+        GCS,
+        &command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, 30.0, 0.0),
+    );
+    assert_eq!(v.streams().interval_us(Stream::Attitude), Some(250_000));
+}
+
+#[test]
+fn the_servo_contract_is_a_command_long_only() {
+    let mut v = beam_reach();
+    // Before: taken as COMMAND_INT too. The script on ArduPilot reads COMMAND_LONG; ArduPilot
+    // itself has no MAV_CMD_USER_1.
+    let int = MavMessage::COMMAND_INT(mavlink::dialects::ardupilotmega::COMMAND_INT_DATA {
+        param1: 1800.0,
+        param2: 1200.0,
+        command: MavCmd::MAV_CMD_USER_1,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    });
+    assert_eq!(
+        ack_of(&v.handle(GCS, &int)).1,
+        MavResult::MAV_RESULT_UNSUPPORTED
+    );
+    assert_eq!(
+        ack_of(&v.handle(GCS, &user_1(1800.0, 1200.0, 0.0))).1,
+        MavResult::MAV_RESULT_ACCEPTED
+    );
 }
