@@ -217,7 +217,8 @@ async fn message_intervals_over_the_wire_are_on_simulated_time() {
     let addr = start_tcp(vehicle(&four_point(), None), LOCKSTEP).await;
     let mut c = Client::connect(addr).await;
     let (_, mut marker) = c.until_marker().await;
-    let fast = command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, 30.0, 20_000.0);
+    // 25 ms is the fastest ArduPilot Rover streams at (50 Hz main loop); 20 ms is DENIED.
+    let fast = command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, 30.0, 25_000.0);
     assert_eq!(c.command(&fast).await, MavResult::MAV_RESULT_ACCEPTED);
     let off = command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, 33.0, -1.0);
     assert_eq!(c.command(&off).await, MavResult::MAV_RESULT_ACCEPTED);
@@ -227,7 +228,7 @@ async fn message_intervals_over_the_wire_are_on_simulated_time() {
         all.extend(batch);
         marker = next;
     }
-    assert_eq!(attitudes(&all).len(), 100, "50 Hz for 2 s");
+    assert_eq!(attitudes(&all).len(), 80, "40 Hz for 2 s");
     assert!(!all
         .iter()
         .any(|(_, m)| matches!(m, MavMessage::GLOBAL_POSITION_INT(_))));
@@ -462,7 +463,7 @@ async fn a_reboot_restarts_time_boot_ms_and_the_default_intervals() {
     let addr = start_tcp(vehicle(&four_point(), None), LOCKSTEP).await;
     let mut c = Client::connect(addr).await;
     let (_, mut marker) = c.until_marker().await;
-    let fast = command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, 30.0, 20_000.0);
+    let fast = command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, 30.0, 25_000.0);
     assert_eq!(c.command(&fast).await, MavResult::MAV_RESULT_ACCEPTED);
     for _ in 0..4 {
         marker = c.step(&marker).await.1;

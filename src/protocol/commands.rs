@@ -451,6 +451,11 @@ mod tests {
         decode(OWN, msg).expect("for us").request
     }
 
+    /// The request of a COMMAND_LONG with params 1 and 2, the rest 0.
+    fn req2(command: MavCmd, p1: f32, p2: f32) -> Request {
+        req(&long_cmd(command, [p1, p2, 0.0, 0.0, 0.0, 0.0, 0.0]))
+    }
+
     #[test]
     fn pymavlink_helpers_decode() {
         // set_mode: DO_SET_MODE with p1 = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, p2 = mode number.
@@ -761,12 +766,7 @@ mod tests {
 
     #[test]
     fn set_mode_needs_the_custom_mode_flag() {
-        let do_set_mode = |p1: f32, p2: f32| {
-            req(&long_cmd(
-                MavCmd::MAV_CMD_DO_SET_MODE,
-                [p1, p2, 0.0, 0.0, 0.0, 0.0, 0.0],
-            ))
-        };
+        let do_set_mode = |p1, p2| req2(MavCmd::MAV_CMD_DO_SET_MODE, p1, p2);
         // The custom-mode flag with others (armed, as MAVProxy and QGC may add): a mode change.
         assert_eq!(do_set_mode(129.0, 15.0), Request::SetMode(15));
         // A base mode without the flag is never a mode change, nor arming (ArduPilot: DENIED).
@@ -795,12 +795,7 @@ mod tests {
 
     #[test]
     fn interval_commands_read_their_params_as_ardupilots_casts() {
-        let set = |p1: f32, p2: f32| {
-            req(&long_cmd(
-                MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
-                [p1, p2, 0.0, 0.0, 0.0, 0.0, 0.0],
-            ))
-        };
+        let set = |p1, p2| req2(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, p1, p2);
         let interval = |id, interval_us| Request::MessageInterval { id, interval_us };
         assert_eq!(set(30.0, 100_000.0), interval(30, 100_000));
         // (uint32_t)30.5 is 30, (int32_t)-1.5 is -1: truncated, as ArduPilot.

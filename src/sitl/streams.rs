@@ -137,7 +137,8 @@ impl Streams {
         }
     }
 
-    /// The schedule by message id, for the protocol's rules.
+    /// The schedule by message id, for the protocol's rules (SET_MESSAGE_INTERVAL,
+    /// REQUEST_DATA_STREAM, GET_MESSAGE_INTERVAL).
     pub fn schedule(&self) -> &Schedule {
         &self.schedule
     }
@@ -155,18 +156,6 @@ impl Streams {
     /// Changes a stream's interval at time `now_us`; the next one goes out an interval later.
     pub fn set(&mut self, stream: Stream, interval: Interval, now_us: u64) {
         self.schedule.set(stream.scheduled_id(), interval, now_us);
-    }
-
-    /// Applies REQUEST_DATA_STREAM: `rate_hz` 0 or `start` false stops the group.
-    pub fn request_data_stream(
-        &mut self,
-        group: MavDataStream,
-        rate_hz: u16,
-        start: bool,
-        now_us: u64,
-    ) {
-        self.schedule
-            .request_data_stream(group, rate_hz, start, now_us);
     }
 
     /// The streams due at `now_us`.
@@ -243,11 +232,13 @@ mod tests {
     #[test]
     fn data_stream_groups_follow_rover() {
         let mut st = Streams::new();
-        st.request_data_stream(MavDataStream::MAV_DATA_STREAM_POSITION, 20, true, 0);
+        st.schedule_mut()
+            .request_data_stream(MavDataStream::MAV_DATA_STREAM_POSITION, 20, true, 0);
         assert_eq!(st.interval_us(Stream::GlobalPositionInt), Some(50_000));
         assert_eq!(st.interval_us(Stream::LocalPositionNed), Some(50_000));
         assert_eq!(st.interval_us(Stream::Attitude), Some(100_000));
-        st.request_data_stream(MavDataStream::MAV_DATA_STREAM_ALL, 0, true, 0);
+        st.schedule_mut()
+            .request_data_stream(MavDataStream::MAV_DATA_STREAM_ALL, 0, true, 0);
         assert_eq!(st.enabled(), vec![Stream::Heartbeat]);
     }
 }
