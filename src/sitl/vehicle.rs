@@ -377,6 +377,7 @@ impl Vehicle {
                 start,
             } => {
                 self.streams
+                    .schedule_mut()
                     .request_data_stream(stream, rate_hz, start, now);
                 (MAV_RESULT_ACCEPTED, Vec::new(), None)
             }
