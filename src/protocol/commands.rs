@@ -397,7 +397,8 @@ fn ap_u32(v: f32) -> u32 {
 /// A float parameter as C's `(int32_t)` cast reads it (truncated); out of range or NaN, which
 /// is undefined in C, `i32::MIN`, what x86's conversion gives and every rule here refuses.
 fn ap_i32(v: f32) -> i32 {
-    if v.is_finite() && v >= -2_147_483_648.0 && v < 2_147_483_648.0 {
+    // NaN and the infinities are outside the range too.
+    if (-2_147_483_648.0..2_147_483_648.0).contains(&v) {
         v as i32
     } else {
         i32::MIN
