@@ -85,7 +85,8 @@ mod tests {
     fn parameter_defaults_are_the_papers_settings() {
         let mut store = default_params();
         // The departures by default: heel is a soft bound at 12 deg instead of a roll weight
-        // (whose reference, if weighed, is the capped max-thrust heel).
+        // (whose reference, if weighed, is the capped max-thrust heel), and the sail's moves
+        // are weighed (MPC_QD_SAIL = 3).
         for mode in [
             control::MpcMode::Collaborative,
             control::MpcMode::Separated,
@@ -96,11 +97,13 @@ mod tests {
             assert_eq!(ours.q_roll, 0.0);
             let bound = ours.heel_bound.expect("a heel bound");
             assert!((bound.max.to_degrees() - 12.0).abs() < 1e-9);
+            assert_eq!(ours.qd_sail, 3.0);
             assert_eq!(
                 control::MpcConfig {
                     roll_ref_cap: None,
                     q_roll: 2.0,
                     heel_bound: None,
+                    qd_sail: 0.0,
                     ..ours
                 },
                 control::MpcConfig::paper(mode)
@@ -112,6 +115,7 @@ mod tests {
                 "MPC_ROLL_REF=0".into(),
                 "MPC_QY_ROLL=2".into(),
                 "MPC_HEEL_MAX=0".into(),
+                "MPC_QD_SAIL=0".into(),
                 "MPC_QD_RUD=0".into(),
             ])
             .expect("the paper's MPC settings");

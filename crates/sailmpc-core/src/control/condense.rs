@@ -217,14 +217,24 @@ impl Layout {
         let r = stack(&t.input_weight);
         h.set_diagonal(&(h.diagonal() + &r * 2.0));
         f -= r.component_mul(&u_d) * 2.0;
+        // The rate term sum_i qd (u_i - u_(i-1))^2, u_(-1) the last applied input: written out
+        // as the band it is (each u_i meets only its neighbours in time, nf entries away)
+        // rather than as D' Qd D with the dense difference operator D, which cost the default
+        // step (MPC_QD_SAIL = 1) as much as the rest of condensing.
         let qd = stack(&t.rate_weight);
         if qd.amax() > 0.0 {
-            let d = self.difference();
-            let mut previous = DVector::zeros(nu);
-            previous.rows_mut(0, nf).copy_from(&u_lin.rows(0, nf));
-            let dq = DMatrix::from_diagonal(&qd);
-            h += d.tr_mul(&(&dq * &d)) * 2.0;
-            f -= d.tr_mul(&qd.component_mul(&previous)) * 2.0;
+            for r in 0..nu {
+                let next = r + nf;
+                let later = if next < nu { qd[next] } else { 0.0 };
+                h[(r, r)] += 2.0 * (qd[r] + later);
+                if next < nu {
+                    h[(r, next)] -= 2.0 * later;
+                    h[(next, r)] -= 2.0 * later;
+                }
+            }
+            for r in 0..nf {
+                f[r] -= 2.0 * qd[r] * u_lin[r];
+            }
         }
 
         let mut p = DMatrix::zeros(nu + ns, nu + ns);

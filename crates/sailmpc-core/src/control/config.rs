@@ -147,10 +147,18 @@ pub const MPC_HEEL_W: ParamDef = ParamDef::real(
     "1/rad2",
     "MPC weight on the squared heel beyond MPC_HEEL_MAX (the slack)",
 );
-/// MPC_QD_SAIL: sail rate weight.
+/// MPC_QD_SAIL: sail rate weight. 3, not 0: the model is linearised at the sail applied
+/// last period, and its sail forces are far from linear in the sail angle (drive and heel
+/// peak near the trim, and vanish luffing or stalled). Without a price on moving the sail the
+/// QP, whose sail deviation weight is small, trusted that linearisation over the whole 0-90
+/// deg range: in the sweep's gusts the sail was thrown from one stop to the other from period
+/// to period, the boat lost its way and went astern, and four gusty beats in 8 and 11 m/s ran
+/// out of time. Any weight from 0.3 to 10 cured that; at 1 the offset-free form stopped in
+/// irons five times on the steady 11 m/s beat of tests/sailing.rs, at 3 it does not
+/// (docs/mpc.md).
 pub const MPC_QD_SAIL: ParamDef = ParamDef::real(
     "MPC_QD_SAIL",
-    0.0,
+    3.0,
     0.0,
     1000.0,
     "",

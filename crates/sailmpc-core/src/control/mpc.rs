@@ -375,3 +375,83 @@ impl Controller for Mpc {
         self.fallbacks
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::rk4_step;
+    use crate::scenario::wind::GustSpec;
+    use crate::scenario::WindSpec;
+
+    /// What a gusty close-hauled run did.
+    #[derive(Debug)]
+    struct Beat {
+        /// Periods in which the sail moved more than 30 deg from the last one.
+        sail_jumps: usize,
+        /// Periods spent going astern.
+        astern: usize,
+        /// Distance made good to windward, m.
+        to_windward: f64,
+    }
+
+    /// The collaborative MPC at `config` sailing close-hauled on port tack for 120 s in the
+    /// sweep's gusts of its dead-upwind 11 m/s cell (mean wind from the north, 15 % speed and
+    /// 10 deg direction spread, seed 1100), the heading reference 44 deg (the polar's beat
+    /// angle there) off the wind of the moment, as the sailing guidance steers a beat.
+    fn gusty_beat(config: MpcConfig) -> Beat {
+        let boat = Boat::fujin();
+        let mut wind = WindSpec::constant(11.0, 0.0);
+        wind.gusts = Some(GustSpec {
+            seed: 1100,
+            speed_std: 0.15 * 11.0,
+            direction_std_deg: 10.0,
+            time_scale_s: 8.0,
+        });
+        let field = wind.field();
+        let mut mpc = Mpc::new(boat.clone(), config);
+        let mut state = State {
+            heading: 44f64.to_radians(),
+            surge: 2.0,
+            ..State::default()
+        };
+        let (mut sail_jumps, mut astern) = (0, 0);
+        let mut last_sail = None;
+        for k in 0..240 {
+            let t = 0.5 * f64::from(k);
+            let w = field.at(t);
+            let step = mpc.step(
+                &state,
+                &w,
+                crate::model::wrap_2pi(w.from + 44f64.to_radians()),
+            );
+            if last_sail.is_some_and(|s: f64| (step.input.sail - s).abs() > 30f64.to_radians()) {
+                sail_jumps += 1;
+            }
+            last_sail = Some(step.input.sail);
+            if state.surge < 0.0 {
+                astern += 1;
+            }
+            for i in 0..25 {
+                let w = field.at(t + 0.02 * f64::from(i));
+                state = rk4_step(&boat, &state, &step.input, &w, 0.02);
+            }
+        }
+        Beat {
+            sail_jumps,
+            astern,
+            to_windward: state.north,
+        }
+    }
+
+    #[test]
+    fn in_gusts_the_sail_is_trimmed_not_thrown_from_stop_to_stop() {
+        let params = crate::core_params();
+        let beat = gusty_beat(MpcConfig::from_params(&params, MpcMode::Collaborative));
+        // With MPC_QD_SAIL = 0 the QP trusted the linearisation at last period's sail across
+        // the whole range: 43 moves of more than 30 deg, 81 periods astern, 37 m to windward.
+        // With the default weight (3): 0, 0 and 147 m.
+        assert!(beat.sail_jumps <= 2, "{beat:?}");
+        assert_eq!(beat.astern, 0, "{beat:?}");
+        assert!(beat.to_windward > 100.0, "{beat:?}");
+    }
+}
