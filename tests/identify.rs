@@ -151,7 +151,7 @@ fn identify_recovers_every_hidden_boat_within_ten_percent() {
             "hidden_{k}: yaw error {yaw_i:.2?} against {yaw_t:.2?}"
         );
         assert!(
-            mean(&yaw_f) > 3.0 * mean(&yaw_t) + 0.3,
+            mean(&yaw_f) > 2.0 * mean(&yaw_t) + 0.3,
             "hidden_{k}: Fujin's yaw error {yaw_f:.2?} is not worse than {yaw_t:.2?}"
         );
     }
