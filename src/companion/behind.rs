@@ -13,8 +13,6 @@
 //! link's tap, drained each tick): the flight controller's telemetry and the companion's
 //! commands, what `sailmpc identify` fits a boat to.
 
-use std::fs::File;
-use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -23,7 +21,7 @@ use tokio::sync::mpsc;
 use mavlink::dialects::ardupilotmega::{MavMessage, MavSeverity};
 
 use crate::control::MPC_T;
-use crate::link::Endpoint;
+use crate::link::{Endpoint, Tlog};
 use crate::model::Boat;
 use crate::params::ParamStore;
 use crate::protocol::mission_client::{MissionClient, Outcome};
@@ -69,7 +67,7 @@ const TAP_FRAMES: usize = 1 << 14;
 /// The `.tlog` of the link to the flight controller: the tap of the current link, drained
 /// into the file at each tick.
 struct LinkLog {
-    out: BufWriter<File>,
+    out: Tlog,
     tap: Option<mpsc::Receiver<LinkFrame>>,
     /// Frames lost by the taps of earlier links (a reconnect opens a new one).
     dropped_before: u64,
@@ -77,13 +75,11 @@ struct LinkLog {
 
 impl LinkLog {
     fn create(path: &std::path::Path) -> anyhow::Result<LinkLog> {
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir)?;
-        }
-        let file = File::create(path)
+        // The tap's frames carry their own time: no epoch is added.
+        let out = Tlog::create(path, 0)
             .map_err(|e| anyhow::anyhow!("cannot create the tlog {}: {e}", path.display()))?;
         Ok(LinkLog {
-            out: BufWriter::new(file),
+            out,
             tap: None,
             dropped_before: 0,
         })
@@ -101,7 +97,7 @@ impl LinkLog {
     fn drain(&mut self) -> std::io::Result<()> {
         if let Some(tap) = self.tap.as_mut() {
             while let Ok(frame) = tap.try_recv() {
-                self.out.write_all(&frame.tlog_record())?;
+                self.out.frame_at(frame.unix_us, &frame.bytes)?;
             }
         }
         Ok(())

@@ -42,8 +42,13 @@ impl Tlog {
 
     /// Appends one frame (already encoded) at vehicle time `time_ms`.
     pub fn frame(&mut self, time_ms: u64, bytes: &[u8]) -> io::Result<()> {
-        self.out
-            .write_all(&record(self.epoch_us + time_ms * 1000, bytes))
+        self.frame_at(self.epoch_us + time_ms * 1000, bytes)
+    }
+
+    /// Appends one frame (already encoded) stamped `unix_us` as it is, for frames that carry
+    /// their own time (the vehicle link's tap stamps each with the wall clock).
+    pub fn frame_at(&mut self, unix_us: u64, bytes: &[u8]) -> io::Result<()> {
+        self.out.write_all(&record(unix_us, bytes))
     }
 
     /// Appends a decoded message with its sender's header, re-encoded as MAVLink 2. A

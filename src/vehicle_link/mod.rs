@@ -361,7 +361,7 @@ impl VehicleLink {
     }
 
     /// Starts copying every frame received and sent into a channel of `capacity` frames (the
-    /// caller writes them to a `.tlog` with [`LinkFrame::tlog_record`]); a full channel loses
+    /// caller writes them to a `.tlog` with [`crate::link::Tlog::frame_at`]); a full channel loses
     /// frames (counted) rather than stall the link. Replaces an earlier tap.
     pub fn tap_frames(&mut self, capacity: usize) -> mpsc::Receiver<LinkFrame> {
         let (tx, rx) = mpsc::channel(capacity.max(1));
