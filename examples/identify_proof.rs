@@ -3,7 +3,8 @@
 //! with sensor noise, `identify`'s fit recovers the scale factors from Fujin, and the
 //! collaborative MPC sails the paper's four-point mission and side-wind test three times, the
 //! emulator always on the true boat: with the true boat as its model, with the identified one,
-//! and with Fujin. Prints the README's tables.
+//! and with Fujin. The four-point figures are means over `identify::four_point_starts` (the
+//! scenario's start and eight starts 0.25 m from it). Prints the README's tables.
 //!
 //! `cargo run --release --example identify_proof` (about a minute on two cores).
 
@@ -50,7 +51,7 @@ fn main() -> anyhow::Result<()> {
         ..side.clone()
     };
     let mut defaults = String::from(
-        "| boat | MPC model | four-point at defaults: reached | time (s) | mean roll (deg) | mean deviation (m) | side wind at defaults: steady roll 3 / 5 / 8 m/s (deg) | steady yaw error (deg) | lateral (m) |\n|---|---|---|---|---|---|---|---|---|\n",
+        "| boat | MPC model | four-point at defaults: reached | time (s) | mean roll (deg) | mean deviation (m) | deviation over the starts (m) | side wind at defaults: steady roll 3 / 5 / 8 m/s (deg) | steady yaw error (deg) | lateral (m) |\n|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let params = sailmpc::default_params();
     let kind = ControllerKind::Collaborative;
@@ -127,11 +128,13 @@ fn main() -> anyhow::Result<()> {
         });
         for ((label, _), (sc, tk, df)) in models.iter().zip(&scores) {
             defaults.push_str(&format!(
-                "| {name} | {label} | {}/4 | {:.1} | {:.2} | {:.2} | {} | {} | {:.1} |\n",
+                "| {name} | {label} | {}/4 | {:.1} | {:.2} | {:.2} | {:.2} - {:.2} | {} | {} | {:.1} |\n",
                 df.four_point_reached,
                 df.four_point_time_s,
                 df.four_point_roll,
                 df.four_point_deviation_m,
+                df.four_point_deviation_range_m.0,
+                df.four_point_deviation_range_m.1,
                 df.sidewind_phase_roll
                     .iter()
                     .map(|r| format!("{r:.2}"))

@@ -7,11 +7,10 @@ use std::process::Command;
 
 use mavlink::MavHeader;
 use sailmpc::control::ControllerKind;
-use sailmpc::experiment::SidewindMetrics;
 use sailmpc::identify::{
     add_noise, from_series, identify, manoeuvre_wind, needs, parse_csv_log, parse_tlog,
-    run_with_model, sail_manoeuvre, BaseBoat, Coefficient, FitConfig, FitLog, IdentifyError,
-    LogRequirements, ManoeuvreConfig, SensorNoise,
+    sail_manoeuvre, score, BaseBoat, Coefficient, FitConfig, FitLog, IdentifyError,
+    LogRequirements, ManoeuvreConfig, MissionScore, SensorNoise,
 };
 use sailmpc::model::{wrap_pi, Boat, Input};
 use sailmpc::protocol::servo::ServoMap;
@@ -46,28 +45,30 @@ fn noisy_manoeuvre(boat: &Boat, cfg: &ManoeuvreConfig, seed: u64) -> TimeSeries 
     s
 }
 
-/// The paper's side-wind test at the program's defaults (the scenario's paper `[params]`
-/// removed), the emulator on `boat`, the collaborative MPC predicting with `model`: the steady
-/// |roll| and |yaw error| of each wind phase, deg.
-fn side_wind_at_defaults(boat: &Boat, model: &Boat) -> (Vec<f64>, Vec<f64>) {
-    let path = format!("{}/sitl/sidewind.toml", env!("CARGO_MANIFEST_DIR"));
-    let side = Scenario {
-        boat: boat.clone(),
-        params: Vec::new(),
-        ..Scenario::load(Path::new(&path)).expect("sidewind.toml")
+/// The paper's four-point mission (from its nine starts) and side-wind test at the program's
+/// defaults (the scenarios' paper `[params]` removed), the emulator on `boat`, the
+/// collaborative MPC predicting with `model`.
+fn at_defaults(boat: &Boat, model: &Boat) -> MissionScore {
+    let load = |name: &str| {
+        let path = format!("{}/sitl/{name}.toml", env!("CARGO_MANIFEST_DIR"));
+        Scenario {
+            boat: boat.clone(),
+            params: Vec::new(),
+            ..Scenario::load(Path::new(&path)).expect("a scenario")
+        }
     };
-    let params = side.params_over(&sailmpc::default_params());
-    let run = run_with_model(
-        &side,
+    // The paper's 600 s is too short for the slowest hidden boat.
+    let four = Scenario {
+        duration_s: 1200.0,
+        ..load("four_point")
+    };
+    score(
+        &four,
+        &load("sidewind"),
         model,
         ControllerKind::Collaborative,
-        &params,
-        &mut |_| {},
-    );
-    let mut starts = vec![0.0];
-    starts.extend(side.wind.field().changes());
-    let m = SidewindMetrics::compute(&run.series, &starts, side.duration_s);
-    (m.roll, m.yaw_error)
+        &sailmpc::default_params(),
+    )
 }
 
 fn mean(v: &[f64]) -> f64 {
@@ -137,22 +138,61 @@ fn identify_recovers_every_hidden_boat_within_ten_percent() {
         // heading as the true one does, and Fujin's yaw balance leaves a steady heading error
         // the true model does not have (README "Proof on hidden boats").
         let identified = base.scaled(&ident.fit.scales).expect("a valid boat");
-        let (roll_t, yaw_t) = side_wind_at_defaults(&boat, &boat);
-        let (roll_i, yaw_i) = side_wind_at_defaults(&boat, &identified);
-        let (_, yaw_f) = side_wind_at_defaults(&boat, &Boat::fujin());
-        for (t, i) in roll_t.iter().zip(&roll_i) {
+        let truth_score = at_defaults(&boat, &boat);
+        let ident_score = at_defaults(&boat, &identified);
+        let fujin_score = at_defaults(&boat, &Boat::fujin());
+        let (roll_t, yaw_t) = (
+            &truth_score.sidewind_phase_roll,
+            &truth_score.sidewind_phase_yaw_error,
+        );
+        let (roll_i, yaw_i) = (
+            &ident_score.sidewind_phase_roll,
+            &ident_score.sidewind_phase_yaw_error,
+        );
+        let yaw_f = &fujin_score.sidewind_phase_yaw_error;
+        for (t, i) in roll_t.iter().zip(roll_i) {
             assert!(
                 (i / t - 1.0).abs() < 0.05,
                 "hidden_{k}: steady roll {i:.2} against {t:.2}"
             );
         }
         assert!(
-            (mean(&yaw_i) - mean(&yaw_t)).abs() < 0.1,
+            (mean(yaw_i) - mean(yaw_t)).abs() < 0.1,
             "hidden_{k}: yaw error {yaw_i:.2?} against {yaw_t:.2?}"
         );
         assert!(
-            mean(&yaw_f) > 2.0 * mean(&yaw_t) + 0.3,
+            mean(yaw_f) > 2.0 * mean(yaw_t) + 0.3,
             "hidden_{k}: Fujin's yaw error {yaw_f:.2?} is not worse than {yaw_t:.2?}"
+        );
+        // On the four-point mission the identified model sails within 5 % of the true one in
+        // time, roll and deviation (each a mean over the nine starts), and Fujin's rolls more.
+        for (what, t, i) in [
+            (
+                "time",
+                truth_score.four_point_time_s,
+                ident_score.four_point_time_s,
+            ),
+            (
+                "roll",
+                truth_score.four_point_roll,
+                ident_score.four_point_roll,
+            ),
+            (
+                "deviation",
+                truth_score.four_point_deviation_m,
+                ident_score.four_point_deviation_m,
+            ),
+        ] {
+            assert!(
+                (i / t - 1.0).abs() < 0.05,
+                "hidden_{k}: four-point {what} {i:.2} against {t:.2}"
+            );
+        }
+        assert!(
+            fujin_score.four_point_roll > 1.05 * truth_score.four_point_roll,
+            "hidden_{k}: Fujin's four-point roll {:.2} is not above {:.2}",
+            fujin_score.four_point_roll,
+            truth_score.four_point_roll
         );
     }
     // The intervals hold the truth about as often as a 95 % interval should (the independent-

@@ -24,7 +24,7 @@ pub use csv_log::{parse_csv_log, CsvLogError};
 pub use fit::{fit, FitConfig, FitError, FitResult};
 pub use log::{FitLog, LogProblem, LogRequirements, LogSample};
 pub use manoeuvre::{Manoeuvre, ManoeuvreConfig};
-pub use missions::{run_with_model, score, MissionScore};
+pub use missions::{four_point_starts, run_with_model, score, MissionScore, START_SPREAD_M};
 pub use pipeline::{identify, needs, Identification, IdentifyError};
 pub use predict::{predict, PredictionConfig, CHANNELS};
 pub use report::{fit_figure_svg, identified_boat_toml, report_markdown};
