@@ -2,8 +2,13 @@
 //! fit's log. The messages are folded by the companion's own `VehicleView` (ATTITUDE,
 //! GLOBAL_POSITION_INT / LOCAL_POSITION_NED, WIND, NAMED_VALUE_FLOAT AppWndSpd / AppWndDir,
 //! SERVO_OUTPUT_RAW), so a log is read exactly as the companion reads the live link; the
-//! servo pulses become angles through the emulator's (ArduPilot sailboat SITL's) servo maps,
-//! SERVO1 the rudder and SERVO4 the mainsail. A sample is taken when attitude and velocity have
+//! servo pulses become angles through the emulator's (ArduPilot sailboat SITL's) servo maps.
+//! The rudder is the output whose SERVOn_FUNCTION is 26 (ground steering) and the mainsail the
+//! one with 89, as the log's PARAM_VALUEs say (a ground station fetches every parameter when it
+//! connects, so ArduPilot's tlogs hold them); without them SERVO1 and SERVO4, the SITL
+//! sailboat's outputs (ArduPilot's `sailboat.parm`). A log whose parameters give the default
+//! output another function and no output the one sought is refused: its pulses would be some
+//! other servo's. A sample is taken when attitude and velocity have
 //! both been updated, at most one every `SAMPLE_INTERVAL_MS`, from the first instant every
 //! stream has been heard; a channel that stops or never comes is NaN, which the log check
 //! reports.
@@ -27,6 +32,7 @@ use crate::companion::behind::{COMMANDED_RUDDER, COMMANDED_SAIL};
 use crate::link::Decoder;
 use crate::model::{Input, State, TrueWind};
 use crate::protocol::named_value::float_name;
+use crate::protocol::params::param_name;
 use crate::protocol::servo::{ServoMap, RUDDER_CHANNEL, SAIL_CHANNEL};
 use crate::vehicle_link::view::{VehicleView, AUTOPILOT_COMPONENT};
 use crate::vehicle_link::COMPANION_COMPONENT;
@@ -45,6 +51,12 @@ const SPARSE_SHARE: f64 = 0.05;
 const COMMAND_FRESH_MS: u64 = 2000;
 /// Two pulses within this many us are the same command.
 const PULSE_MATCH_US: f64 = 2.0;
+/// ArduPilot's SERVOn_FUNCTION for ground steering: a sailboat's rudder (SRV_Channel k_steering).
+pub const FUNCTION_GROUND_STEERING: i32 = 26;
+/// ArduPilot's SERVOn_FUNCTION for the mainsail sheet (SRV_Channel k_mainsail_sheet).
+pub const FUNCTION_MAINSAIL: i32 = 89;
+/// Outputs SERVO_OUTPUT_RAW reports (servo1_raw..servo16_raw).
+const OUTPUTS: u8 = 16;
 
 /// Why a tlog was refused.
 #[derive(Debug, thiserror::Error)]
@@ -74,6 +86,75 @@ pub enum TlogError {
         /// The longest interval accepted, s.
         max_s: f64,
     },
+    /// The log's SERVOn_FUNCTION parameters give no output the rudder's or the sail's function.
+    #[error("tlog: the log's parameters give no output SERVOn_FUNCTION {function} ({role}), and SERVO{default}_FUNCTION is {found}: the {role}'s pulses are not in SERVO_OUTPUT_RAW where identify would look")]
+    NoServoFunction {
+        /// "rudder (ground steering)" or "mainsail".
+        role: &'static str,
+        /// The function sought.
+        function: i32,
+        /// The output used without parameters.
+        default: u8,
+        /// That output's function in the log.
+        found: i32,
+    },
+}
+
+/// The outputs the rudder and the mainsail are on (1..=16).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ServoChannels {
+    /// The rudder's output (SERVOn_FUNCTION 26).
+    pub rudder: u8,
+    /// The mainsail's output (SERVOn_FUNCTION 89).
+    pub sail: u8,
+}
+
+/// SERVOn_FUNCTION of each output as the log's PARAM_VALUEs give it (the last one of each).
+#[derive(Debug, Default)]
+struct OutputFunctions([Option<i32>; OUTPUTS as usize]);
+
+impl OutputFunctions {
+    fn fold(&mut self, name: &str, value: f32) {
+        let n = name
+            .strip_prefix("SERVO")
+            .and_then(|r| r.strip_suffix("_FUNCTION"))
+            .and_then(|n| n.parse::<u8>().ok());
+        if let Some(n) = n.filter(|n| (1..=OUTPUTS).contains(n)) {
+            if value.is_finite() {
+                // ArduPilot sends its integer parameters as floats holding the integer.
+                self.0[usize::from(n - 1)] = Some(value.round() as i32);
+            }
+        }
+    }
+
+    /// The output with `function` (the lowest, if several), else `default` unless the log says
+    /// `default` does something else.
+    fn channel(&self, function: i32, default: u8, role: &'static str) -> Result<u8, TlogError> {
+        if let Some(i) = self.0.iter().position(|&f| f == Some(function)) {
+            // i < OUTPUTS = 16, so it fits.
+            return Ok(i as u8 + 1);
+        }
+        match self.0[usize::from(default - 1)] {
+            Some(found) => Err(TlogError::NoServoFunction {
+                role,
+                function,
+                default,
+                found,
+            }),
+            None => Ok(default),
+        }
+    }
+
+    fn channels(&self) -> Result<ServoChannels, TlogError> {
+        Ok(ServoChannels {
+            rudder: self.channel(
+                FUNCTION_GROUND_STEERING,
+                RUDDER_CHANNEL,
+                "rudder (ground steering)",
+            )?,
+            sail: self.channel(FUNCTION_MAINSAIL, SAIL_CHANNEL, "mainsail")?,
+        })
+    }
 }
 
 /// Rudder and mainsail pulses at a vehicle time, us.
@@ -221,6 +302,19 @@ pub fn parse_tlog(bytes: &[u8]) -> Result<FitLog, TlogError> {
         })
         .and_then(|(h, _)| u8::try_from(h.system_id).ok())
         .ok_or(TlogError::NoAttitude)?;
+    // The outputs from the whole log's parameters first: a ground station fetches them while
+    // the telemetry already streams, so the first reports come before them.
+    let mut functions = OutputFunctions::default();
+    for (h, m) in &messages {
+        if let MavMessage::PARAM_VALUE(p) = m {
+            let from_autopilot = u8::try_from(h.system_id).ok() == Some(sysid)
+                && h.component_id == AUTOPILOT_COMPONENT;
+            if let Some(name) = param_name(&p.param_id).filter(|_| from_autopilot) {
+                functions.fold(name, p.param_value);
+            }
+        }
+    }
+    let channels = functions.channels()?;
     let mut view = VehicleView::new(sysid);
     let (rudder_map, sail_map) = (ServoMap::rudder(), ServoMap::mainsail());
     let mut samples = Vec::new();
@@ -251,8 +345,8 @@ pub fn parse_tlog(bytes: &[u8]) -> Result<FitLog, TlogError> {
             let pwm = |ch: u8| f64::from(p.value[usize::from(ch - 1)]);
             reports.push(Pulses {
                 t_ms: p.time_ms,
-                rudder: pwm(RUDDER_CHANNEL),
-                sail: pwm(SAIL_CHANNEL),
+                rudder: pwm(channels.rudder),
+                sail: pwm(channels.sail),
             });
         }
         // A sample once both attitude and velocity are newer than the last sample's: sampling
@@ -335,4 +429,160 @@ fn complete(s: &LogSample) -> bool {
         && s.input.rudder.is_finite()
         && s.wind.speed.is_finite()
         && s.wind.from.is_finite()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::link::Framer;
+    use crate::protocol::params::param_id;
+    use mavlink::dialects::ardupilotmega::{
+        MavParamType, ATTITUDE_DATA, LOCAL_POSITION_NED_DATA, PARAM_VALUE_DATA,
+        SERVO_OUTPUT_RAW_DATA, WIND_DATA,
+    };
+    use mavlink::MavHeader;
+
+    fn record(out: &mut Vec<u8>, t_ms: u64, msg: &MavMessage) {
+        let header = MavHeader {
+            system_id: 1,
+            component_id: AUTOPILOT_COMPONENT,
+            sequence: 0,
+        };
+        out.extend_from_slice(&(t_ms * 1000).to_be_bytes());
+        out.extend_from_slice(&Framer::frame_as(header, msg));
+    }
+
+    /// 3 s of a boat at 1 m/s with SERVO_OUTPUT_RAW at 10 Hz: 1000 us on SERVO1, 1700 on
+    /// SERVO2, 2000 on SERVO4, 1500 on SERVO6; then (as a ground station's parameter fetch
+    /// comes after the first telemetry) the PARAM_VALUEs `params`.
+    fn log(params: &[(&str, f32)]) -> Vec<u8> {
+        let mut out = Vec::new();
+        for k in 0..30u32 {
+            let t = k * 100;
+            let at = u64::from(t);
+            let msgs = [
+                MavMessage::ATTITUDE(ATTITUDE_DATA {
+                    time_boot_ms: t,
+                    yaw: 0.5,
+                    ..Default::default()
+                }),
+                MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+                    time_boot_ms: t,
+                    vx: 1.0,
+                    ..Default::default()
+                }),
+                MavMessage::WIND(WIND_DATA {
+                    direction: 270.0,
+                    speed: 3.0,
+                    speed_z: 0.0,
+                }),
+                MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
+                    time_usec: t * 1000,
+                    servo1_raw: 1000,
+                    servo2_raw: 1700,
+                    servo4_raw: 2000,
+                    servo6_raw: 1500,
+                    ..Default::default()
+                }),
+            ];
+            for m in &msgs {
+                record(&mut out, at, m);
+            }
+        }
+        for (i, (name, value)) in params.iter().enumerate() {
+            let m = MavMessage::PARAM_VALUE(PARAM_VALUE_DATA {
+                param_value: *value,
+                param_count: 1000,
+                param_index: i as u16,
+                param_id: param_id(name),
+                param_type: MavParamType::MAV_PARAM_TYPE_INT8,
+            });
+            record(&mut out, 3000, &m);
+        }
+        out
+    }
+
+    fn inputs_deg(bytes: &[u8]) -> Vec<(f64, f64)> {
+        let log = parse_tlog(bytes).expect("the log parses");
+        assert!(log.samples.len() > 20, "{} samples", log.samples.len());
+        log.samples
+            .iter()
+            .map(|s| (s.input.rudder.to_degrees(), s.input.sail.to_degrees()))
+            .collect()
+    }
+
+    #[test]
+    fn outputs_follow_the_servo_function_parameters() {
+        let bytes = log(&[
+            ("SERVO1_FUNCTION", 0.0),
+            ("SERVO2_FUNCTION", 26.0),
+            ("SERVO4_FUNCTION", 0.0),
+            ("SERVO6_FUNCTION", 89.0),
+        ]);
+        // SERVO2 1700 us: 0.4 of the rudder's +35 deg; SERVO6 1500 us: boom at 45 deg.
+        for (rudder, sail) in inputs_deg(&bytes) {
+            assert!((rudder - 14.0).abs() < 1e-9, "rudder {rudder} deg");
+            assert!((sail - 45.0).abs() < 1e-9, "sail {sail} deg");
+        }
+    }
+
+    #[test]
+    fn without_parameters_servo1_is_the_rudder_and_servo4_the_sail() {
+        for (rudder, sail) in inputs_deg(&log(&[])) {
+            assert!((rudder + 35.0).abs() < 1e-9, "rudder {rudder} deg");
+            assert!((sail - 90.0).abs() < 1e-9, "sail {sail} deg");
+        }
+    }
+
+    #[test]
+    fn the_sitl_sailboat_parameters_keep_servo1_and_servo4() {
+        let bytes = log(&[
+            ("SERVO1_FUNCTION", 26.0),
+            ("SERVO3_FUNCTION", 70.0),
+            ("SERVO4_FUNCTION", 89.0),
+            ("SERVO5_FUNCTION", 137.0),
+        ]);
+        for (rudder, sail) in inputs_deg(&bytes) {
+            assert!((rudder + 35.0).abs() < 1e-9 && (sail - 90.0).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn a_log_whose_rudder_output_does_something_else_is_refused() {
+        let bytes = log(&[("SERVO1_FUNCTION", 70.0), ("SERVO4_FUNCTION", 89.0)]);
+        match parse_tlog(&bytes) {
+            Err(TlogError::NoServoFunction {
+                function: 26,
+                default: 1,
+                found: 70,
+                ..
+            }) => {}
+            other => panic!("expected NoServoFunction, got {other:?}"),
+        }
+        let msg = parse_tlog(&bytes).map(|_| ()).unwrap_err().to_string();
+        assert!(
+            msg.contains("SERVOn_FUNCTION 26") && msg.contains("SERVO1_FUNCTION is 70"),
+            "{msg}"
+        );
+    }
+
+    #[test]
+    fn parameters_of_another_component_are_not_the_autopilot_s() {
+        let mut bytes = log(&[]);
+        let header = MavHeader {
+            system_id: 1,
+            component_id: COMPANION_COMPONENT,
+            sequence: 0,
+        };
+        let m = MavMessage::PARAM_VALUE(PARAM_VALUE_DATA {
+            param_value: 70.0,
+            param_count: 1,
+            param_index: 0,
+            param_id: param_id("SERVO1_FUNCTION"),
+            param_type: MavParamType::MAV_PARAM_TYPE_INT8,
+        });
+        bytes.extend_from_slice(&3_000_000u64.to_be_bytes());
+        bytes.extend_from_slice(&Framer::frame_as(header, &m));
+        assert!(parse_tlog(&bytes).is_ok());
+    }
 }
