@@ -9,8 +9,8 @@ use mavlink::MavHeader;
 use sailmpc::control::ControllerKind;
 use sailmpc::identify::{
     add_noise, from_series, identify, manoeuvre_wind, needs, parse_csv_log, parse_tlog,
-    sail_manoeuvre, score, BaseBoat, Coefficient, FitConfig, FitLog, IdentifyError,
-    LogRequirements, ManoeuvreConfig, MissionScore, SensorNoise,
+    report_markdown, sail_manoeuvre, score, BaseBoat, Coefficient, FitConfig, FitLog, Held,
+    IdentifyError, LogRequirements, ManoeuvreConfig, MissionScore, SensorNoise,
 };
 use sailmpc::model::{wrap_pi, Boat, Input};
 use sailmpc::protocol::servo::ServoMap;
@@ -551,4 +551,49 @@ fn a_coefficient_the_log_cannot_see_is_told_what_the_log_lacked() {
     for c in Coefficient::ALL {
         assert!(needs(&log, c).starts_with(c.slug()));
     }
+}
+
+#[test]
+fn the_report_says_why_each_held_coefficient_was_held() {
+    // A log in which the boat never heels (as ArduPilot's SITL sailboat logs): the roll
+    // coefficients are not fitted, and the report says so rather than blaming a first pass.
+    // (The zeroed heel is a lie about a boat that did heel; the fit absorbs it in the yaw
+    // coefficients. Only the report's account of what was held is checked here.)
+    let mut log = from_series(&noisy_manoeuvre(
+        &Boat::fujin(),
+        &ManoeuvreConfig::default(),
+        3,
+    ));
+    for s in &mut log.samples {
+        s.state.heel = 0.0;
+        s.state.roll_rate = 0.0;
+    }
+    let cfg = FitConfig {
+        free: vec![
+            Coefficient::Rudder,
+            Coefficient::YawDamping,
+            Coefficient::Gm,
+        ],
+        ..FitConfig::default()
+    };
+    let ident = identify(
+        &BaseBoat::fujin(),
+        &log,
+        &LogRequirements::default(),
+        &cfg,
+        &|_| {},
+    )
+    .expect("rudder and yaw damping are seen");
+    assert_eq!(ident.held, vec![(Coefficient::Gm, Held::Unseen)]);
+    let report = report_markdown(&ident);
+    println!("{report}");
+    assert!(
+        report.contains("| gm | 1.000 (held) | not fitted: the log does not show it | no |"),
+        "{report}"
+    );
+    assert!(
+        report.contains("gm: never fitted, the log does not show their motion at all")
+            && !report.contains("first pass (every coefficient free)"),
+        "{report}"
+    );
 }

@@ -25,7 +25,7 @@ pub use fit::{fit, FitConfig, FitError, FitResult};
 pub use log::{FitLog, LogProblem, LogRequirements, LogSample};
 pub use manoeuvre::{Manoeuvre, ManoeuvreConfig};
 pub use missions::{four_point_starts, run_with_model, score, MissionScore, START_SPREAD_M};
-pub use pipeline::{identify, needs, Identification, IdentifyError};
+pub use pipeline::{identify, needs, Held, Identification, IdentifyError};
 pub use predict::{predict, PredictionConfig, CHANNELS};
 pub use report::{fit_figure_svg, identified_boat_toml, report_markdown};
 pub use sim_log::{add_noise, from_series, manoeuvre_wind, sail_manoeuvre, SensorNoise};

@@ -23,12 +23,24 @@ pub struct Identification {
     pub fit: FitResult,
     /// Its uncertainty.
     pub uncertainty: Uncertainty,
-    /// Coefficients the first pass could not determine, held at the base boat's value.
-    pub held: Vec<Coefficient>,
+    /// Coefficients held at the base boat's value, and why.
+    pub held: Vec<(Coefficient, Held)>,
     /// The first pass's uncertainty (every coefficient free), for the report.
     pub first_pass: Uncertainty,
     /// For each held coefficient, what the log lacked to see it (`needs`).
     pub missing: Vec<(Coefficient, String)>,
+}
+
+/// Why a coefficient was held at the base boat's value.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Held {
+    /// Never fitted: the log does not show its motion at all ([`unseen`]).
+    Unseen,
+    /// The first pass (every other coefficient free) left its interval too wide.
+    FirstPass,
+    /// Determined by the first pass, but its interval grew too wide in a refit with the
+    /// undetermined ones held; the refit's 95 % interval.
+    Refit((f64, f64)),
 }
 
 /// Why an identification was refused.
@@ -110,10 +122,15 @@ pub fn identify(
     if identified.is_empty() {
         return Err(nothing(&first_unc));
     }
-    let mut held: Vec<Coefficient> = unseen_why
+    let mut held: Vec<(Coefficient, Held)> = unseen_why
         .iter()
-        .map(|(c, _)| *c)
-        .chain(cfg.free.iter().copied().filter(|c| !identified.contains(c)))
+        .map(|(c, _)| (*c, Held::Unseen))
+        .chain(
+            cfg.free
+                .iter()
+                .filter(|c| !identified.contains(c))
+                .map(|&c| (c, Held::FirstPass)),
+        )
         .collect();
     let (mut fit_now, mut unc_now, mut free) = (first, first_unc.clone(), identified);
     // Refit with only the identified ones until every free one stays identified: held back,
@@ -128,11 +145,11 @@ pub fn identify(
             };
             fit_now = fit(base, log, &pass_cfg, progress)?;
             unc_now = uncertainty(&fit_now);
-            let lost: Vec<Coefficient> = unc_now
+            let lost: Vec<(Coefficient, Held)> = unc_now
                 .estimates
                 .iter()
                 .filter(|e| !e.identified)
-                .map(|e| e.coefficient)
+                .map(|e| (e.coefficient, Held::Refit(e.interval)))
                 .collect();
             if lost.is_empty() {
                 break;
@@ -140,7 +157,7 @@ pub fn identify(
             if lost.len() == free.len() {
                 return Err(nothing(&unc_now));
             }
-            free.retain(|c| !lost.contains(c));
+            free.retain(|c| !lost.iter().any(|(l, _)| l == c));
             held.extend(lost);
         }
     }
@@ -149,8 +166,8 @@ pub fn identify(
         .cloned()
         .chain(
             held.iter()
-                .filter(|c| !unseen_why.iter().any(|(u, _)| u == *c))
-                .map(|&c| (c, needs(log, c))),
+                .filter(|(_, why)| *why != Held::Unseen)
+                .map(|&(c, _)| (c, needs(log, c))),
         )
         .collect();
     Ok(Identification {

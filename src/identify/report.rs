@@ -11,7 +11,7 @@ use crate::plot::{Figure, Panel, Series};
 use super::coefficients::{BaseBoat, ScaleError};
 use super::fit::FitConfig;
 use super::log::FitLog;
-use super::pipeline::Identification;
+use super::pipeline::{Held, Identification};
 use super::predict::predict;
 use super::uncertainty::{CORRELATION_FLAG, IDENTIFIED_HALF_WIDTH};
 
@@ -79,17 +79,21 @@ pub fn report_markdown(ident: &Identification) -> String {
             if e.identified { "yes" } else { "no" }
         );
     }
-    for c in &ident.held {
-        let first = ident
-            .first_pass
-            .estimates
-            .iter()
-            .find(|e| e.coefficient == *c)
-            .map(|e| format!("{:.3} - {:.3}", e.interval.0, e.interval.1))
-            .unwrap_or_default();
+    for (c, why) in &ident.held {
+        let interval = match why {
+            Held::Unseen => "not fitted: the log does not show it".to_string(),
+            Held::FirstPass => ident
+                .first_pass
+                .estimates
+                .iter()
+                .find(|e| e.coefficient == *c)
+                .map(|e| format!("first pass {:.3} - {:.3}", e.interval.0, e.interval.1))
+                .unwrap_or_default(),
+            Held::Refit((lo, hi)) => format!("refit {lo:.3} - {hi:.3}"),
+        };
         let _ = writeln!(
             s,
-            "| {} | {:.3} (held) | first pass {first} | no |",
+            "| {} | {:.3} (held) | {interval} | no |",
             c.slug(),
             fit.scales.get(*c)
         );
@@ -106,7 +110,7 @@ pub fn report_markdown(ident: &Identification) -> String {
     let unidentified: Vec<&str> = ident
         .held
         .iter()
-        .map(|c| c.slug())
+        .map(|(c, _)| c.slug())
         .chain(
             unc.estimates
                 .iter()
@@ -119,11 +123,10 @@ pub fn report_markdown(ident: &Identification) -> String {
     } else {
         let _ = writeln!(
             s,
-            "Not identified by this log: {}. The first pass (every coefficient free) left their \
-             intervals wider than +-{:.0} %, so they are held at the base boat's value and the \
-             others fitted again. What the log lacks to see them:\n",
+            "Not identified by this log: {}. They are held at the base boat's value: {}. What \
+             the log lacks to see them:\n",
             unidentified.join(", "),
-            IDENTIFIED_HALF_WIDTH * 100.0
+            held_reasons(ident)
         );
         for (_, why) in &ident.missing {
             let _ = writeln!(s, "- {why}");
@@ -231,4 +234,39 @@ pub fn fit_figure_svg(base: &Boat, fitted: &Boat, log: &FitLog, cfg: &FitConfig)
     .columns(1)
     .size(1100.0, 260.0)
     .to_svg()
+}
+
+/// Why the held coefficients were held, grouped: "a, b: why; c: why".
+fn held_reasons(ident: &Identification) -> String {
+    let group = |pick: fn(&Held) -> bool, why: String| {
+        let names: Vec<&str> = ident
+            .held
+            .iter()
+            .filter(|(_, h)| pick(h))
+            .map(|(c, _)| c.slug())
+            .collect();
+        (!names.is_empty()).then(|| format!("{}: {why}", names.join(", ")))
+    };
+    let limit = IDENTIFIED_HALF_WIDTH * 100.0;
+    [
+        group(
+            |h| *h == Held::Unseen,
+            "never fitted, the log does not show their motion at all".to_string(),
+        ),
+        group(
+            |h| *h == Held::FirstPass,
+            format!("the first pass (every coefficient free) left their intervals wider than +-{limit:.0} %"),
+        ),
+        group(
+            |h| matches!(h, Held::Refit(_)),
+            format!(
+                "determined by the first pass, but wider than +-{limit:.0} % once the others \
+                 were held, so fitted no further"
+            ),
+        ),
+    ]
+    .into_iter()
+    .flatten()
+    .collect::<Vec<_>>()
+    .join("; ")
 }
