@@ -55,8 +55,12 @@ pub struct Layout {
 pub struct Targets {
     /// The measured state.
     pub x0: Motion,
-    /// The input the model is linearised at (also the one applied last period).
+    /// The input the model is linearised at: the one applied last period, a luffing sail taken
+    /// at its luff (`mpc::effective_input`); the rate term's u(k-1).
     pub u_lin: InputVector,
+    /// The input applied last period as the servos hold it: the slew limit's u(k-1) (a
+    /// servo eased past the luff must still travel back from where it is).
+    pub u_last: InputVector,
     /// The desired input (u_d), which held channels sit at.
     pub u_desired: InputVector,
     /// Weighted outputs.
@@ -217,7 +221,8 @@ impl Layout {
         let r = stack(&t.input_weight);
         h.set_diagonal(&(h.diagonal() + &r * 2.0));
         f -= r.component_mul(&u_d) * 2.0;
-        // The rate term sum_i qd (u_i - u_(i-1))^2, u_(-1) the last applied input: written out
+        // The rate term sum_i qd (u_i - u_(i-1))^2, u_(-1) = u_lin (the last input as the sail's
+        // forces see it): written out
         // as the band it is (each u_i meets only its neighbours in time, nf entries away)
         // rather than as D' Qd D with the dense difference operator D, which cost the default
         // step (MPC_QD_SAIL = 1) as much as the rest of condensing.
@@ -252,7 +257,7 @@ impl Layout {
         for (_, ch) in self.slewed() {
             for i in 0..n {
                 let step = self.slew_per_step[ch];
-                let last = if i == 0 { t.u_lin[ch] } else { 0.0 };
+                let last = if i == 0 { t.u_last[ch] } else { 0.0 };
                 b[row] = step + last;
                 b[row + 1] = step - last;
                 row += 2;
@@ -316,6 +321,7 @@ mod tests {
         let targets = Targets {
             x0: motion(&state),
             u_lin: input_vector(&u),
+            u_last: input_vector(&u),
             u_desired: input_vector(&u),
             outputs: vec![Output {
                 state: HEADING,

@@ -53,7 +53,8 @@ pub struct MpcStep {
 /// What one period asks for: the linearisation input and the targets of the cost.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Period {
-    /// The input the model is linearised at: the one applied last period.
+    /// The input the model is linearised at: the one applied last period, its sail taken no
+    /// further out than the luffing angle (`effective_input`).
     pub u_lin: Input,
     /// The desired input u_d.
     pub desired: Input,
@@ -141,10 +142,11 @@ impl Mpc {
             .boat
             .optimal_sail(aw.angle)
             .clamp(c.sail_min, c.sail_max);
-        let u_lin = self.last_input.unwrap_or(Input {
+        let u_last = self.last_input.unwrap_or(Input {
             sail: sail_opt,
             rudder: 0.0,
         });
+        let u_lin = effective_input(u_last, aw.angle, c.sail_min);
         let mut yaw_target = heading_ref;
         // A tack or gybe flips the weather helm, so what was learnt on one side is wrong on
         // the other: start again.
@@ -205,6 +207,7 @@ impl Mpc {
         let targets = Targets {
             x0: motion(state),
             u_lin: input_vector(&u_lin),
+            u_last: input_vector(&u_last),
             u_desired: input_vector(&desired),
             outputs,
             input_weight: InputVector::new(c.r_sail, c.r_rudder),
@@ -327,6 +330,22 @@ impl Mpc {
         } else {
             0.0
         }
+    }
+}
+
+/// The input as the sail's forces see it: a boom eased past the apparent wind angle (`awa`,
+/// rad, either side) is luffing, and the lift/drag table holds its angle of attack at zero
+/// there, so every angle beyond the luff gives the forces of the luff itself. Linearised out
+/// there, the sail's column of B is zero: the QP sees no drive to gain by sheeting in, only
+/// the weak pull of MPC_QU_SAIL against the rate weight, and a sail thrown out by a gust
+/// stays out while the boat stops and goes astern (the sweep's gusty 11 m/s beats with 30 %
+/// more sail drag than the model knows). Taken at the luff, the same forces are linearised
+/// where sheeting in drives the boat, and the rate term measures the next move from where the
+/// sail starts to work. Never below `sail_min`, the closest the boom can come in.
+pub(crate) fn effective_input(last: Input, awa: f64, sail_min: f64) -> Input {
+    Input {
+        sail: last.sail.min(awa.abs().max(sail_min)),
+        ..last
     }
 }
 
@@ -453,5 +472,54 @@ mod tests {
         assert!(beat.sail_jumps <= 2, "{beat:?}");
         assert_eq!(beat.astern, 0, "{beat:?}");
         assert!(beat.to_windward > 100.0, "{beat:?}");
+    }
+
+    #[test]
+    fn a_sail_eased_past_the_luff_is_sheeted_back_in_at_once() {
+        // Close-hauled on port tack in 11 m/s, the boom left at 70 deg by the last period (a
+        // gust's easing) with the apparent wind 39 deg off the bow: the sail is luffing.
+        let boat = Boat::fujin();
+        let params = crate::core_params();
+        let config = MpcConfig::from_params(&params, MpcMode::Collaborative);
+        let wind = TrueWind::from_degrees(11.0, 0.0);
+        let state = State {
+            heading: 44f64.to_radians(),
+            heel: 0.1,
+            surge: 1.5,
+            ..State::default()
+        };
+        let awa = apparent_wind(&state, &wind).angle.abs();
+        let eased = Input::from_degrees(70.0, 0.0);
+        assert!(eased.sail > awa + 0.3, "the test needs a luffing sail");
+        let mut mpc = Mpc::new(boat, config);
+        mpc.last_input = Some(eased);
+        let period = mpc.prepare(&state, &wind, state.heading);
+        assert!(
+            (period.u_lin.sail - awa).abs() < 1e-12,
+            "linearised at the luff"
+        );
+        let step = mpc.step(&state, &wind, state.heading);
+        // Linearised at 70 deg the sail's column of B was zero and the QP moved the boom only
+        // to 61.5 deg, still luffing; linearised at the luff it sheets in to 34.8 deg.
+        assert!(
+            step.input.sail < awa,
+            "sail {:.1} deg, apparent wind {:.1} deg",
+            step.input.sail.to_degrees(),
+            awa.to_degrees()
+        );
+        assert_eq!(step.status, QpStatus::Solved);
+    }
+
+    #[test]
+    fn the_effective_input_caps_only_a_luffing_sail() {
+        let u = Input::from_degrees(30.0, 5.0);
+        assert_eq!(effective_input(u, 0.9, 0.0), u, "not luffing: unchanged");
+        assert_eq!(effective_input(u, -0.4, 0.0).sail, 0.4, "either side");
+        assert_eq!(effective_input(u, -0.4, 0.0).rudder, u.rudder);
+        assert_eq!(
+            effective_input(u, 0.05, 0.2).sail,
+            0.2,
+            "never below sail_min"
+        );
     }
 }
