@@ -522,4 +522,29 @@ mod tests {
             "never below sail_min"
         );
     }
+
+    #[test]
+    fn a_slewed_sail_comes_in_from_the_servos_angle_not_the_luffs() {
+        // As above, with a sail servo of 20 deg/s (10 deg a period): the rate weight counts
+        // from the luff, but the servo still has to travel back from 70 deg.
+        let params = crate::core_params();
+        let mut config = MpcConfig::from_params(&params, MpcMode::Collaborative);
+        config.sail_slew = 20f64.to_radians();
+        let wind = TrueWind::from_degrees(11.0, 0.0);
+        let state = State {
+            heading: 44f64.to_radians(),
+            heel: 0.1,
+            surge: 1.5,
+            ..State::default()
+        };
+        let mut mpc = Mpc::new(Boat::fujin(), config);
+        mpc.last_input = Some(Input::from_degrees(70.0, 0.0));
+        let step = mpc.step(&state, &wind, state.heading);
+        assert_eq!(step.status, QpStatus::Solved);
+        let sail = step.input.sail.to_degrees();
+        assert!(
+            (sail - 60.0).abs() < 1e-6,
+            "sail {sail:.3} deg: one slew step in"
+        );
+    }
 }
