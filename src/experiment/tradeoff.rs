@@ -421,7 +421,7 @@ fn defaults_note(curves: &[Curve]) -> String {
          the heel bound costs nothing until the heel reaches it and then holds it on the model's speed-against-heel frontier (compare the 8 m/s surge with the polar's above). \
          12 deg is the paper's collaborative heel at 8 m/s, so the default keeps the paper's heel where it matters and sails as fast as the model allows there. \
          The rudder-rate weight (MPC_QD_RUD = 10) is the one change that moved the four-point curve, faster at every heel bound, but it speeds separated up as much, and it widens the companion's final approach to a loiter point past that test's 10.5 m (10.6-10.7 m at MPC_QD_RUD = 5-10), so it is there to set and off by default. The sail-rate weight costs a little on these steady tests (the defaults' point, with it, against the heel-bound curve at 12 deg, without) but keeps the QP near its linearisation in gusts, where at 0 it threw the sail from stop to stop and lost four gusty beats of the sweep (docs/mpc.md). \
-         A boat that must stay flatter in light air sets MPC_HEEL_MAX lower: 4-4.1 deg (with MPC_QD_SAIL = 0) meets the four-point target above. \
+         A boat that must stay flatter in light air sets MPC_HEEL_MAX lower: the settings that meet the four-point target are listed above. \
          The defaults' point: four points {:.1} s, max |roll| {:.2} deg; side wind 8 m/s {:.2} deg at {:.2} m/s.\n",
         p.arrival_s, p.roll_max, p.sidewind_roll, p.sidewind_surge
     )
