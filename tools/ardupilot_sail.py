@@ -76,22 +76,9 @@ os.environ.setdefault("MAVLINK20", "1")
 
 import ardupilot_fc  # noqa: E402
 from ardupilot_fc import AUTO, FC, FC_COMPID, FC_SYSID, M  # noqa: E402
+from wpl import read_wpl  # noqa: E402  (tools/, beside this script)
 
 EARTH_R = 6378137.0  # m, WGS84 equatorial radius (flat-earth conversion)
-
-
-def read_wpl(path):
-    """QGC WPL 110 -> [(seq, lat, lon, cmd, param2)]."""
-    lines = Path(path).read_text().split("\n")
-    if not lines or not lines[0].startswith("QGC WPL"):
-        raise SystemExit(f"{path}: not a QGC WPL file")
-    items = []
-    for line in lines[1:]:
-        f = line.split()
-        if len(f) < 12:
-            continue
-        items.append((int(f[0]), float(f[8]), float(f[9]), int(f[3]), float(f[5])))
-    return items
 
 
 def ne(lat0, lon0, lat, lon):
@@ -156,8 +143,8 @@ class Run:
         self.out = Path(args.out)
         self.out.mkdir(parents=True, exist_ok=True)
         self.items = read_wpl(args.waypoints)
-        self.home = (self.items[0][1], self.items[0][2])
-        self.marks = [(lat, lon) for _, lat, lon, _, _ in self.items[1:]]
+        self.home = (self.items[0].lat, self.items[0].lon)
+        self.marks = [(i.lat, i.lon) for i in self.items[1:]]
         self.comp_proc = None
         self.comp_log = None
         self.summary = {"command": " ".join(shlex.quote(x) for x in sys.argv),

@@ -52,6 +52,8 @@ from pathlib import Path
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
+from wpl import read_wpl  # noqa: E402  (tools/, beside this script)
+
 M = mavutil.mavlink
 REPO = Path(__file__).resolve().parents[1]
 ARDUPILOT = Path(os.environ.get("SAILMPC_ARDUPILOT", REPO.parent / "shared" / "ardupilot"))
@@ -59,19 +61,6 @@ HOME = "36.0664,120.37,0,0"
 MANUAL, AUTO = 0, 10  # Rover/mode.h
 KEEP = {"HEARTBEAT", "ATTITUDE", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED",
         "SERVO_OUTPUT_RAW", "WIND", "NAMED_VALUE_FLOAT"}
-
-
-def read_wpl(path):
-    """QGC WPL 110 -> [(seq, frame, cmd, p1..p4, lat, lon, alt)]."""
-    lines = Path(path).read_text().split("\n")
-    if not lines or not lines[0].startswith("QGC WPL"):
-        raise SystemExit(f"{path}: not a QGC WPL file")
-    items = []
-    for line in lines[1:]:
-        f = line.split()
-        if len(f) >= 12:
-            items.append((int(f[0]), int(f[2]), int(f[3]), *map(float, f[4:11])))
-    return items
 
 
 def parse_args(argv):

@@ -474,6 +474,17 @@ mod tests {
         assert!(beat.to_windward > 100.0, "{beat:?}");
     }
 
+    /// Close-hauled on port tack in 11 m/s of true wind from the north.
+    fn close_hauled_in_11_m_s() -> (TrueWind, State) {
+        let state = State {
+            heading: 44f64.to_radians(),
+            heel: 0.1,
+            surge: 1.5,
+            ..State::default()
+        };
+        (TrueWind::from_degrees(11.0, 0.0), state)
+    }
+
     #[test]
     fn a_sail_eased_past_the_luff_is_sheeted_back_in_at_once() {
         // Close-hauled on port tack in 11 m/s, the boom left at 70 deg by the last period (a
@@ -481,13 +492,7 @@ mod tests {
         let boat = Boat::fujin();
         let params = crate::core_params();
         let config = MpcConfig::from_params(&params, MpcMode::Collaborative);
-        let wind = TrueWind::from_degrees(11.0, 0.0);
-        let state = State {
-            heading: 44f64.to_radians(),
-            heel: 0.1,
-            surge: 1.5,
-            ..State::default()
-        };
+        let (wind, state) = close_hauled_in_11_m_s();
         let awa = apparent_wind(&state, &wind).angle.abs();
         let eased = Input::from_degrees(70.0, 0.0);
         assert!(eased.sail > awa + 0.3, "the test needs a luffing sail");
@@ -530,13 +535,7 @@ mod tests {
         let params = crate::core_params();
         let mut config = MpcConfig::from_params(&params, MpcMode::Collaborative);
         config.sail_slew = 20f64.to_radians();
-        let wind = TrueWind::from_degrees(11.0, 0.0);
-        let state = State {
-            heading: 44f64.to_radians(),
-            heel: 0.1,
-            surge: 1.5,
-            ..State::default()
-        };
+        let (wind, state) = close_hauled_in_11_m_s();
         let mut mpc = Mpc::new(Boat::fujin(), config);
         mpc.last_input = Some(Input::from_degrees(70.0, 0.0));
         let step = mpc.step(&state, &wind, state.heading);
