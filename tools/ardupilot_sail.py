@@ -140,7 +140,8 @@ def parse_args(argv):
 class Run:
     def __init__(self, args):
         self.args = args
-        self.out = Path(args.out)
+        # Absolute: the SITL runs in its own folder and reads the defaults file from there.
+        self.out = Path(args.out).resolve()
         self.out.mkdir(parents=True, exist_ok=True)
         self.items = read_wpl(args.waypoints)
         self.home = (self.items[0].lat, self.items[0].lon)
