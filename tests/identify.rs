@@ -350,6 +350,13 @@ fn a_csv_without_the_wind_sensor_is_refused_by_name() {
 /// the series carries its noise already): SERVO_OUTPUT_RAW, WIND, ATTITUDE and
 /// GLOBAL_POSITION_INT each sample, as tlog records.
 fn tlog_of(series: &TimeSeries) -> Vec<u8> {
+    tlog_with_servo_after(series, 0)
+}
+
+/// The `.tlog` of `series` as a flight controller streams it, each SERVO_OUTPUT_RAW sent
+/// `servo_after_ms` after the sample whose inputs it shows (0: in the same instant, before
+/// the attitude; ArduPilot sends its streams at their own moments).
+fn tlog_with_servo_after(series: &TimeSeries, servo_after_ms: u64) -> Vec<u8> {
     let mut out = Vec::new();
     let header = MavHeader {
         system_id: 1,
@@ -359,6 +366,12 @@ fn tlog_of(series: &TimeSeries) -> Vec<u8> {
     let (rudder, sail) = (ServoMap::rudder(), ServoMap::mainsail());
     let origin = GeoOrigin::from_degrees(36.0664, 120.37);
     let mut sensors = Sensors::new(1, Noise::default());
+    let mut record = |truth: &Truth, stream: Stream, sensors: &mut Sensors| {
+        for m in telemetry::messages(stream, truth, &origin, sensors) {
+            out.extend_from_slice(&(truth.epoch_unix_us + truth.t_us).to_be_bytes());
+            mavlink::write_v2_msg(&mut out, header, &m).expect("encode");
+        }
+    };
     for s in &series.samples {
         let truth = Truth {
             t_us: (s.t * 1e6).round() as u64,
@@ -368,18 +381,18 @@ fn tlog_of(series: &TimeSeries) -> Vec<u8> {
             sail_pwm: sail.pwm(s.input.sail),
             epoch_unix_us: 1_700_000_000_000_000,
         };
-        // Servo and wind first, so that the sample taken when attitude and velocity are both
-        // fresh holds this instant's inputs.
-        for stream in [
-            Stream::ServoOutputRaw,
-            Stream::Wind,
-            Stream::Attitude,
-            Stream::GlobalPositionInt,
-        ] {
-            for m in telemetry::messages(stream, &truth, &origin, &mut sensors) {
-                out.extend_from_slice(&(truth.epoch_unix_us + truth.t_us).to_be_bytes());
-                mavlink::write_v2_msg(&mut out, header, &m).expect("encode");
-            }
+        if servo_after_ms == 0 {
+            record(&truth, Stream::ServoOutputRaw, &mut sensors);
+        }
+        for stream in [Stream::Wind, Stream::Attitude, Stream::GlobalPositionInt] {
+            record(&truth, stream, &mut sensors);
+        }
+        if servo_after_ms > 0 {
+            let later = Truth {
+                t_us: truth.t_us + 1000 * servo_after_ms,
+                ..truth
+            };
+            record(&later, Stream::ServoOutputRaw, &mut sensors);
         }
     }
     out
@@ -392,7 +405,9 @@ fn a_tlog_reads_as_the_same_log_as_the_csv() {
         ..ManoeuvreConfig::default()
     };
     let series = noisy_manoeuvre(&hidden(1), &cfg, 3);
-    let bytes = tlog_of(&series);
+    // The servo reports half a sample after the states they go with, as ArduPilot's streams
+    // come: the reader places each change between two reports, so the inputs are the CSV's.
+    let bytes = tlog_with_servo_after(&series, 50);
     let log = parse_tlog(&bytes).expect("tlog parses");
     let csv = from_series(&series);
     assert!(

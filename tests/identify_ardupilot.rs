@@ -135,9 +135,12 @@ fn identify_holds_the_roll_coefficients_and_refuses_the_rest() {
 }
 
 #[test]
-fn a_coefficient_lost_in_the_refit_is_not_written() {
-    // The first pass of rudder and yaw damping pins the rudder down; fitted alone it is not
-    // (0.23 - 3.29): a boat file with it would be a guess.
+fn rudder_and_yaw_damping_alone_are_refused_not_guessed() {
+    // SIM_Sailboat sets the yaw rate from the rudder and the speed, not from a hull's forces:
+    // the 4-DOF model's rudder and yaw damping do not describe it, and fitted alone they come
+    // out undetermined (rudder 9.09, 0.46 - 179.78). Before the reader placed each reported
+    // change between two reports, the first pass pinned the rudder down and the refit wrote a
+    // boat file with 0.874 (0.23 - 3.29), a guess; either way, nothing is written.
     let cfg = FitConfig {
         free: vec![Coefficient::Rudder, Coefficient::YawDamping],
         ..FitConfig::default()
@@ -152,7 +155,6 @@ fn a_coefficient_lost_in_the_refit_is_not_written() {
     match r {
         Err(IdentifyError::NothingIdentified(fit, _)) => {
             assert!(fit.starts_with("rudder "), "{fit}");
-            assert!(!fit.contains("yaw_damping"), "{fit}");
         }
         other => panic!("expected NothingIdentified, got {other:?}"),
     }

@@ -15,6 +15,7 @@ mod missions;
 mod pipeline;
 mod predict;
 mod report;
+mod reported_inputs;
 mod sim_log;
 mod tlog;
 mod uncertainty;

@@ -38,6 +38,7 @@ use crate::vehicle_link::view::{VehicleView, AUTOPILOT_COMPONENT};
 use crate::vehicle_link::COMPANION_COMPONENT;
 
 use super::log::{FitLog, LogSample};
+use super::reported_inputs::{interval_inputs, Reported};
 
 /// Shortest time between two samples, ms (the CSV logs' interval).
 pub const SAMPLE_INTERVAL_MS: u64 = 100;
@@ -246,6 +247,18 @@ impl Commands {
     }
 }
 
+/// A SERVO_OUTPUT_RAW's own time, ms since boot. The view stamps a report with the latest
+/// attitude or position time, which is up to a sample interval before the outputs it shows
+/// (ArduPilot sends the streams at their own moments); the report carries its time in
+/// microseconds in a u32, which wraps every 71.6 min, so it is widened to the value nearest
+/// the view's clock `near_ms`.
+fn report_time_ms(time_usec: u32, near_ms: u64) -> u64 {
+    const WRAP_MS: f64 = 4_294_967.296;
+    let raw = f64::from(time_usec) / 1000.0;
+    let wraps = ((near_ms as f64 - raw) / WRAP_MS).round();
+    (raw + wraps * WRAP_MS).max(0.0).round() as u64
+}
+
 /// Median interval between consecutive reports, ms (None with fewer than two).
 fn median_interval_ms(reports: &[Pulses]) -> Option<u64> {
     let mut d: Vec<u64> = reports
@@ -341,10 +354,10 @@ pub fn parse_tlog(bytes: &[u8]) -> Result<FitLog, TlogError> {
         if !view.is_from_vehicle(from) {
             continue;
         }
-        if let (MavMessage::SERVO_OUTPUT_RAW(_), Some(p)) = (m, view.servo_pwm()) {
+        if let (MavMessage::SERVO_OUTPUT_RAW(raw), Some(p)) = (m, view.servo_pwm()) {
             let pwm = |ch: u8| f64::from(p.value[usize::from(ch - 1)]);
             reports.push(Pulses {
-                t_ms: p.time_ms,
+                t_ms: report_time_ms(raw.time_usec, p.time_ms),
                 rudder: pwm(channels.rudder),
                 sail: pwm(channels.sail),
             });
@@ -394,14 +407,27 @@ pub fn parse_tlog(bytes: &[u8]) -> Result<FitLog, TlogError> {
         samples.push(sample);
         times.push(now);
     }
+    // Where only the reports know the inputs, each sample holds their average over its
+    // interval (`reported_inputs`: a change shown by a report just after a sample belongs to
+    // that sample's interval, not the next one's).
+    let reported: Vec<Reported> = reports
+        .iter()
+        .map(|p| Reported {
+            t_ms: p.t_ms,
+            input: p.input(&rudder_map, &sail_map),
+        })
+        .collect();
+    let over_intervals = interval_inputs(&reported, &times, SAMPLE_INTERVAL_MS);
     // The companion's command in force at each sample, where the outputs pass them through (a
     // command stamped at a sample's time is logged after the sample's state, so this waits for
     // the whole log).
     let mut commanded = Vec::with_capacity(samples.len());
-    for (s, &t) in samples.iter_mut().zip(&times) {
+    for ((s, &t), reported) in samples.iter_mut().zip(&times).zip(over_intervals) {
         let c = commands.in_force(t, &reports);
-        if let Some(c) = c {
-            s.input = c.input(&rudder_map, &sail_map);
+        match (c, reported) {
+            (Some(c), _) => s.input = c.input(&rudder_map, &sail_map),
+            (None, Some(input)) => s.input = input,
+            (None, None) => {}
         }
         commanded.push(c.is_some());
     }
