@@ -135,8 +135,9 @@ pub fn identify(
     let (mut fit_now, mut unc_now, mut free) = (first, first_unc.clone(), identified);
     // Refit with only the identified ones until every free one stays identified: held back,
     // the others move, and one the first pass pinned down can lose it (on ArduPilot's SITL
-    // sailboat `--only rudder,yaw_damping` left rudder at 0.874 with 0.23 - 3.29, written to
-    // the boat file). The free set shrinks each time, so this ends.
+    // sailboat `--only rudder,yaw_damping`, read with the tlog reader's earlier input timing,
+    // left rudder at 0.874 with 0.23 - 3.29, written to the boat file; no committed log
+    // reaches this branch now). The free set shrinks each time, so this ends.
     if free.len() < cfg.free.len() {
         loop {
             let pass_cfg = FitConfig {

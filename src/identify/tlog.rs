@@ -23,8 +23,9 @@
 //! time on while the flight controller's outputs show that it passes the companion's commands
 //! through: its last SERVO_OUTPUT_RAW holds the newest command or the one before (a report
 //! can go out before the newest command reaches the outputs). Elsewhere the SERVO_OUTPUT_RAW
-//! pulses are the input, and a log that leans on reports sparser than `MAX_SERVO_INTERVAL_MS`
-//! is refused with the stream to raise.
+//! pulses are the input, timed by each report's own `time_usec` and averaged over each
+//! sample's interval (`reported_inputs`), and a log that leans on reports sparser than
+//! `MAX_SERVO_INTERVAL_MS` is refused with the stream to raise.
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 
