@@ -130,7 +130,11 @@ fn identify_holds_the_roll_coefficients_and_refuses_the_rest() {
             }
             assert!(fit.contains("rudder") && fit.contains("sail_lift"), "{fit}");
         }
-        other => panic!("expected NothingIdentified, got {other:?}"),
+        Ok(ident) => panic!(
+            "a boat file was written: {:?}, held {:?}",
+            ident.uncertainty.estimates, ident.held
+        ),
+        Err(e) => panic!("expected NothingIdentified, got {e}"),
     }
 }
 
@@ -156,6 +160,40 @@ fn rudder_and_yaw_damping_alone_are_refused_not_guessed() {
         Err(IdentifyError::NothingIdentified(fit, _)) => {
             assert!(fit.starts_with("rudder "), "{fit}");
         }
-        other => panic!("expected NothingIdentified, got {other:?}"),
+        Ok(ident) => panic!(
+            "a boat file was written: {:?}, held {:?}",
+            ident.uncertainty.estimates, ident.held
+        ),
+        Err(e) => panic!("expected NothingIdentified, got {e}"),
+    }
+}
+
+#[test]
+fn a_coefficient_lost_in_the_refit_is_not_written() {
+    // The first pass of hull side force and yaw damping pins the side force down and not the
+    // damping; held back, the damping no longer props it up, and fitted alone the side force
+    // is undetermined (0.19, 0.01 - 4.17): a boat file with it would be a guess.
+    let cfg = FitConfig {
+        free: vec![Coefficient::HullSideForce, Coefficient::YawDamping],
+        ..FitConfig::default()
+    };
+    let r = identify(
+        &BaseBoat::fujin(),
+        &manoeuvre(),
+        &LogRequirements::default(),
+        &cfg,
+        &|_| {},
+    );
+    match r {
+        // The last fit is the refit of the side force alone.
+        Err(IdentifyError::NothingIdentified(fit, _)) => {
+            assert!(fit.starts_with("hull_side_force "), "{fit}");
+            assert!(!fit.contains("yaw_damping"), "{fit}");
+        }
+        Ok(ident) => panic!(
+            "a boat file was written: {:?}, held {:?}",
+            ident.uncertainty.estimates, ident.held
+        ),
+        Err(e) => panic!("expected NothingIdentified, got {e}"),
     }
 }

@@ -136,8 +136,9 @@ pub fn identify(
     // Refit with only the identified ones until every free one stays identified: held back,
     // the others move, and one the first pass pinned down can lose it (on ArduPilot's SITL
     // sailboat `--only rudder,yaw_damping`, read with the tlog reader's earlier input timing,
-    // left rudder at 0.874 with 0.23 - 3.29, written to the boat file; no committed log
-    // reaches this branch now). The free set shrinks each time, so this ends.
+    // left rudder at 0.874 with 0.23 - 3.29, written to the boat file; now `--only
+    // hull_side_force,yaw_damping` there loses the side force, 35.5 pinned, 0.19 alone).
+    // The free set shrinks each time, so this ends.
     if free.len() < cfg.free.len() {
         loop {
             let pass_cfg = FitConfig {
