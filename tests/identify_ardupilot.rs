@@ -108,34 +108,44 @@ fn ardupilot_streams_everything_the_reader_needs_but_the_boat_does_not_heel() {
     assert!(std_dev(&log, |s| s.state.sway) < 0.05, "sway std");
 }
 
-#[test]
-fn identify_holds_the_roll_coefficients_and_refuses_the_rest() {
-    let log = manoeuvre();
-    let r = identify(
+/// What `identify` says refusing the manoeuvre log with `cfg`: (the last fit, what the log
+/// lacks). Panics if it writes a boat or refuses for another reason.
+fn refused(cfg: &FitConfig) -> (String, String) {
+    match identify(
         &BaseBoat::fujin(),
-        &log,
+        &manoeuvre(),
         &LogRequirements::default(),
-        &FitConfig::default(),
+        cfg,
         &|_| {},
-    );
-    match r {
-        Err(IdentifyError::NothingIdentified(fit, lacks)) => {
-            for c in [Coefficient::Gm, Coefficient::RollDamping] {
-                let why = format!(
-                    "{}: not fitted: the heel spans only -0.0 to 0.2 deg throughout",
-                    c.slug()
-                );
-                assert!(lacks.contains(&why), "{lacks}");
-                assert!(!fit.contains(c.slug()), "{} was fitted: {fit}", c.slug());
-            }
-            assert!(fit.contains("rudder") && fit.contains("sail_lift"), "{fit}");
-        }
+    ) {
+        Err(IdentifyError::NothingIdentified(fit, lacks)) => (fit, lacks),
         Ok(ident) => panic!(
             "a boat file was written: {:?}, held {:?}",
             ident.uncertainty.estimates, ident.held
         ),
         Err(e) => panic!("expected NothingIdentified, got {e}"),
     }
+}
+
+fn only(free: &[Coefficient]) -> FitConfig {
+    FitConfig {
+        free: free.to_vec(),
+        ..FitConfig::default()
+    }
+}
+
+#[test]
+fn identify_holds_the_roll_coefficients_and_refuses_the_rest() {
+    let (fit, lacks) = refused(&FitConfig::default());
+    for c in [Coefficient::Gm, Coefficient::RollDamping] {
+        let why = format!(
+            "{}: not fitted: the heel spans only -0.0 to 0.2 deg throughout",
+            c.slug()
+        );
+        assert!(lacks.contains(&why), "{lacks}");
+        assert!(!fit.contains(c.slug()), "{} was fitted: {fit}", c.slug());
+    }
+    assert!(fit.contains("rudder") && fit.contains("sail_lift"), "{fit}");
 }
 
 #[test]
@@ -145,55 +155,20 @@ fn rudder_and_yaw_damping_alone_are_refused_not_guessed() {
     // out undetermined (rudder 9.09, 0.46 - 179.78). Before the reader placed each reported
     // change between two reports, the first pass pinned the rudder down and the refit wrote a
     // boat file with 0.874 (0.23 - 3.29), a guess; either way, nothing is written.
-    let cfg = FitConfig {
-        free: vec![Coefficient::Rudder, Coefficient::YawDamping],
-        ..FitConfig::default()
-    };
-    let r = identify(
-        &BaseBoat::fujin(),
-        &manoeuvre(),
-        &LogRequirements::default(),
-        &cfg,
-        &|_| {},
-    );
-    match r {
-        Err(IdentifyError::NothingIdentified(fit, _)) => {
-            assert!(fit.starts_with("rudder "), "{fit}");
-        }
-        Ok(ident) => panic!(
-            "a boat file was written: {:?}, held {:?}",
-            ident.uncertainty.estimates, ident.held
-        ),
-        Err(e) => panic!("expected NothingIdentified, got {e}"),
-    }
+    let (fit, _) = refused(&only(&[Coefficient::Rudder, Coefficient::YawDamping]));
+    assert!(fit.starts_with("rudder "), "{fit}");
 }
 
 #[test]
 fn a_coefficient_lost_in_the_refit_is_not_written() {
     // The first pass of hull side force and yaw damping pins the side force down and not the
     // damping; held back, the damping no longer props it up, and fitted alone the side force
-    // is undetermined (0.19, 0.01 - 4.17): a boat file with it would be a guess.
-    let cfg = FitConfig {
-        free: vec![Coefficient::HullSideForce, Coefficient::YawDamping],
-        ..FitConfig::default()
-    };
-    let r = identify(
-        &BaseBoat::fujin(),
-        &manoeuvre(),
-        &LogRequirements::default(),
-        &cfg,
-        &|_| {},
-    );
-    match r {
-        // The last fit is the refit of the side force alone.
-        Err(IdentifyError::NothingIdentified(fit, _)) => {
-            assert!(fit.starts_with("hull_side_force "), "{fit}");
-            assert!(!fit.contains("yaw_damping"), "{fit}");
-        }
-        Ok(ident) => panic!(
-            "a boat file was written: {:?}, held {:?}",
-            ident.uncertainty.estimates, ident.held
-        ),
-        Err(e) => panic!("expected NothingIdentified, got {e}"),
-    }
+    // is undetermined (0.19, 0.01 - 4.17): a boat file with it would be a guess. The last fit
+    // is that refit of the side force alone.
+    let (fit, _) = refused(&only(&[
+        Coefficient::HullSideForce,
+        Coefficient::YawDamping,
+    ]));
+    assert!(fit.starts_with("hull_side_force "), "{fit}");
+    assert!(!fit.contains("yaw_damping"), "{fit}");
 }

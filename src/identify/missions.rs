@@ -104,28 +104,39 @@ fn mean(v: &[f64]) -> f64 {
     }
 }
 
-/// One four-point run's figures: (waypoints reached, time of the last arrival or NaN, mean
-/// |roll| deg, mean over the legs of the mean |cross-track| m, fallbacks).
+/// One four-point run's figures.
+struct FourPointRun {
+    /// Waypoints reached.
+    reached: usize,
+    /// Time of the last arrival, s (NaN unless every waypoint was reached).
+    time_s: f64,
+    /// Mean |roll|, deg.
+    roll: f64,
+    /// Mean over the legs of the mean |cross-track|, m.
+    deviation_m: f64,
+    /// Periods that fell back to the baseline.
+    fallbacks: u64,
+}
+
 fn four_point_run(
     scenario: &Scenario,
     model: &Boat,
     kind: ControllerKind,
     params: &ParamStore,
-) -> (usize, f64, f64, f64, u64) {
+) -> FourPointRun {
     let run = run_with_model(scenario, model, kind, params, &mut |_| {});
     let legs = scenario.course.waypoints.len();
     let m = FourPointMetrics::compute(&run.series, &run.arrivals, legs);
-    let time = match run.arrivals.last() {
-        Some(a) if run.arrivals.len() == legs => a.t,
-        _ => f64::NAN,
-    };
-    (
-        run.arrivals.len(),
-        time,
-        m.roll_mean,
-        mean(&m.mean_deviation),
-        run.fallbacks,
-    )
+    FourPointRun {
+        reached: run.arrivals.len(),
+        time_s: match run.arrivals.last() {
+            Some(a) if run.arrivals.len() == legs => a.t,
+            _ => f64::NAN,
+        },
+        roll: m.roll_mean,
+        deviation_m: mean(&m.mean_deviation),
+        fallbacks: run.fallbacks,
+    }
 }
 
 /// Scores `model` steering `kind` on `four_point` (sailed from each of
@@ -147,9 +158,8 @@ pub fn score(
             four_point_run(&from, model, kind, &p4)
         })
         .collect();
-    let column =
-        |f: fn(&(usize, f64, f64, f64, u64)) -> f64| -> Vec<f64> { runs4.iter().map(f).collect() };
-    let deviations = column(|r| r.3);
+    let column = |f: fn(&FourPointRun) -> f64| -> Vec<f64> { runs4.iter().map(f).collect() };
+    let deviations = column(|r| r.deviation_m);
     let ps = sidewind.params_over(base_params);
     let runs = run_with_model(sidewind, model, kind, &ps, &mut |_| {});
     let field = sidewind.wind.field();
@@ -157,9 +167,9 @@ pub fn score(
     starts.extend(field.changes());
     let ms = SidewindMetrics::compute(&runs.series, &starts, sidewind.duration_s);
     MissionScore {
-        four_point_time_s: mean(&column(|r| r.1)),
-        four_point_reached: runs4.iter().map(|r| r.0).min().unwrap_or(0),
-        four_point_roll: mean(&column(|r| r.2)),
+        four_point_time_s: mean(&column(|r| r.time_s)),
+        four_point_reached: runs4.iter().map(|r| r.reached).min().unwrap_or(0),
+        four_point_roll: mean(&column(|r| r.roll)),
         four_point_deviation_m: mean(&deviations),
         four_point_deviation_range_m: (
             deviations.iter().copied().fold(f64::INFINITY, f64::min),
@@ -170,6 +180,6 @@ pub fn score(
         sidewind_phase_roll: ms.roll.clone(),
         sidewind_phase_yaw_error: ms.yaw_error.clone(),
         sidewind_lateral_m: ms.lateral_displacement,
-        fallbacks: runs4.iter().map(|r| r.4).sum::<u64>() + runs.fallbacks,
+        fallbacks: runs4.iter().map(|r| r.fallbacks).sum::<u64>() + runs.fallbacks,
     }
 }
