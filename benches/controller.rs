@@ -67,7 +67,7 @@ fn mpc_step(c: &mut Criterion) {
 }
 
 fn four_point(c: &mut Criterion) {
-    let scenario = match Scenario::from_file("sitl/four_point.toml".as_ref()) {
+    let scenario = match Scenario::from_file("scenarios/four_point.toml".as_ref()) {
         Ok(s) => s,
         Err(e) => panic!("{e}"),
     };

@@ -25,9 +25,9 @@ fn main() -> anyhow::Result<()> {
     // The paper's mission, with time enough for the slowest hidden boat (600 s is the file's).
     let four = Scenario {
         duration_s: 1200.0,
-        ..Scenario::load(Path::new("sitl/four_point.toml"))?
+        ..Scenario::load(Path::new("scenarios/four_point.toml"))?
     };
-    let side = Scenario::load(Path::new("sitl/sidewind.toml"))?;
+    let side = Scenario::load(Path::new("scenarios/sidewind.toml"))?;
     // The same mission with the program's sailing guidance (SAIL_TACKING at its default, 1)
     // instead of the paper's plain LOS: a boat that cannot carry its way through a tack at II
     // tacks on a layline instead.

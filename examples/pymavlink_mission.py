@@ -5,7 +5,7 @@ Start the simulation first (it sends to UDP 14550, where this script listens):
     cargo run --release -- sim --speedup 20
 
 then run `python examples/pymavlink_mission.py`. It waits for the boat, uploads the mission
-from sitl/four_point.waypoints, arms, switches to AUTO and prints each waypoint as it is
+from scenarios/four_point.waypoints, arms, switches to AUTO and prints each waypoint as it is
 reached. Pass another connection string as the first argument, e.g. udpin:0.0.0.0:14551.
 """
 import sys
@@ -14,7 +14,7 @@ import time
 from pymavlink import mavutil, mavwp
 
 url = sys.argv[1] if len(sys.argv) > 1 else "udpin:0.0.0.0:14550"
-mission_file = sys.argv[2] if len(sys.argv) > 2 else "sitl/four_point.waypoints"
+mission_file = sys.argv[2] if len(sys.argv) > 2 else "scenarios/four_point.waypoints"
 
 conn = mavutil.mavlink_connection(url, source_system=255, source_component=190)
 # The flight controller's HEARTBEAT: the companion's (component 191, an onboard controller,

@@ -8,7 +8,7 @@
 //! it): `sweep` (every controller on a matrix of winds, and on mismatched boats), `identify`
 //! (fit a boat file to a log), `experiment` (the paper's runs and report); on board,
 //! `flight_controller` (ArduPilot Rover's role) and `companion` (component 191 behind it),
-//! which neither import the other, and `sitl` (the physics' MAVLink face) beside them; below
+//! which neither import the other, and `physics` (the physics' MAVLink face) beside them; below
 //! them `vehicle_link` (a MAVLink link to a vehicle and the view folded from it) and
 //! `autopilot` (modes, mission execution, failsafe rules); then `protocol` (MAVLink
 //! microservices as state machines, and the conventions the emulator, the flight controller
@@ -21,9 +21,9 @@ pub mod experiment;
 pub mod flight_controller;
 pub mod identify;
 pub mod link;
+pub mod physics;
 pub mod plot;
 pub mod protocol;
-pub mod sitl;
 pub mod sweep;
 pub mod vehicle_link;
 

@@ -29,7 +29,7 @@ fn run(scenario: &Path, out: &Path) -> std::process::Output {
 fn same_seed_gives_identical_csvs() {
     let dir = temp_dir("determinism");
     let gusty = dir.join("gusty.toml");
-    let base = std::fs::read_to_string("sitl/four_point.toml").expect("four_point.toml");
+    let base = std::fs::read_to_string("scenarios/four_point.toml").expect("four_point.toml");
     let text = base.replace(
         "segments = [{ start_s = 0.0, speed = 3.0, from_deg = 270.0 }]",
         "segments = [{ start_s = 0.0, speed = 5.0, from_deg = 270.0 }]\ngusts = { seed = 42, speed_std = 1.0, direction_std_deg = 8.0 }",
@@ -67,7 +67,7 @@ fn same_seed_gives_identical_csvs() {
 fn malformed_scenario_is_refused_naming_the_field() {
     let dir = temp_dir("malformed");
     let bad = dir.join("bad.toml");
-    let text = std::fs::read_to_string("sitl/sidewind.toml").expect("sidewind.toml");
+    let text = std::fs::read_to_string("scenarios/sidewind.toml").expect("sidewind.toml");
     std::fs::write(
         &bad,
         text.replace("duration_s = 150.0", "duration_s = -1.0"),
@@ -149,6 +149,20 @@ fn an_unknown_controller_is_refused_by_name() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         err.contains("pid2000") && err.contains("collaborative"),
+        "{err}"
+    );
+}
+
+#[test]
+fn an_old_command_spelling_names_the_new_one() {
+    let o = sailmpc()
+        .args(["sitl", "--speedup", "10"])
+        .output()
+        .expect("run");
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("`sailmpc sitl` is now `sailmpc physics`"),
         "{err}"
     );
 }

@@ -14,7 +14,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 fn scenario(name: &str) -> Scenario {
-    match Scenario::from_file(format!("sitl/{name}.toml").as_ref()) {
+    match Scenario::from_file(format!("scenarios/{name}.toml").as_ref()) {
         Ok(s) => s,
         Err(e) => panic!("{e}"),
     }
@@ -243,7 +243,7 @@ fn offset_free_removes_the_yaw_error_that_a_model_mismatch_leaves() {
     // the controllers predict with: the plain MPC then settles off its heading.
     let mut sc = scenario("sidewind");
     let nominal = sc.boat.clone();
-    let text = std::fs::read_to_string("params/fujin.toml").expect("fujin.toml");
+    let text = std::fs::read_to_string("boats/fujin.toml").expect("fujin.toml");
     let plant = text
         .replace("x_ce = 0.67", "x_ce = 0.0")
         .replace("c_nd = 9.74e-2", "c_nd = 7.0e-2");

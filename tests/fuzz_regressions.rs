@@ -103,7 +103,7 @@ fn every_controller_keeps_the_rudder_within_rud_max() {
     use sailmpc::protocol::mission::Mission;
 
     let mission =
-        Mission::from_wpl(include_str!("../sitl/four_point.waypoints")).expect("the mission");
+        Mission::from_wpl(include_str!("../scenarios/four_point.waypoints")).expect("the mission");
     for kind in 0..4 {
         let mut params = sailmpc::default_params();
         params

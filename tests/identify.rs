@@ -13,11 +13,11 @@ use sailmpc::identify::{
     IdentifyError, LogRequirements, ManoeuvreConfig, MissionScore, SensorNoise,
 };
 use sailmpc::model::{wrap_pi, Boat, Input};
+use sailmpc::physics::sensors::{GeoOrigin, Noise, Sensors};
+use sailmpc::physics::streams::Stream;
+use sailmpc::physics::telemetry::{self, Truth};
 use sailmpc::protocol::servo::ServoMap;
 use sailmpc::scenario::{simulate, Scenario, TimeSeries, Timing};
-use sailmpc::sitl::sensors::{GeoOrigin, Noise, Sensors};
-use sailmpc::sitl::streams::Stream;
-use sailmpc::sitl::telemetry::{self, Truth};
 
 fn hidden(k: usize) -> Boat {
     Boat::from_file(Path::new(&format!(
@@ -50,7 +50,7 @@ fn noisy_manoeuvre(boat: &Boat, cfg: &ManoeuvreConfig, seed: u64) -> TimeSeries 
 /// collaborative MPC predicting with `model`.
 fn at_defaults(boat: &Boat, model: &Boat) -> MissionScore {
     let load = |name: &str| {
-        let path = format!("{}/sitl/{name}.toml", env!("CARGO_MANIFEST_DIR"));
+        let path = format!("{}/scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"));
         Scenario {
             boat: boat.clone(),
             params: Vec::new(),
@@ -295,7 +295,7 @@ fn bad_logs_are_refused_with_what_they_lack() {
     assert!(msg.contains("no wind speed in 20 of"), "{msg}");
 
     // Sailing straight with the sail and rudder fixed: nothing to tell the effects apart.
-    let scenario = Scenario::load(Path::new("sitl/sidewind.toml")).expect("sidewind");
+    let scenario = Scenario::load(Path::new("scenarios/sidewind.toml")).expect("sidewind");
     let straight = simulate(
         &scenario,
         &scenario.wind.field(),
@@ -513,7 +513,7 @@ fn the_command_line_sails_the_manoeuvre_and_writes_a_loadable_boat() {
     let flat = dir.join("flat.csv");
     let o = Command::new(bin)
         .current_dir(root)
-        .args(["scenario", "run", "sitl/sidewind.toml", "--out"])
+        .args(["scenario", "run", "scenarios/sidewind.toml", "--out"])
         .arg(&flat)
         .output()
         .expect("scenario run");

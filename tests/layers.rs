@@ -15,7 +15,7 @@ const LEVELS: &[&[&str]] = &[
     &["link"],
     &["protocol"],
     &["autopilot", "vehicle_link"],
-    &["sitl", "flight_controller", "companion"],
+    &["physics", "flight_controller", "companion"],
     &["experiment"],
     &["identify"],
     &["sweep"],

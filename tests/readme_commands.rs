@@ -163,10 +163,10 @@ fn your_own_companion_sails_behind_sims_flight_controller() {
 #[test]
 fn the_companion_command_drives_the_emulator() {
     // README: `sailmpc companion --vehicle tcpout:FC_HOST:5760 --gcs udpout:GCS_HOST:14550`,
-    // with the emulator as the flight controller (`sailmpc sitl` serves tcpin:127.0.0.1:5760
+    // with the emulator as the flight controller (`sailmpc physics` serves tcpin:127.0.0.1:5760
     // like ArduPilot SITL; here on a free port) and the GCS on another free UDP port.
     let mut sitl = sailmpc()
-        .args(["sitl", "--endpoint", "tcpin:127.0.0.1:0"])
+        .args(["physics", "--endpoint", "tcpin:127.0.0.1:0"])
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()

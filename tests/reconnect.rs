@@ -1,5 +1,5 @@
 //! A flight controller that goes away and comes back (a reboot, a pulled cable): the companion
-//! pauses control and reconnects, it never exits. `sailmpc sitl` on a fixed loopback TCP port
+//! pauses control and reconnects, it never exits. `sailmpc physics` on a fixed loopback TCP port
 //! is killed and started again on the same port, with the companion (both roles: serving
 //! ground stations itself, and `--behind-fc`) running throughout. Every wait is bounded.
 
@@ -28,7 +28,7 @@ fn free_udp_port() -> u16 {
 
 fn start_sitl(port: u16) -> Sim {
     let child = sailmpc()
-        .args(["sitl", "--no-noise", "--speedup", "10", "--endpoint"])
+        .args(["physics", "--no-noise", "--speedup", "10", "--endpoint"])
         .arg(format!("tcpin:127.0.0.1:{port}"))
         .stdout(Stdio::null())
         .stderr(Stdio::null())

@@ -1,5 +1,5 @@
 //! Killing the companion mid-mission and starting it again, as a crash or a watchdog would:
-//! `sailmpc sitl --speedup 20` and `sailmpc companion` as separate processes over real
+//! `sailmpc physics --speedup 20` and `sailmpc companion` as separate processes over real
 //! loopback sockets, the companion SIGKILLed (the sitl left running, as a flight controller
 //! would be) once mission item 2 is reached and restarted on the same state directory. It must
 //! come back with the parameter set before, the same mission, armed in AUTO at item 3, and
@@ -34,10 +34,10 @@ fn sailmpc() -> Command {
     c
 }
 
-/// `sailmpc sitl` sped up on a free TCP port, and that address.
+/// `sailmpc physics` sped up on a free TCP port, and that address.
 fn start_sitl() -> (Sim, String) {
     let mut child = sailmpc()
-        .args(["sitl", "--endpoint", "tcpin:127.0.0.1:0", "--no-noise"])
+        .args(["physics", "--endpoint", "tcpin:127.0.0.1:0", "--no-noise"])
         .args(["--speedup", SPEEDUP])
         .stdout(Stdio::piped())
         .stderr(Stdio::null())

@@ -10,9 +10,9 @@ use sailmpc::guidance::{SailingStats, SAIL_TACK_TMAX, SAIL_XTRACK_MAX};
 use sailmpc::params::ParamStore;
 use sailmpc::scenario::Scenario;
 
-/// sitl/upwind.toml with the wind speed, start heading and start speed replaced.
+/// scenarios/upwind.toml with the wind speed, start heading and start speed replaced.
 fn upwind(wind: f64, heading_deg: f64, surge: f64) -> Scenario {
-    let text = std::fs::read_to_string("sitl/upwind.toml").expect("sitl/upwind.toml");
+    let text = std::fs::read_to_string("scenarios/upwind.toml").expect("scenarios/upwind.toml");
     let text = text
         .replace(
             "speed = 5.0, from_deg = 0.0",
@@ -23,7 +23,7 @@ fn upwind(wind: f64, heading_deg: f64, surge: f64) -> Scenario {
             &format!("heading_deg = {heading_deg:.1}"),
         )
         .replace("surge_m_s = 2.0", &format!("surge_m_s = {surge:.1}"));
-    Scenario::from_toml(&text, "sitl/upwind.toml".as_ref()).expect("scenario")
+    Scenario::from_toml(&text, "scenarios/upwind.toml".as_ref()).expect("scenario")
 }
 
 struct Outcome {
@@ -128,14 +128,14 @@ fn a_boat_started_head_to_wind_gets_out_of_irons_and_arrives() {
 #[test]
 fn a_course_change_through_dead_downwind_is_a_gybe_that_completes() {
     // Wind from the north; two broad-reach legs, the second on the other gybe.
-    let text = std::fs::read_to_string("sitl/upwind.toml").expect("sitl/upwind.toml");
+    let text = std::fs::read_to_string("scenarios/upwind.toml").expect("scenarios/upwind.toml");
     let text = text
         .replace(
             "waypoints = [{ north = 300.0, east = 0.0 }]",
             "waypoints = [{ north = -150.0, east = 150.0 }, { north = -300.0, east = 0.0 }]",
         )
         .replace("heading_deg = 45.0", "heading_deg = 135.0");
-    let scenario = Scenario::from_toml(&text, "sitl/upwind.toml".as_ref()).expect("scenario");
+    let scenario = Scenario::from_toml(&text, "scenarios/upwind.toml".as_ref()).expect("scenario");
     let params = sailmpc::default_params();
     for kind in ControllerKind::ALL {
         let o = sail(&scenario, kind, &params);

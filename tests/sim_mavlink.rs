@@ -96,8 +96,8 @@ fn an_unattended_lockstep_run_matches_the_in_process_experiment() {
         .skip(1)
         .filter_map(|s| s.split_whitespace().nth(1)?.parse().ok())
         .collect();
-    let scenario =
-        sailmpc::scenario::Scenario::from_file("sitl/four_point.toml".as_ref()).expect("scenario");
+    let scenario = sailmpc::scenario::Scenario::from_file("scenarios/four_point.toml".as_ref())
+        .expect("scenario");
     let runs = sailmpc::experiment::four_point(
         &scenario,
         &[sailmpc::control::ControllerKind::Collaborative],

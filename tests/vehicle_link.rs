@@ -16,8 +16,8 @@ use sailmpc::control::ControllerKind;
 use sailmpc::link::{Decoder, Endpoint};
 use sailmpc::model::{wrap_pi, Input, State};
 use sailmpc::params::ParamStore;
+use sailmpc::physics::{TimeMode, Vehicle};
 use sailmpc::scenario::{simulate, Scenario, Timing};
-use sailmpc::sitl::{TimeMode, Vehicle};
 use sailmpc::vehicle_link::view::VehicleView;
 use sailmpc::vehicle_link::{
     LinkConfig, LinkFrame, Notice, ServoConfig, ServoPath, VehicleLink, VehicleLinkError,
@@ -28,7 +28,7 @@ const PERIOD_MS: u64 = 500;
 const LOCKSTEP: TimeMode = TimeMode::Lockstep { period_s: 0.5 };
 
 fn sidewind() -> Scenario {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("sitl/sidewind.toml");
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/sidewind.toml");
     Scenario::from_file(&path).expect("sidewind scenario")
 }
 
@@ -225,7 +225,7 @@ async fn lockstep_ticks_are_one_period_apart_and_the_estimate_is_the_emulators_t
     }
     let markers = outbound
         .iter()
-        .filter(|(_, m)| sailmpc::sitl::Marker::parse(m).is_some())
+        .filter(|(_, m)| sailmpc::physics::Marker::parse(m).is_some())
         .count();
     assert_eq!(markers as u64, n);
 }
@@ -475,7 +475,9 @@ async fn legacy_data_streams_set_the_rates_on_old_firmware() {
 #[tokio::test]
 async fn the_link_also_runs_over_udp() {
     let endpoint: Endpoint = "udpin:127.0.0.1:0".parse().expect("endpoint");
-    let server = sailmpc::sitl::Server::bind(&endpoint).await.expect("bind");
+    let server = sailmpc::physics::Server::bind(&endpoint)
+        .await
+        .expect("bind");
     let addr = server.local_addr().expect("addr");
     tokio::spawn(server.run(vehicle(&sidewind(), None), LOCKSTEP));
     let out: Endpoint = format!("udpout:{addr}").parse().expect("endpoint");

@@ -7,7 +7,7 @@ It uses the project's harness (tests/pymavlink/ardupilot_fc.py, class FC): the f
 ../shared/ardupilot, a temporary working directory with sailmpc_servo.lua installed, defaults
 rover.parm, sailboat.parm, ardupilot/sailmpc.parm, plus a file written here with the wind
 (SIM_WIND_SPD, SIM_WIND_DIR) and WP_RADIUS. Then: upload the mission (read from a QGC WPL 110
-file, default sitl/four_point.waypoints), arm, AUTO, record until MISSION_CURRENT says the mission
+file, default scenarios/four_point.waypoints), arm, AUTO, record until MISSION_CURRENT says the mission
 is complete (or a bound on the FC's clock / the wall clock runs out), and write to --out:
 
   track.csv     one row per GLOBAL_POSITION_INT: FC time, lat/lon, north/east from home (m),
@@ -49,7 +49,7 @@ FC is up, with the text PORT replaced by the FC's SERIAL1 TCP port (the companio
 it). E.g.
 
   --companion target/release/sailmpc companion --behind-fc \
-      --vehicle tcpout:127.0.0.1:PORT --boat params/ardupilot_sailboat.toml
+      --vehicle tcpout:127.0.0.1:PORT --boat boats/ardupilot_sailboat.toml
 
 The companion's output goes to companion.log; if it fails to start or exits, that is recorded in
 the summary and the run carries on as ArduPilot alone. It is stopped (by its pid) at the end.
@@ -113,7 +113,7 @@ def parse_args(argv):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
                                 epilog="--companion CMD... (last): start CMD with PORT = SERIAL1's TCP port")
     p.add_argument("--out", default="out/ardupilot/run", help="output folder (created)")
-    p.add_argument("--waypoints", default=str(REPO / "sitl" / "four_point.waypoints"),
+    p.add_argument("--waypoints", default=str(REPO / "scenarios" / "four_point.waypoints"),
                    help="QGC WPL 110 mission; item 0 is home")
     p.add_argument("--wind-speed", type=float, default=3.0, help="SIM_WIND_SPD, m/s")
     p.add_argument("--wind-dir", type=float, default=270.0,

@@ -14,7 +14,7 @@ What it does:
      default 4, re-sent every 15 s as MAVProxy does), optionally (--servo-hz) SERVO_OUTPUT_RAW
      at a higher rate with MAV_CMD_SET_MESSAGE_INTERVAL and the whole parameter list
      (PARAM_REQUEST_LIST, MAVProxy's param module on connect);
-  3. uploads the mission (QGC WPL 110; default sitl/four_point.waypoints, the 100 m diamond of
+  3. uploads the mission (QGC WPL 110; default scenarios/four_point.waypoints, the 100 m diamond of
      the project's ArduPilot runs: a reach, a beat, a run), arms, switches to AUTO and logs until
      MISSION_CURRENT passes the last item or --max-sim-s of FC time have passed;
   4. stops the firmware (its pid) and writes OUT (the whole log) and, with --trim TRIMMED, a
@@ -69,7 +69,7 @@ def parse_args(argv):
     p.add_argument("--from", dest="src", metavar="TLOG",
                    help="record nothing: only trim TLOG (a whole log this script wrote) to --trim")
     p.add_argument("--trim", help="also write the trimmed tlog here")
-    p.add_argument("--waypoints", default=str(REPO / "sitl" / "four_point.waypoints"))
+    p.add_argument("--waypoints", default=str(REPO / "scenarios" / "four_point.waypoints"))
     p.add_argument("--wind-speed", type=float, default=3.0, help="SIM_WIND_SPD, m/s")
     p.add_argument("--wind-dir", type=float, default=270.0, help="SIM_WIND_DIR, deg (from)")
     p.add_argument("--wp-radius", type=float, default=10.0, help="WP_RADIUS, m")

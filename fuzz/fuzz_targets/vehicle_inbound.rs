@@ -67,9 +67,9 @@ fuzz_target!(|data: &[u8]| {
         return;
     };
     // As `sim --auto` starts it: the mission loaded, home here, armed, AUTO.
-    let mission = match Mission::from_wpl(include_str!("../../sitl/four_point.waypoints")) {
+    let mission = match Mission::from_wpl(include_str!("../../scenarios/four_point.waypoints")) {
         Ok(m) => m,
-        Err(e) => panic!("sitl/four_point.waypoints: {e}"),
+        Err(e) => panic!("scenarios/four_point.waypoints: {e}"),
     };
     let mut ap = autopilot();
     ap.set_mission(mission);

@@ -1,7 +1,7 @@
 //! `sailmpc companion`: the companion alone, pointed at a flight controller. With
 //! `--behind-fc` it is component 191 behind ArduPilot Rover (the flight controller owns the
 //! mission, the modes and the ground stations); without, it serves ground stations itself as
-//! the vehicle, in front of `sailmpc sitl` (the emulator's topology until it becomes a flight
+//! the vehicle, in front of `sailmpc physics` (the emulator's topology until it becomes a flight
 //! controller too).
 
 use std::path::PathBuf;
@@ -19,17 +19,17 @@ use super::signing::SigningArgs;
 /// Arguments of `companion`.
 #[derive(Debug, Args)]
 pub struct CompanionArgs {
-    /// The flight controller: tcpout:HOST:PORT (ArduPilot SITL, `sailmpc sitl`), tcpin, udpin or udpout.
+    /// The flight controller: tcpout:HOST:PORT (ArduPilot SITL, `sailmpc physics`), tcpin, udpin or udpout.
     #[arg(long, default_value = "tcpout:127.0.0.1:5760")]
     vehicle: Endpoint,
     /// The ground-station link: udpout:HOST:PORT (QGC and pymavlink listen on 14550) or udpin:HOST:PORT.
     #[arg(long, default_value = "udpout:127.0.0.1:14550")]
     gcs: Endpoint,
-    /// Lockstep with `sailmpc sitl --lockstep`.
+    /// Lockstep with `sailmpc physics --lockstep`.
     #[arg(long)]
     lockstep: bool,
     /// Boat file the controller predicts with.
-    #[arg(long, default_value = "params/fujin.toml")]
+    #[arg(long, default_value = "boats/fujin.toml")]
     boat: PathBuf,
     /// Where the mission and parameters persist across restarts.
     #[arg(long, default_value = "state")]

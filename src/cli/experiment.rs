@@ -43,10 +43,10 @@ pub struct ExperimentArgs {
     #[arg(long, value_delimiter = ',', default_value = controllers::ALL)]
     controllers: Vec<String>,
     /// Side-wind scenario file.
-    #[arg(long, default_value = "sitl/sidewind.toml")]
+    #[arg(long, default_value = "scenarios/sidewind.toml")]
     sidewind: PathBuf,
     /// Four-point scenario file.
-    #[arg(long, default_value = "sitl/four_point.toml")]
+    #[arg(long, default_value = "scenarios/four_point.toml")]
     four_point: PathBuf,
     /// Skip the trade-off sweep of `all` (each controller's knob swept on both scenarios).
     #[arg(long = "no-tradeoff", action = clap::ArgAction::SetFalse)]

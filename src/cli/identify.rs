@@ -27,7 +27,7 @@ pub struct IdentifyArgs {
     #[arg(long)]
     out: PathBuf,
     /// The boat file the scale factors apply to.
-    #[arg(long, default_value = "params/fujin.toml")]
+    #[arg(long, default_value = "boats/fujin.toml")]
     base: PathBuf,
     /// Coefficients to fit, comma-separated (default: all of sail_lift, sail_drag, resistance,
     /// hull_side_force, hull_yaw_moment, rudder, gm, roll_damping, yaw_damping).
@@ -42,7 +42,7 @@ pub struct IdentifyArgs {
 #[derive(Debug, Args)]
 pub struct ManoeuvreArgs {
     /// The emulator's boat (the boat being identified).
-    #[arg(long, default_value = "params/fujin.toml")]
+    #[arg(long, default_value = "boats/fujin.toml")]
     boat: PathBuf,
     /// Output CSV log.
     #[arg(long, default_value = "out/manoeuvre.csv")]
@@ -83,7 +83,7 @@ pub fn read_log(path: &Path) -> anyhow::Result<FitLog> {
 }
 
 fn read_base(path: &Path) -> anyhow::Result<BaseBoat> {
-    if !path.exists() && path == Path::new("params/fujin.toml") {
+    if !path.exists() && path == Path::new("boats/fujin.toml") {
         return Ok(BaseBoat::fujin());
     }
     let text =

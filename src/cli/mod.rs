@@ -6,11 +6,11 @@ mod controllers;
 mod experiment;
 mod identify;
 mod params;
+mod physics;
 mod progress;
 mod scenario;
 mod signing;
 mod sim;
-mod sitl;
 mod sweep;
 
 use clap::{Parser, Subcommand};
@@ -25,7 +25,7 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Work with scenario files (sitl/*.toml).
+    /// Work with scenario files (scenarios/*.toml).
     #[command(subcommand)]
     Scenario(scenario::ScenarioCommand),
     /// Run the paper's experiments for every controller and write CSVs, SVGs and REPORT.md.
@@ -38,10 +38,16 @@ enum Command {
     Sweep(sweep::SweepArgs),
     /// Run the emulator and the companion together: the paper's mission, GCS on UDP 14550.
     Sim(sim::SimArgs),
-    /// Run the companion against a flight controller (ArduPilot Rover or `sailmpc sitl`).
+    /// Run the companion against a flight controller (ArduPilot Rover or `sailmpc physics`).
     Companion(companion::CompanionArgs),
-    /// Run the boat emulator: an ArduPilot Rover sailboat on a MAVLink endpoint.
-    Sitl(sitl::SitlArgs),
+    /// Run the boat's physics: an ArduPilot Rover sailboat on a MAVLink endpoint.
+    Physics(physics::PhysicsArgs),
+    /// The old spelling of `physics`: an error naming the new one.
+    #[command(hide = true)]
+    Sitl {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
     /// Fit the boat file's coefficients to a log (.tlog or CSV); write the boat, a report, a figure.
     Identify(identify::IdentifyArgs),
     /// Sail the identification manoeuvre (zig-zags, sail sweeps) on the emulator; write its log.
@@ -56,11 +62,19 @@ impl Cli {
             Command::Experiment(args) => args.run(),
             Command::Sweep(args) => args.run(),
             Command::Params(cmd) => cmd.run(),
-            Command::Sitl(args) => args.run(),
+            Command::Physics(args) => args.run(),
+            Command::Sitl { .. } => Err(renamed("sitl", "physics")),
             Command::Sim(args) => args.run(),
             Command::Companion(args) => args.run(),
             Command::Identify(args) => args.run(),
             Command::Manoeuvre(args) => args.run(),
         }
     }
+}
+
+/// The error for a command spelling that changed: names the new one.
+fn renamed(old: &str, new: &str) -> anyhow::Error {
+    anyhow::anyhow!(
+        "`sailmpc {old}` is now `sailmpc {new}` (same options); run `sailmpc {new} --help`"
+    )
 }

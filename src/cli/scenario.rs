@@ -23,7 +23,7 @@ pub enum ScenarioCommand {
 /// Arguments of `scenario run`.
 #[derive(Debug, Args)]
 pub struct RunArgs {
-    /// Scenario file (TOML), e.g. sitl/sidewind.toml.
+    /// Scenario file (TOML), e.g. scenarios/sidewind.toml.
     file: PathBuf,
     /// Output CSV file.
     #[arg(long, default_value = "out/scenario.csv")]

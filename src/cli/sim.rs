@@ -15,9 +15,9 @@ use sailmpc::flight_controller::run::{run, CompanionConfig, CompanionPort, RunSu
 use sailmpc::flight_controller::summary;
 use sailmpc::guidance::geo::GeoOrigin;
 use sailmpc::link::Endpoint;
+use sailmpc::physics::vehicle::{DEFAULT_EPOCH_UNIX_US, DEFAULT_HOME};
+use sailmpc::physics::{params as physics_params, Server, TimeMode, Vehicle, VehicleConfig};
 use sailmpc::scenario::Scenario;
-use sailmpc::sitl::vehicle::{DEFAULT_EPOCH_UNIX_US, DEFAULT_HOME};
-use sailmpc::sitl::{params as sitl_params, Server, TimeMode, Vehicle, VehicleConfig};
 
 use super::params::ParamArgs;
 use super::signing::SigningArgs;
@@ -26,14 +26,14 @@ use super::signing::SigningArgs;
 #[derive(Debug, Args)]
 pub struct SimArgs {
     /// Scenario: initial state, wind, home and the mission's waypoints.
-    #[arg(long, default_value = "sitl/four_point.toml")]
+    #[arg(long, default_value = "scenarios/four_point.toml")]
     scenario: PathBuf,
     /// The ground-station link: udpout:HOST:PORT or udpin:HOST:PORT.
     #[arg(long, default_value = "udpout:127.0.0.1:14550")]
     gcs: Endpoint,
-    /// Where the emulator serves (the companion connects to it); port 0 picks a free one.
+    /// Where the physics serves the flight controller; port 0 picks a free one.
     #[arg(long, default_value = "tcpin:127.0.0.1:0")]
-    sitl: Endpoint,
+    physics: Endpoint,
     /// Deterministic and as fast as the CPU allows: time advances on the companion's markers.
     #[arg(long)]
     lockstep: bool,
@@ -116,9 +116,9 @@ impl SimArgs {
             .map(|h| (h.lat_deg, h.lon_deg))
             .unwrap_or(DEFAULT_HOME);
         let home = GeoOrigin::from_degrees(lat, lon);
-        let mut sim_store = sitl_params::store();
+        let mut sim_store = physics_params::store();
         if self.no_noise {
-            sitl_params::silence(&mut sim_store);
+            physics_params::silence(&mut sim_store);
         }
         let vehicle = Vehicle::new(
             &scenario,
@@ -145,9 +145,9 @@ impl SimArgs {
             .enable_all()
             .build()?;
         let summary = runtime.block_on(async move {
-            let server = Server::bind(&self.sitl)
+            let server = Server::bind(&self.physics)
                 .await
-                .with_context(|| format!("binding {}", self.sitl))?;
+                .with_context(|| format!("binding {}", self.physics))?;
             let addr = server.local_addr()?;
             tokio::spawn(server.run(vehicle, mode));
             let vehicle_endpoint: Endpoint = format!("tcpout:{addr}").parse()?;

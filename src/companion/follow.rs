@@ -305,10 +305,10 @@ mod tests {
     use super::*;
     use crate::guidance::geo::to_deg_e7;
     use crate::model::{State, TrueWind};
+    use crate::physics::sensors::{GeoOrigin as SimOrigin, Noise, Sensors};
+    use crate::physics::streams::Stream;
+    use crate::physics::telemetry::{self, Truth};
     use crate::protocol::mission::MissionItem;
-    use crate::sitl::sensors::{GeoOrigin as SimOrigin, Noise, Sensors};
-    use crate::sitl::streams::Stream;
-    use crate::sitl::telemetry::{self, Truth};
     use mavlink::dialects::ardupilotmega::{
         MavAutopilot, MavFrame, MavMessage, MavModeFlag, MavState, MavType, MissionState,
         HEARTBEAT_DATA, MISSION_CURRENT_DATA,

@@ -9,8 +9,8 @@ use crate::guidance::geo::GeoOrigin;
 use crate::guidance::SailingStats;
 use crate::model::{Input, State, TrueWind};
 use crate::params::ParamStore;
+use crate::physics::vehicle::DEFAULT_HOME;
 use crate::scenario::{Annotations, ControlLaw, Scenario};
-use crate::sitl::vehicle::DEFAULT_HOME;
 
 /// A waypoint reached, and when.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -537,7 +537,7 @@ mod tests {
     #[test]
     fn a_small_sweep_runs_both_scenarios_per_setting() {
         let load = |name: &str| {
-            Scenario::from_file(format!("sitl/{name}.toml").as_ref()).expect("scenario")
+            Scenario::from_file(format!("scenarios/{name}.toml").as_ref()).expect("scenario")
         };
         let (side, four) = (load("sidewind"), load("four_point"));
         let base = crate::default_params();

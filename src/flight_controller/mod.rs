@@ -1,6 +1,6 @@
 //! The flight controller's role (ArduPilot Rover's, system 1 component 1): what `sailmpc sim`
 //! runs in front of the physics, and `sailmpc companion` (without `--behind-fc`) in front of
-//! `sailmpc sitl`. It owns the mission, the modes and arming, the failsafes, persistence, the
+//! `sailmpc physics`. It owns the mission, the modes and arming, the failsafes, persistence, the
 //! ground-station link with its signing, and (with a companion port) the routing to the
 //! companion and the gate on the companion's servo pulses.
 //!

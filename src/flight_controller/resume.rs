@@ -261,7 +261,8 @@ mod tests {
     use mavlink::dialects::ardupilotmega::MavMessage;
 
     fn four_point() -> Mission {
-        Mission::from_wpl(include_str!("../../sitl/four_point.waypoints")).expect("the mission")
+        Mission::from_wpl(include_str!("../../scenarios/four_point.waypoints"))
+            .expect("the mission")
     }
 
     fn state_dir(name: &str) -> StateDir {

@@ -152,10 +152,10 @@ impl BaseBoat {
         Ok(base)
     }
 
-    /// The reference boat, `params/fujin.toml` as compiled in.
+    /// The reference boat, `boats/fujin.toml` as compiled in.
     pub fn fujin() -> Self {
-        const FUJIN: &str = include_str!("../../params/fujin.toml");
-        match Self::from_toml(FUJIN, Path::new("params/fujin.toml")) {
+        const FUJIN: &str = include_str!("../../boats/fujin.toml");
+        match Self::from_toml(FUJIN, Path::new("boats/fujin.toml")) {
             Ok(b) => b,
             Err(e) => panic!("the built-in Fujin boat file cannot be scaled: {e}"),
         }

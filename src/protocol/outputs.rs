@@ -261,7 +261,7 @@ pub const SYSID_MYGCS: &str = "SYSID_MYGCS";
 /// The flight controller's output and ground-station parameters, ArduPilot's own defaults for
 /// a sailboat (Rover's firmware defaults plus the SITL sailboat.parm): the rudder on SERVO1,
 /// the mainsail on SERVO4. Both stand-ins for ArduPilot hold them: the emulator's physics
-/// (`sailmpc sitl`) and `sailmpc sim`'s flight controller.
+/// (`sailmpc physics`) and `sailmpc sim`'s flight controller.
 pub const OUTPUT_PARAMS: &[ParamDef] = &[
     ParamDef::int(
         SERVO_FUNCTIONS[0],

@@ -142,7 +142,7 @@ fn settings(md: &mut String, sweep: &Sweep, params: &ParamStore) {
     );
     let _ = writeln!(
         md,
-        "- Model and loop: the Fujin boat (`params/fujin.toml`), RK4 at 0.02 s, control period \
+        "- Model and loop: the Fujin boat (`boats/fujin.toml`), RK4 at 0.02 s, control period \
          MPC_T = {} s, logged at 10 Hz, the same pilot, guidance and controllers as `sailmpc \
          experiment`. MPC_TIME_MAX = {} ms is a wall-clock budget per solve: on a machine busy \
          enough to stall a thread that long a step falls back that would not on an idle one, so \

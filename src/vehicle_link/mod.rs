@@ -17,7 +17,7 @@
 //!
 //! The control loop then alternates [`VehicleLink::next_tick`] and [`VehicleLink::command`]:
 //!
-//! - **Lockstep** (the emulator's `--lockstep`, see src/sitl/lockstep.rs): a tick is the
+//! - **Lockstep** (the emulator's `--lockstep`, see src/physics/lockstep.rs): a tick is the
 //!   emulator's LOCKSTEP marker for a time t_k at or after the next due time; everything the
 //!   emulator sent up to t_k has been folded into the view by then. A marker that arrives
 //!   before the due time (the emulator's own period differs, or it rounded) is answered at

@@ -8,12 +8,12 @@
 //! ([`Stamped`]) so the caller can judge staleness. Messages that carry no time of their own
 //! (WIND, HEARTBEAT, HOME_POSITION) are stamped with the latest vehicle time seen.
 //!
-//! Conventions (those of src/sitl/telemetry.rs, i.e. ArduPilot Rover's):
+//! Conventions (those of src/physics/telemetry.rs, i.e. ArduPilot Rover's):
 //! - ATTITUDE yaw in (-pi, pi] becomes the compass heading in [0, 2 pi); roll is the heel.
 //! - Positions are north/east metres in a local frame. LOCAL_POSITION_NED is used when it
 //!   streams (it is preferred unless it is more than [`LOCAL_STALE_MS`] older than the latest
 //!   GLOBAL_POSITION_INT); otherwise latitude/longitude are projected flat-earth (as
-//!   src/sitl/sensors.rs does) around home: HOME_POSITION once received, else the first fix.
+//!   src/physics/sensors.rs does) around home: HOME_POSITION once received, else the first fix.
 //!   On ArduPilot LOCAL_POSITION_NED's origin is the EKF origin, normally where the first GPS
 //!   fix was; use [`VehicleView::to_local`] for waypoints in the home frame.
 //! - Ground velocity (north, east) becomes body surge/sway by inverting the model's kinematics

@@ -15,9 +15,9 @@ use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 
 use sailmpc::link::{Decoder, Endpoint, Framer};
+use sailmpc::physics::{params, Marker, Server, TimeMode, Vehicle, VehicleConfig};
 use sailmpc::protocol::outputs;
 use sailmpc::scenario::Scenario;
-use sailmpc::sitl::{params, Marker, Server, TimeMode, Vehicle, VehicleConfig};
 
 /// Longest wait for any one message; generous, since test machines are shared.
 pub const WAIT: Duration = Duration::from_secs(20);
@@ -27,7 +27,7 @@ pub const COMPANION: (u8, u8) = (1, 191);
 
 /// The four-point scenario of the repository.
 pub fn four_point() -> Scenario {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("sitl/four_point.toml");
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/four_point.toml");
     Scenario::from_file(&path).expect("four_point scenario")
 }
 

@@ -32,9 +32,9 @@ from pymavlink import mavutil, mavwp  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 BIN = Path(os.environ.get("SAILMPC_BIN", REPO / "target" / "release" / "sailmpc"))
-WAYPOINTS = REPO / "sitl" / "four_point.waypoints"
+WAYPOINTS = REPO / "scenarios" / "four_point.waypoints"
 
-# Home of sitl/four_point.toml.
+# Home of scenarios/four_point.toml.
 HOME_LAT, HOME_LON = 36.0664, 120.37
 
 

@@ -7,7 +7,7 @@ of this checkout) with its ground-station link and its companion port on free lo
 ports (`--gcs udpin:127.0.0.1:0 --companion-port udpin:127.0.0.1:0`; the ports are read from
 its stdout lines `sailmpc: GCS link on ADDR` and `sailmpc: companion port on ADDR`), at the
 ArduPilot harness's speed-up (`SPEEDUP`), with a scenario written for the run:
-sitl/four_point.toml with its home at the ArduPilot harness's `HOME`, no mission of its own
+scenarios/four_point.toml with its home at the ArduPilot harness's `HOME`, no mission of its own
 beyond that scenario's, and `wind_speed_sensor = false` when asked. It then opens the ground
 station (system 255, component 190) on the first and the companion (system 1, component 191) on
 the second, as `ardupilot_fc.Link`s (udpout; a reader thread each, every message kept with its
@@ -42,12 +42,12 @@ from ardupilot_fc import (  # noqa: E402
 M = mavutil.mavlink
 REPO = Path(__file__).resolve().parents[2]
 BIN = Path(os.environ.get("SAILMPC_BIN", REPO / "target" / "release" / "sailmpc"))
-SCENARIO = REPO / "sitl" / "four_point.toml"
+SCENARIO = REPO / "scenarios" / "four_point.toml"
 PARAMS = REPO / "params" / "sitl.parm"
 
 
 def scenario_text(wind_speed_sensor=True, home=HOME):
-    """sitl/four_point.toml with its [home] at `home` and, when False, `wind_speed_sensor`."""
+    """scenarios/four_point.toml with its [home] at `home` and, when False, `wind_speed_sensor`."""
     text = SCENARIO.read_text()
     # Drop the [home] table (up to the next table or the end) and put ours at the end.
     text = re.sub(r"(?ms)^\[home\]\n.*?(?=^\[|\Z)", "", text)

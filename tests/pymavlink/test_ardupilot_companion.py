@@ -45,7 +45,7 @@ class Companion:
 
     def __init__(self, fc, tmp, *extra):
         assert BIN.exists(), f"{BIN} not built: run `cargo build --release` first"
-        # On ArduPilot the boat is SIM_Sailboat's (params/ardupilot_sailboat.toml); the emulator
+        # On ArduPilot the boat is SIM_Sailboat's (boats/ardupilot_sailboat.toml); the emulator
         # sails the companion's own default boat.
         boat = ["--boat", str(BOAT)] if fc.kind == "ardupilot" else []
         if fc.kind == "ardupilot":

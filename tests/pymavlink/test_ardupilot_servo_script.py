@@ -6,7 +6,7 @@ ArduPilot has its outputs back within 1 s of the FC's clock when the companion g
 ground station changes mode. Times are the FC's (SERVO_OUTPUT_RAW.time_usec): the firmware runs
 at a speed-up.
 
-The part of the contract the emulator (`sailmpc sitl`) implements too is tested on both in
+The part of the contract the emulator (`sailmpc physics`) implements too is tested on both in
 test_fc_conformance.py: refused when disarmed or in HOLD, bad pulses DENIED, DO_SET_SERVO on the
 assigned outputs refused, accepted in AUTO and handed back when quiet. Here are the tests that
 only ArduPilot can run today: the mode change while sending, the hold time param3, a missing

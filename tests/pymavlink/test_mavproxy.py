@@ -2,7 +2,7 @@
 
     mavproxy.py --master=udpout:127.0.0.1:PORT --target-system=1 --target-component=1 \\
         --non-interactive --no-state \\
-        --cmd="set param_ftp 0; wp load sitl/four_point.waypoints; param fetch; \\
+        --cmd="set param_ftp 0; wp load scenarios/four_point.waypoints; param fetch; \\
                repeat add 3 script STAGE2"
 
 with the sim listening (`--gcs udpin:127.0.0.1:PORT`). STAGE2 runs `wp list`,

@@ -1,4 +1,4 @@
-"""The mission protocol as a pymavlink script drives it: upload of `sitl/four_point.waypoints`
+"""The mission protocol as a pymavlink script drives it: upload of `scenarios/four_point.waypoints`
 (QGC WPL 110, read with `mavwp.MAVWPLoader`), download and item-by-item comparison, clear,
 refusal of an unsupported command or frame with the specific MAV_MISSION_RESULT while the
 previous mission stays, and an upload that survives lost items (the vehicle re-requests after

@@ -1,5 +1,5 @@
 """Sailing the boat from pymavlink at 50x real time: upload the four-point mission from
-`sitl/four_point.waypoints`, `arducopter_arm`, `set_mode('AUTO')`, and the mission completes
+`scenarios/four_point.waypoints`, `arducopter_arm`, `set_mode('AUTO')`, and the mission completes
 (MISSION_ITEM_REACHED 1, 2, 3, 4 in order, MISSION_CURRENT reaching MISSION_STATE_COMPLETE,
 cross-track error bounded); RTL brings the boat back within the acceptance radius of home;
 HOLD eases the sail fully (SERVO4 = 2000 us = 90 deg) and centres the rudder."""

@@ -1,5 +1,5 @@
-"""Tacking over MAVLink: `sailmpc sim --scenario sitl/upwind.toml` (true wind from the north at
-5 m/s) at 20x real time, a mission uploaded from `sitl/upwind.waypoints` with one waypoint
+"""Tacking over MAVLink: `sailmpc sim --scenario scenarios/upwind.toml` (true wind from the north at
+5 m/s) at 20x real time, a mission uploaded from `scenarios/upwind.waypoints` with one waypoint
 300 m dead upwind of home, armed and put in AUTO from pymavlink. The boat beats to it: the
 companion announces its tacks by STATUSTEXT ("Tacking to port", "Tack complete in 6.0 s"),
 every tack completes within SAIL_TACK_TMAX, it is never in irons, the cross-track error that
@@ -13,7 +13,7 @@ from pymavlink import mavutil
 from conftest import REPO, expect, recv, upload, wp_items
 
 M = mavutil.mavlink
-UPWIND = REPO / "sitl" / "upwind.waypoints"
+UPWIND = REPO / "scenarios" / "upwind.waypoints"
 
 
 def param(conn, name):
@@ -22,7 +22,7 @@ def param(conn, name):
 
 
 def test_a_waypoint_dead_upwind_is_reached_by_tacking(start_sim):
-    sim = start_sim(speedup=20, extra=["--scenario", str(REPO / "sitl" / "upwind.toml")])
+    sim = start_sim(speedup=20, extra=["--scenario", str(REPO / "scenarios" / "upwind.toml")])
     conn = sim.connect()
     corridor = param(conn, "SAIL_XTRACK_MAX")
     tack_limit = param(conn, "SAIL_TACK_TMAX")

@@ -2,10 +2,10 @@
 
 use super::*;
 use crate::model::wrap_pi;
+use crate::physics::sensors::{GeoOrigin, Noise, Sensors};
+use crate::physics::streams::Stream;
+use crate::physics::telemetry::{self, Truth};
 use crate::protocol::named_value::named_float;
-use crate::sitl::sensors::{GeoOrigin, Noise, Sensors};
-use crate::sitl::streams::Stream;
-use crate::sitl::telemetry::{self, Truth};
 use mavlink::dialects::ardupilotmega::{ATTITUDE_DATA, GLOBAL_POSITION_INT_DATA, WIND_DATA};
 
 const FC: (u8, u8) = (1, 1);

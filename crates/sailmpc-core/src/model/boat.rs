@@ -1,5 +1,5 @@
 //! The boat description: every physical number of one boat, read from a TOML file
-//! (`params/fujin.toml`) and checked before any of it reaches the equations.
+//! (`boats/fujin.toml`) and checked before any of it reaches the equations.
 //!
 //! A boat file that is missing a field, has a field of the wrong type, or holds a value that
 //! cannot be physical (non-finite, a negative mass, a zero length) is refused with an error that
@@ -240,7 +240,7 @@ pub enum BoatError {
 }
 
 /// Where the reference boat's file is in the source tree (and the default of `--boat`).
-pub const FUJIN_PATH: &str = "params/fujin.toml";
+pub const FUJIN_PATH: &str = "boats/fujin.toml";
 
 impl Boat {
     /// Reads and checks a boat file.
@@ -253,7 +253,7 @@ impl Boat {
     }
 
     /// Reads the boat file at `path`; when there is no such file and `path` is the reference
-    /// boat's (`params/fujin.toml`), the copy compiled into the binary. A file on disk wins.
+    /// boat's (`boats/fujin.toml`), the copy compiled into the binary. A file on disk wins.
     pub fn load(path: &Path) -> Result<Self, BoatError> {
         if !path.exists() && path == Path::new(FUJIN_PATH) {
             return Ok(Self::fujin());
@@ -294,9 +294,9 @@ impl Boat {
         })
     }
 
-    /// The project's reference boat, `params/fujin.toml`, compiled in.
+    /// The project's reference boat, `boats/fujin.toml`, compiled in.
     pub fn fujin() -> Self {
-        const FUJIN: &str = include_str!("../../../../params/fujin.toml");
+        const FUJIN: &str = include_str!("../../../../boats/fujin.toml");
         match Self::from_toml(FUJIN, Path::new(FUJIN_PATH)) {
             Ok(boat) => boat,
             // The file is part of the source tree and covered by tests; failing here is a build bug.
@@ -496,7 +496,7 @@ fn violation(field: &str, value: &str, reason: &str) -> Violation {
 mod tests {
     use super::*;
 
-    const FUJIN: &str = include_str!("../../../../params/fujin.toml");
+    const FUJIN: &str = include_str!("../../../../boats/fujin.toml");
 
     fn refuse(text: &str) -> String {
         match Boat::from_toml(text, Path::new("test.toml")) {

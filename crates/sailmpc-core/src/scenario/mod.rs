@@ -1,4 +1,4 @@
-//! Scenario files (`sitl/*.toml`): the boat, its initial state, the wind schedule, the course
+//! Scenario files (`scenarios/*.toml`): the boat, its initial state, the wind schedule, the course
 //! (a fixed heading or waypoints) and the duration. The experiment runner, `scenario run` and
 //! the emulator all start from one of these.
 
@@ -209,22 +209,22 @@ pub enum ScenarioError {
 /// installed `sailmpc` (`cargo install --path .`) run from any folder still has its main job.
 const BUILT_IN: &[(&str, &str)] = &[
     (
-        "sitl/four_point.toml",
-        include_str!("../../../../sitl/four_point.toml"),
+        "scenarios/four_point.toml",
+        include_str!("../../../../scenarios/four_point.toml"),
     ),
     (
-        "sitl/sidewind.toml",
-        include_str!("../../../../sitl/sidewind.toml"),
+        "scenarios/sidewind.toml",
+        include_str!("../../../../scenarios/sidewind.toml"),
     ),
     (
-        "sitl/upwind.toml",
-        include_str!("../../../../sitl/upwind.toml"),
+        "scenarios/upwind.toml",
+        include_str!("../../../../scenarios/upwind.toml"),
     ),
 ];
 
 impl Scenario {
     /// Reads the scenario file at `path`; when there is no such file and `path` names one of
-    /// the scenarios the binary carries (`sitl/four_point.toml`, ...), that one. A file on
+    /// the scenarios the binary carries (`scenarios/four_point.toml`, ...), that one. A file on
     /// disk always wins.
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
         if !path.exists() {
@@ -370,11 +370,11 @@ fn validate(f: &ScenarioFile) -> Result<(), String> {
 mod tests {
     use super::*;
 
-    const SIDEWIND: &str = include_str!("../../../../sitl/sidewind.toml");
-    const FOUR_POINT: &str = include_str!("../../../../sitl/four_point.toml");
+    const SIDEWIND: &str = include_str!("../../../../scenarios/sidewind.toml");
+    const FOUR_POINT: &str = include_str!("../../../../scenarios/four_point.toml");
 
     fn refuse(text: &str) -> String {
-        match Scenario::from_toml(text, Path::new("sitl/x.toml")) {
+        match Scenario::from_toml(text, Path::new("scenarios/x.toml")) {
             Ok(_) => panic!("accepted a bad scenario"),
             Err(e) => e.to_string(),
         }
@@ -382,15 +382,16 @@ mod tests {
 
     #[test]
     fn the_papers_scenarios_load() {
-        let s = Scenario::from_toml(SIDEWIND, Path::new("sitl/sidewind.toml")).expect("sidewind");
+        let s =
+            Scenario::from_toml(SIDEWIND, Path::new("scenarios/sidewind.toml")).expect("sidewind");
         assert_eq!(s.course.heading_deg, Some(90.0));
         let f = s.wind.field();
         assert_eq!(
             (f.at(10.0).speed, f.at(60.0).speed, f.at(120.0).speed),
             (3.0, 5.0, 8.0)
         );
-        let s =
-            Scenario::from_toml(FOUR_POINT, Path::new("sitl/four_point.toml")).expect("four point");
+        let s = Scenario::from_toml(FOUR_POINT, Path::new("scenarios/four_point.toml"))
+            .expect("four point");
         let wps: Vec<(f64, f64)> = s
             .course
             .waypoints
@@ -407,7 +408,8 @@ mod tests {
     fn a_scenario_without_a_course_is_accepted() {
         let text = SIDEWIND.replace("[course]\nheading_deg = 90.0\n", "");
         assert_ne!(text, SIDEWIND);
-        let s = Scenario::from_toml(&text, Path::new("sitl/x.toml")).expect("no course is fine");
+        let s =
+            Scenario::from_toml(&text, Path::new("scenarios/x.toml")).expect("no course is fine");
         assert_eq!(s.course.acceptance_radius_m, 10.0);
     }
 

@@ -1,4 +1,4 @@
-//! The boat emulator (`sailmpc sitl`): the 4-DOF model behind the MAVLink face of an ArduPilot
+//! The boat emulator (`sailmpc physics`): the 4-DOF model behind the MAVLink face of an ArduPilot
 //! Rover flight controller on a sailboat, component 1, MAV_TYPE_SURFACE_BOAT.
 //!
 //! - [`vehicle`]: the socket-free emulated vehicle (model, servos, streams, sensors, clock).

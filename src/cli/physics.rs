@@ -1,4 +1,4 @@
-//! `sailmpc sitl`: the boat emulator on a MAVLink endpoint, like ArduPilot's SITL on
+//! `sailmpc physics`: the boat's physics on a MAVLink endpoint, like ArduPilot's SITL on
 //! tcpin:127.0.0.1:5760, in real time, sped up, or in lockstep with the companion.
 
 use std::io::Write;
@@ -9,17 +9,17 @@ use anyhow::Context;
 use clap::Args;
 
 use sailmpc::link::Endpoint;
+use sailmpc::physics::sensors::GeoOrigin;
+use sailmpc::physics::vehicle::{DEFAULT_EPOCH_UNIX_US, DEFAULT_HOME};
+use sailmpc::physics::{params, Server, TimeMode, Vehicle, VehicleConfig};
 use sailmpc::protocol::parm_file;
 use sailmpc::scenario::Scenario;
-use sailmpc::sitl::sensors::GeoOrigin;
-use sailmpc::sitl::vehicle::{DEFAULT_EPOCH_UNIX_US, DEFAULT_HOME};
-use sailmpc::sitl::{params, Server, TimeMode, Vehicle, VehicleConfig};
 
-/// Arguments of `sitl`.
+/// Arguments of `physics`.
 #[derive(Debug, Args)]
-pub struct SitlArgs {
+pub struct PhysicsArgs {
     /// Scenario file: initial state, wind schedule, home (TOML).
-    #[arg(long, default_value = "sitl/four_point.toml")]
+    #[arg(long, default_value = "scenarios/four_point.toml")]
     scenario: PathBuf,
     /// Where to serve: tcpin:HOST:PORT, udpin:HOST:PORT or udpout:HOST:PORT.
     #[arg(long, default_value = "tcpin:127.0.0.1:5760")]
@@ -61,7 +61,7 @@ fn parse_home(s: &str) -> Result<(f64, f64), String> {
     Ok((lat, lon))
 }
 
-impl SitlArgs {
+impl PhysicsArgs {
     /// Runs the emulator until interrupted.
     pub fn run(self) -> anyhow::Result<()> {
         anyhow::ensure!(
@@ -126,7 +126,7 @@ impl SitlArgs {
             };
             // The first line names the bound address, so scripts and tests can use port 0.
             println!(
-                "sailmpc sitl: {} on {} ({clock}), home {lat:.6},{lon:.6}",
+                "sailmpc physics: {} on {} ({clock}), home {lat:.6},{lon:.6}",
                 scenario.name,
                 server.local_addr()?,
             );

@@ -1,4 +1,4 @@
-//! `sailmpc sitl` end to end: the binary on a free port prints where it listens, serves a
+//! `sailmpc physics` end to end: the binary on a free port prints where it listens, serves a
 //! lockstep client, takes SIM_* parameters from a .parm file, and refuses bad flags.
 
 mod common;
@@ -29,18 +29,18 @@ fn sailmpc() -> Command {
 
 fn start(extra: &[&str]) -> (Sitl, SocketAddr) {
     let child = sailmpc()
-        .args(["sitl", "--endpoint", "tcpin:127.0.0.1:0", "--lockstep"])
+        .args(["physics", "--endpoint", "tcpin:127.0.0.1:0", "--lockstep"])
         .args(extra)
         .stdout(Stdio::piped())
         .spawn()
-        .expect("start sailmpc sitl");
+        .expect("start sailmpc physics");
     let mut sitl = Sitl(child);
     let stdout = sitl.0.stdout.take().expect("stdout");
     let mut line = String::new();
     BufReader::new(stdout)
         .read_line(&mut line)
         .expect("first line");
-    // "sailmpc sitl: NAME on ADDR (MODE), home LAT,LON"
+    // "sailmpc physics: NAME on ADDR (MODE), home LAT,LON"
     let addr = line
         .split(" on ")
         .nth(1)
@@ -95,10 +95,13 @@ fn bad_flags_are_refused_by_name() {
         (vec!["--home", "100,0"], "--home"),
         (vec!["--endpoint", "serial:/dev/ttyS0"], "endpoint"),
         (vec!["--speedup", "0"], "--speedup"),
-        (vec!["--scenario", "sitl/nonexistent.toml"], "nonexistent"),
+        (
+            vec!["--scenario", "scenarios/nonexistent.toml"],
+            "nonexistent",
+        ),
     ] {
         let out = sailmpc()
-            .arg("sitl")
+            .arg("physics")
             .args(&args)
             .output()
             .expect("run sailmpc");

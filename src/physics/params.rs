@@ -149,7 +149,7 @@ mod tests {
 
     #[test]
     fn the_shipped_parm_file_holds_the_defaults() {
-        let text = include_str!("../../params/sitl.parm");
+        let text = include_str!("../../params/physics.parm");
         let entries = crate::protocol::parm_file::parse(text).expect("parses");
         assert_eq!(entries.len(), PARAMS.len() + OUTPUT_PARAMS.len());
         for e in entries {

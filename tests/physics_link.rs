@@ -19,9 +19,9 @@ use tokio::net::UdpSocket;
 
 use common::*;
 use sailmpc::link::{Decoder, Endpoint, Framer};
+use sailmpc::physics::{Marker, Server, TimeMode};
 use sailmpc::protocol::params::param_id;
 use sailmpc::scenario::Scenario;
-use sailmpc::sitl::{Marker, Server, TimeMode};
 
 const LOCKSTEP: TimeMode = TimeMode::Lockstep { period_s: 0.5 };
 
