@@ -29,11 +29,11 @@ The contract (the companion side is sailmpc's sender):
   companion first takes the outputs, "sailmpc: companion released" when its commands stop
   (the hold ran out) or are refused, or the mode or arming state leaves it, after it had them.
 
-Install: copy this file to the SD card's APM/scripts/, and ArduPilot's MAVLink modules
-(libraries/AP_Scripting/modules/MAVLink/ of the ArduPilot source: mavlink_msgs.lua and the
-mavlink_msg_*.lua files, at least COMMAND_LONG and COMMAND_ACK) to APM/scripts/modules/MAVLink/.
-Set SCR_ENABLE 1 (see sailmpc.parm beside this folder) and reboot. Keep SERVO1_FUNCTION 26 and
-SERVO4_FUNCTION 89 (or whichever outputs carry those functions).
+Install: copy this one file to the SD card's APM/scripts/. Set SCR_ENABLE 1 (see sailmpc.parm
+beside this folder) and reboot. Keep SERVO1_FUNCTION 26 and SERVO4_FUNCTION 89 (or whichever
+outputs carry those functions). The script reads COMMAND_LONG and writes COMMAND_ACK with
+string.unpack / string.pack itself (two fixed layouts, below), so it needs none of ArduPilot's
+MAVLink Lua modules.
 ]]
 
 -- The Rover modes (Rover/mode.h) in which the companion sails. Everything else, MANUAL, HOLD,
@@ -65,9 +65,9 @@ local OUTPUTS = {
     { name = "mainsail", func = 89, param = "param2" },     -- Mainsail
 }
 
-local mavlink_msgs = require("MAVLink/mavlink_msgs")
-local COMMAND_LONG_ID = mavlink_msgs.get_msgid("COMMAND_LONG")
-local msg_map = { [COMMAND_LONG_ID] = "COMMAND_LONG" }
+-- MAVLink message ids (common.xml).
+local COMMAND_LONG_ID = 76
+local COMMAND_ACK_ID = 77
 
 -- Queue depth 10, one message id. Every run drains the queue.
 mavlink:init(QUEUE_DEPTH, 1)
@@ -184,36 +184,57 @@ local function handle_user_1(cmd)
     return MAV_RESULT_ACCEPTED
 end
 
--- Offset (1-based) of COMMAND_LONG's `command` field in the mavlink_message_t string the
--- bindings hand over: a 12-byte header (checksum, magic, len, flags, seq, sysid, compid, msgid)
--- and the payload's seven float params (28 bytes) before it.
-local COMMAND_OFFSET = 13 + 28
+-- The bindings hand over a received message as the bytes of the C struct mavlink_message_t:
+-- a 12-byte header (checksum u16, magic, len, incompat_flags, compat_flags, seq, sysid, compid,
+-- msgid u24), then the payload as it came off the wire. ArduPilot has checked the frame's CRC
+-- before the script sees it. COMMAND_LONG's payload, in MAVLink's wire order (largest fields
+-- first): param1..param7 (float), command (u16), target_system, target_component,
+-- confirmation (u8): 33 bytes. MAVLink 2 drops trailing zero bytes of a payload, so what `len`
+-- leaves out is zero.
+local HEADER_LEN = 12
+local COMMAND_LONG_LEN = 33
+local COMMAND_LONG_LAYOUT = "<fffffffHBBB"
+
+local function decode_command_long(msg)
+    if #msg < HEADER_LEN then
+        return nil
+    end
+    local len = string.byte(msg, 4)
+    local msgid = string.unpack("<I3", msg, 10)
+    if msgid ~= COMMAND_LONG_ID or len > COMMAND_LONG_LEN or #msg < HEADER_LEN + len then
+        return nil
+    end
+    local payload = string.sub(msg, HEADER_LEN + 1, HEADER_LEN + len)
+        .. string.rep("\0", COMMAND_LONG_LEN - len)
+    local cmd = {}
+    cmd.param1, cmd.param2, cmd.param3, cmd.param4, cmd.param5, cmd.param6, cmd.param7,
+        cmd.command, cmd.target_system, cmd.target_component =
+        string.unpack(COMMAND_LONG_LAYOUT, payload)
+    cmd.sysid = string.byte(msg, 8)
+    cmd.compid = string.byte(msg, 9)
+    return cmd
+end
+
+-- COMMAND_ACK's payload in wire order: command (u16), result (u8), then the MAVLink 2
+-- extensions progress (u8), result_param2 (i32), target_system, target_component (u8).
+-- send_chan frames it (header, sequence, CRC).
+local function send_ack(chan, command, result, target_system, target_component)
+    local payload = string.pack("<HBBiBB", command, result, 0, 0, target_system, target_component)
+    mavlink:send_chan(chan, COMMAND_ACK_ID, payload)
+end
 
 local function handle_message(msg, chan)
     -- Every COMMAND_LONG on every link reaches this script (the companion's own stream
-    -- requests among them). A full decode checks the CRC byte by byte in Lua: a burst of them
-    -- ran past the VM's instruction limit ("exceeded time limit"). So look at the command
-    -- number first and decode only MAV_CMD_USER_1.
-    if #msg < COMMAND_OFFSET + 1 or string.unpack("<I2", msg, COMMAND_OFFSET) ~= MAV_CMD_USER_1 then
-        return
-    end
-    local cmd = mavlink_msgs.decode(msg, msg_map)
-    if cmd == nil or cmd.msgid ~= COMMAND_LONG_ID or cmd.command ~= MAV_CMD_USER_1 then
+    -- requests among them); only MAV_CMD_USER_1 to this vehicle's autopilot is ours.
+    local cmd = decode_command_long(msg)
+    if cmd == nil or cmd.command ~= MAV_CMD_USER_1 then
         return
     end
     if cmd.target_system ~= our_sysid() or cmd.target_component ~= OUR_COMPONENT then
         return
     end
     local result = handle_user_1(cmd)
-    local ack = {
-        command = MAV_CMD_USER_1,
-        result = result,
-        progress = 0,
-        result_param2 = 0,
-        target_system = cmd.sysid,
-        target_component = cmd.compid,
-    }
-    mavlink:send_chan(chan, mavlink_msgs.encode("COMMAND_ACK", ack))
+    send_ack(chan, MAV_CMD_USER_1, result, cmd.sysid, cmd.compid)
 end
 
 local function update()

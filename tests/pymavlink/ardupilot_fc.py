@@ -3,7 +3,7 @@ sends it (ardupilot/scripts/sailmpc_servo.lua) against ArduPilot itself.
 
 `FC` starts `bin/ardurover --model sailboat` of the firmware folder (`SAILMPC_ARDUPILOT`, else
 `REPO/../shared/ardupilot`, see its README.md) in a temporary working directory of its own, with
-`scripts/` holding the project's script and ArduPilot's MAVLink Lua modules, on a free instance
+`scripts/` holding the project's script (it needs no MAVLink Lua modules), on a free instance
 number (`-I N`, ports 5760+10N..), with `--defaults rover.parm,sailboat.parm,
 ardupilot/sailmpc.parm`. It connects the ground station on SERIAL0 first (the firmware waits for
 that connection before it runs; source system 255) and offers a companion link on SERIAL1
@@ -387,7 +387,6 @@ class FC(FcHelpers):
         scripts = self.dir / "scripts"
         scripts.mkdir()
         shutil.copy(SCRIPT, scripts / SCRIPT.name)
-        shutil.copytree(ARDUPILOT / "lua" / "modules" / "MAVLink", scripts / "modules" / "MAVLink")
         defaults = [ARDUPILOT / "params" / "rover.parm", ARDUPILOT / "params" / "sailboat.parm", PARM]
         defaults += [Path(p) for p in extra_defaults]
         self.instance = free_instance()

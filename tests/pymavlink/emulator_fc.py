@@ -43,7 +43,7 @@ M = mavutil.mavlink
 REPO = Path(__file__).resolve().parents[2]
 BIN = Path(os.environ.get("SAILMPC_BIN", REPO / "target" / "release" / "sailmpc"))
 SCENARIO = REPO / "scenarios" / "four_point.toml"
-PARAMS = REPO / "params" / "sitl.parm"
+PARAMS = REPO / "params" / "physics.parm"
 
 
 def scenario_text(wind_speed_sensor=True, home=HOME):
