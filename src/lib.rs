@@ -18,6 +18,7 @@
 pub mod autopilot;
 pub mod companion;
 pub mod experiment;
+pub mod firmware;
 pub mod flight_controller;
 pub mod identify;
 pub mod link;

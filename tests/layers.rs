@@ -16,6 +16,7 @@ const LEVELS: &[&[&str]] = &[
     &["protocol"],
     &["autopilot", "vehicle_link"],
     &["physics", "flight_controller", "companion"],
+    &["firmware"],
     &["experiment"],
     &["identify"],
     &["sweep"],

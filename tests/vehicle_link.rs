@@ -556,3 +556,137 @@ async fn after_a_flight_controller_reboot_the_streams_are_asked_for_again() {
     let after = local_positions(&mut link, &mut tap, 10, &mut notices).await;
     assert!(after >= 45, "asked again after the reboot: {after} in 5 s");
 }
+
+/// A flight controller driven by hand on a loopback TCP connection: the test writes its
+/// telemetry frame by frame and reads what the link sends.
+struct HandFc {
+    stream: tokio::net::TcpStream,
+    framer: sailmpc::link::Framer,
+    decoder: Decoder,
+}
+
+impl HandFc {
+    async fn attitude_at(&mut self, t_ms: u32) {
+        use tokio::io::AsyncWriteExt;
+        let msg = MavMessage::ATTITUDE(mavlink::dialects::ardupilotmega::ATTITUDE_DATA {
+            time_boot_ms: t_ms,
+            roll: 0.0,
+            pitch: 0.0,
+            yaw: 1.0,
+            rollspeed: 0.0,
+            pitchspeed: 0.0,
+            yawspeed: 0.0,
+        });
+        let bytes = self.framer.frame(&msg);
+        self.stream.write_all(&bytes).await.expect("write");
+    }
+
+    /// Every message the link has sent so far (waiting `settle` for stragglers).
+    async fn received(&mut self, settle: Duration) -> Vec<MavMessage> {
+        use tokio::io::AsyncReadExt;
+        let mut buf = [0u8; 4096];
+        let mut out = Vec::new();
+        while let Ok(Ok(n)) = tokio::time::timeout(settle, self.stream.read(&mut buf)).await {
+            if n == 0 {
+                break;
+            }
+            self.decoder.push(&buf[..n]);
+            while let Some((_, m)) = self.decoder.next_message() {
+                out.push(m);
+            }
+        }
+        out
+    }
+}
+
+#[tokio::test]
+async fn a_paced_link_ticks_only_at_a_sync_and_answers_after_its_commands() {
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .expect("bind");
+    let addr = listener.local_addr().expect("addr");
+    let cfg = LinkConfig::new((1, 191), 1, false);
+    let (link, accepted) = tokio::join!(connect(addr, cfg), listener.accept());
+    let mut link = link;
+    let (stream, _) = accepted.expect("accept");
+    let mut fc = HandFc {
+        stream,
+        framer: sailmpc::link::Framer::new(1, 1),
+        decoder: Decoder::new(),
+    };
+    let (pacer, mut handle) = sailmpc::vehicle_link::pacer();
+    link.pace_with(pacer).expect("pace");
+    let patience = Duration::from_secs(5);
+    // The link's first word: nothing due yet, sync from now on.
+    tokio::time::timeout(WAIT, async {
+        while handle.attached().is_none() {
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+    })
+    .await
+    .expect("the link attaches");
+    fc.received(Duration::from_millis(100)).await;
+
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let ticker = tokio::spawn(async move {
+        let mut times = Vec::new();
+        for _ in 0..3 {
+            let tick = link.next_tick(100).await.expect("tick");
+            times.push(tick.time_ms);
+            // A command each tick: the servo contract, then the sync answer.
+            link.command(Some(Input {
+                sail: 0.3,
+                rudder: 0.1,
+            }))
+            .await
+            .expect("command");
+        }
+        // The link stays up until the test has its last answer.
+        let _ = stopped.await;
+        times
+    });
+
+    // Telemetry at 0..=40 ms, read by the link as it comes: no tick without a sync.
+    for t in (0..=40).step_by(20) {
+        fc.attitude_at(t).await;
+    }
+    let before = fc.received(Duration::from_millis(200)).await;
+    assert!(
+        !before.iter().any(
+            |m| matches!(m, MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_USER_1)
+        ),
+        "no command before a sync: {before:?}"
+    );
+    // The sync: a tick at 40 ms, its command on the wire before the answer.
+    let a = handle.sync(patience).await.expect("sync");
+    assert_eq!(a.next_due_ms, 140, "the next tick is one period later");
+    let cmds = fc.received(Duration::from_millis(50)).await;
+    assert!(
+        cmds.iter().any(
+            |m| matches!(m, MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_USER_1)
+        ),
+        "the tick's command came before the answer: {cmds:?}"
+    );
+    // Not due yet at 120 ms: answered at once, no tick, no command.
+    fc.attitude_at(120).await;
+    let a = handle.sync(patience).await.expect("sync");
+    assert_eq!(a.next_due_ms, 140);
+    let none = fc.received(Duration::from_millis(50)).await;
+    assert!(
+        !none.iter().any(
+            |m| matches!(m, MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_USER_1)
+        ),
+        "{none:?}"
+    );
+    // Due: 160 ms, then 260 ms.
+    fc.attitude_at(160).await;
+    assert_eq!(handle.sync(patience).await.expect("sync").next_due_ms, 240);
+    fc.attitude_at(260).await;
+    assert_eq!(handle.sync(patience).await.expect("sync").next_due_ms, 340);
+    let _ = stop.send(());
+    let times = tokio::time::timeout(WAIT, ticker)
+        .await
+        .expect("ticks in time")
+        .expect("ticker");
+    assert_eq!(times, vec![40, 160, 260]);
+}

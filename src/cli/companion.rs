@@ -73,6 +73,7 @@ impl CompanionArgs {
                 duration_s: self.duration,
                 lockstep: self.lockstep,
                 tlog: self.tlog,
+                pacer: None,
             };
             let s = runtime.block_on(behind::run(cfg))?;
             println!(

@@ -206,6 +206,7 @@ impl SimArgs {
                     // The sim's own tlog has the ground stations' view; the companion is
                     // stopped, not ended, when the run is over.
                     tlog: None,
+                    pacer: None,
                 }))),
                 // --no-companion, or the flight controller failed first.
                 Err(_) => None,

@@ -35,7 +35,7 @@ use crate::autopilot::failsafe::FS_SENS_TIMEOUT;
 use crate::autopilot::Event;
 use crate::vehicle_link::{listen_for_ctrl_c, SYSID_THISMAV};
 use crate::vehicle_link::{
-    LinkConfig, LinkFrame, VehicleLink, VehicleLinkError, COMPANION_COMPONENT,
+    LinkConfig, LinkFrame, Pacer, VehicleLink, VehicleLinkError, COMPANION_COMPONENT,
 };
 
 /// NAMED_VALUE_FLOAT with the rudder pulse the companion commands, us.
@@ -58,6 +58,10 @@ pub struct BehindConfig {
     pub lockstep: bool,
     /// Where to log the link to the flight controller (.tlog), if anywhere.
     pub tlog: Option<PathBuf>,
+    /// Ticks paced by the clock master behind the flight controller (`sim --ardupilot`: the
+    /// physics ArduPilot runs on), instead of by the messages' arrival
+    /// ([`crate::vehicle_link::pacing`]).
+    pub pacer: Option<Pacer>,
 }
 
 /// Frames the tap holds between two ticks before it loses some (a tick is at most 100 ms
@@ -124,7 +128,7 @@ pub struct BehindSummary {
 }
 
 /// Runs behind the flight controller until Ctrl-C or `duration_s`.
-pub async fn run(cfg: BehindConfig) -> anyhow::Result<BehindSummary> {
+pub async fn run(mut cfg: BehindConfig) -> anyhow::Result<BehindSummary> {
     let started = Instant::now();
     let params = cfg.params.clone();
     let own = (params.read(&SYSID_THISMAV) as u8, COMPANION_COMPONENT);
@@ -145,6 +149,9 @@ pub async fn run(cfg: BehindConfig) -> anyhow::Result<BehindSummary> {
         return Ok(summary);
     };
     eprintln!("sailmpc: behind the flight controller on {}", cfg.vehicle);
+    if let Some(p) = cfg.pacer.take() {
+        link.pace_with(p)?;
+    }
     if let Some(l) = log.as_mut() {
         l.follow(&mut link, 0)?;
     }
@@ -172,9 +179,15 @@ pub async fn run(cfg: BehindConfig) -> anyhow::Result<BehindSummary> {
             Err(e @ (VehicleLinkError::Closed { .. } | VehicleLinkError::Io { .. })) => {
                 eprintln!("sailmpc: {e}; control paused, reconnecting");
                 let dropped = link.tapped_frames_dropped();
+                let pacer = link.take_pacer();
                 match VehicleLink::reconnect(&cfg.vehicle, link_cfg, &interrupted).await {
                     Some(l) => link = l,
                     None => break Ok(()),
+                }
+                if let Some(p) = pacer {
+                    if let Err(e) = link.pace_with(p) {
+                        eprintln!("sailmpc: {e}");
+                    }
                 }
                 if let Some(Err(e)) = log.as_mut().map(|l| l.follow(&mut link, dropped)) {
                     break Err(anyhow::anyhow!("writing the tlog: {e}"));

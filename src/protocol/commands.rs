@@ -420,9 +420,8 @@ pub fn ack(to: Address, command: MavCmd, result: MavResult) -> Outgoing {
     )
 }
 
-/// A COMMAND_LONG to system 1, component 1 with `p` as its seven parameters (for tests).
-#[cfg(test)]
-pub(crate) fn command_long(command: MavCmd, p: [f32; 7]) -> MavMessage {
+/// A COMMAND_LONG to `target` with `p` as its seven parameters.
+pub fn command_long_to(target: Address, command: MavCmd, p: [f32; 7]) -> MavMessage {
     MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
         param1: p[0],
         param2: p[1],
@@ -432,10 +431,16 @@ pub(crate) fn command_long(command: MavCmd, p: [f32; 7]) -> MavMessage {
         param6: p[5],
         param7: p[6],
         command,
-        target_system: 1,
-        target_component: 1,
+        target_system: target.0,
+        target_component: target.1,
         confirmation: 0,
     })
+}
+
+/// A COMMAND_LONG to system 1, component 1 with `p` as its seven parameters (for tests).
+#[cfg(test)]
+pub(crate) fn command_long(command: MavCmd, p: [f32; 7]) -> MavMessage {
+    command_long_to((1, 1), command, p)
 }
 
 #[cfg(test)]

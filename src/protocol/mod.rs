@@ -17,6 +17,7 @@ pub mod mission;
 pub mod mission_client;
 pub mod mission_commands;
 pub mod mission_sequence;
+pub mod mission_upload;
 pub mod named_value;
 pub mod outputs;
 pub mod param_pack;

@@ -72,6 +72,7 @@ use crate::protocol::servo::ServoMap;
 mod clock;
 mod config;
 mod messages;
+mod pacing;
 mod streams;
 mod ticks;
 mod transport;
@@ -79,6 +80,7 @@ pub mod view;
 
 pub use config::*;
 pub use messages::*;
+pub use pacing::*;
 pub use streams::*;
 pub use transport::*;
 
@@ -225,6 +227,10 @@ pub struct VehicleLink {
     reboots_seen: u64,
     ticks: u64,
     buf: Vec<u8>,
+    /// Ticks paced from outside ([`pacing`]), when set.
+    pacer: Option<Pacer>,
+    /// The sync that gave the last tick, answered after its commands.
+    unanswered_sync: Option<u64>,
 }
 
 impl Drop for VehicleLink {
@@ -286,6 +292,8 @@ impl VehicleLink {
             reboots_seen: 0,
             ticks: 0,
             buf: vec![0u8; 65_536],
+            pacer: None,
+            unanswered_sync: None,
         };
         if cfg.tap_capacity > 0 {
             link.tap_rx = Some(link.tap_frames(cfg.tap_capacity));
@@ -485,6 +493,9 @@ impl VehicleLink {
     fn answer_marker(&mut self) -> Result<(), VehicleLinkError> {
         if let Some(m) = self.unanswered.take() {
             self.answer(m, self.period_ms)?;
+        }
+        if let Some(seq) = self.unanswered_sync.take() {
+            self.answer_sync(seq)?;
         }
         Ok(())
     }

@@ -17,6 +17,12 @@ impl VehicleLink {
         };
         let result = if self.cfg.lockstep {
             tokio::time::timeout(wait, self.next_lockstep_tick()).await
+        } else if self.pacer.is_some() {
+            if let Some(seq) = self.unanswered_sync.take() {
+                // Ticked again without a command: answer the sync that gave the last tick.
+                self.answer_sync(seq)?;
+            }
+            tokio::time::timeout(wait, self.next_paced_tick()).await
         } else {
             tokio::time::timeout(wait, self.next_realtime_tick()).await
         };

@@ -130,6 +130,10 @@ impl Sink {
 pub(super) enum Out {
     Msg(Box<MavMessage>),
     Tap(mpsc::Sender<LinkFrame>),
+    /// Where sync answers go ([`super::pacing`]).
+    Pacer(Arc<watch::Sender<Option<PaceAnswer>>>),
+    /// A sync answer, published once everything queued before it is written.
+    Answer(PaceAnswer),
 }
 
 pub(super) async fn open(
@@ -195,24 +199,31 @@ pub(super) async fn write_frames(
     let mut beat = tokio::time::interval_at(Instant::now() + second, second);
     beat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut tap: Option<mpsc::Sender<LinkFrame>> = None;
+    let mut pacer: Option<Arc<watch::Sender<Option<PaceAnswer>>>> = None;
     let mut batch: Vec<MavMessage> = Vec::new();
     loop {
         batch.clear();
+        let mut answer = None;
+        let mut take = |o: Out, batch: &mut Vec<MavMessage>| match o {
+            Out::Tap(t) => tap = Some(t),
+            Out::Msg(m) => batch.push(*m),
+            Out::Pacer(p) => pacer = Some(p),
+            Out::Answer(a) => answer = Some(a),
+        };
         tokio::select! {
             o = rx.recv() => match o {
                 None => return,
-                Some(Out::Tap(t)) => tap = Some(t),
-                Some(Out::Msg(m)) => batch.push(*m),
+                Some(o) => take(o, &mut batch),
             },
             _ = beat.tick() => batch.push(heartbeat()),
         }
         while let Ok(o) = rx.try_recv() {
-            match o {
-                Out::Tap(t) => tap = Some(t),
-                Out::Msg(m) => batch.push(*m),
-            }
+            take(o, &mut batch);
         }
         if batch.is_empty() {
+            if let (Some(p), Some(a)) = (&pacer, answer) {
+                p.send_replace(Some(a));
+            }
             continue;
         }
         let frames: Vec<Vec<u8>> = batch.iter().map(|m| framer.frame(m)).collect();
@@ -231,6 +242,9 @@ pub(super) async fn write_frames(
         }
         if sink.send(&frames).await.is_err() {
             return;
+        }
+        if let (Some(p), Some(a)) = (&pacer, answer) {
+            p.send_replace(Some(a));
         }
     }
 }
@@ -271,33 +285,41 @@ impl VehicleLink {
 
     /// Waits for bytes from the vehicle and decodes them.
     pub(super) async fn fill(&mut self) -> Result<(), VehicleLinkError> {
-        let (n, from) = match &mut self.source.read {
+        Self::fill_source(&mut self.source, &mut self.buf, &self.endpoint).await
+    }
+
+    /// [`Self::fill`] on the parts it needs, so that a caller can wait on something else of
+    /// the link's at the same time.
+    pub(super) async fn fill_source(
+        source: &mut Source,
+        buf: &mut [u8],
+        endpoint: &str,
+    ) -> Result<(), VehicleLinkError> {
+        let io_error = |e: io::Error| VehicleLinkError::Io {
+            endpoint: endpoint.to_string(),
+            source: e,
+        };
+        let (n, from) = match &mut source.read {
             Read::Tcp { half, peer } => {
                 let peer = *peer;
-                half.readable().await.map_err(|e| VehicleLinkError::Io {
-                    endpoint: self.endpoint.clone(),
-                    source: e,
-                })?;
-                match half.try_read(&mut self.buf) {
+                half.readable().await.map_err(io_error)?;
+                match half.try_read(buf) {
                     Ok(0) => {
                         return Err(VehicleLinkError::Closed {
-                            endpoint: self.endpoint.clone(),
+                            endpoint: endpoint.to_string(),
                         })
                     }
                     Ok(n) => (n, peer),
                     Err(e) if e.kind() == io::ErrorKind::WouldBlock => return Ok(()),
-                    Err(e) => return Err(self.io_error(e)),
+                    Err(e) => return Err(io_error(e)),
                 }
             }
             Read::Udp(socket) => {
                 let socket = socket.clone();
-                socket
-                    .recv_from(&mut self.buf)
-                    .await
-                    .map_err(|e| self.io_error(e))?
+                socket.recv_from(buf).await.map_err(io_error)?
             }
         };
-        self.source.take(from, &self.buf[..n]);
+        source.take(from, &buf[..n]);
         Ok(())
     }
 
@@ -327,6 +349,30 @@ impl VehicleLink {
                 self.source.take(from, &self.buf[..n]);
                 Ok(true)
             }
+        }
+    }
+
+    /// Reads what the kernel holds for a TCP link now, past tokio's readiness; false when
+    /// there was nothing (or the link is UDP, where [`Self::try_fill`] is all there is).
+    pub(super) fn read_socket_now(&mut self) -> Result<bool, VehicleLinkError> {
+        use std::io::Read as _;
+        let Read::Tcp { half, peer } = &mut self.source.read else {
+            return Ok(false);
+        };
+        let peer = *peer;
+        let socket = socket2::SockRef::from(half.as_ref());
+        // tokio keeps the socket non-blocking: an empty one says WouldBlock.
+        match (&*socket).read(&mut self.buf) {
+            Ok(0) => Err(VehicleLinkError::Closed {
+                endpoint: self.endpoint.clone(),
+            }),
+            Ok(n) => {
+                self.source.take(peer, &self.buf[..n]);
+                Ok(true)
+            }
+            Err(e) if e.kind() == io::ErrorKind::WouldBlock => Ok(false),
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => Ok(true),
+            Err(e) => Err(self.io_error(e)),
         }
     }
 
