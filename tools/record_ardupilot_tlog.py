@@ -17,7 +17,9 @@ What it does:
   3. uploads the mission (QGC WPL 110; default scenarios/four_point.waypoints, the 100 m diamond of
      the project's ArduPilot runs: a reach, a beat, a run), arms, switches to AUTO and logs until
      MISSION_CURRENT passes the last item or --max-sim-s of FC time have passed;
-  4. stops the firmware (its pid) and writes OUT (the whole log) and, with --trim TRIMMED, a
+  4. with --bin, disarms (MAV_CMD_COMPONENT_ARM_DISARM, forced) and copies the firmware's own
+     DataFlash log (the newest logs/*.BIN of its working directory) there;
+  5. stops the firmware (its pid) and writes OUT (the whole log) and, with --trim TRIMMED, a
      copy that keeps only what `identify` reads (HEARTBEAT, ATTITUDE, GLOBAL_POSITION_INT,
      LOCAL_POSITION_NED, SERVO_OUTPUT_RAW, WIND, NAMED_VALUE_FLOAT, and the PARAM_VALUEs of the
      SERVOn_ output parameters), records unchanged and in order, so the test data stays small.
@@ -42,6 +44,7 @@ the link's timing is wall-clock based, so a new recording is not byte-identical.
 import argparse
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -89,6 +92,11 @@ def parse_args(argv):
                    help="keep only the first S wall seconds of the log in the trimmed copy")
     p.add_argument("--max-sim-s", type=float, default=600.0, help="FC seconds in AUTO at most")
     p.add_argument("--instance", type=int, default=7, help="SITL -I (ports 5760 + 10 N)")
+    p.add_argument("--bin", help="also keep the firmware's own DataFlash log (the newest "
+                                 "logs/*.BIN of its working directory, as on the SD card) here")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="a further parameter for the defaults file (repeatable), e.g. "
+                        "LOG_BITMASK=... or LOG_DISARMED=1")
     return p.parse_args(argv)
 
 
@@ -257,7 +265,8 @@ def main(argv):
                     f"WP_RADIUS {a.wp_radius}\n"
                     # Full left rudder at zero throttle (RC3 1500: sail sheeted in) would disarm
                     # in MANUAL (ARMING_RUDDER 2), and the zig-zags do just that.
-                    "ARMING_RUDDER 0\n")
+                    "ARMING_RUDDER 0\n"
+                    + "".join(f"{n} {v}\n" for n, v in (x.split("=", 1) for x in a.param)))
     p = ARDUPILOT / "params"
     cmd = [str(ARDUPILOT / "bin" / "ardurover"), "--model", "sailboat", "--speedup",
            str(a.speedup), "-w", "-I", str(a.instance), "--defaults",
@@ -319,9 +328,24 @@ def stop(fc, log):
 
 
 def finish(a, fc, log, c, out, work):
+    if a.bin:
+        # Disarmed, the logger closes its file (with LOG_DISARMED 0 it logs while armed only);
+        # stopped while armed, the file ends wherever the writer was.
+        c.mav.command_long_send(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 21196, 0, 0, 0, 0, 0)
+        end = time.time() + 2.0
+        while time.time() < end:
+            c.recv_match(blocking=True, timeout=0.05)
     stop(fc, log)
     c.logfile.close()
     print(f"wrote {out} ({out.stat().st_size} B); firmware output in {work / 'ardurover.log'}")
+    if a.bin:
+        logs = sorted((work / "logs").glob("*.BIN"), key=lambda f: f.stat().st_mtime)
+        if not logs:
+            raise SystemExit(f"the firmware wrote no DataFlash log in {work / 'logs'}")
+        dst = Path(a.bin)
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(logs[-1], dst)
+        print(f"wrote {dst} ({dst.stat().st_size} B) from {logs[-1]}")
     if a.trim:
         trim(out, a.trim, a.trim_s)
 

@@ -1,5 +1,6 @@
 //! `sailmpc identify LOG --out boat.toml`: fit the boat file's scale factors to a log (the
-//! project's CSV or a `.tlog`) and write the fitted boat file, a report and the fit's figure;
+//! project's CSV, a `.tlog` or an ArduPilot DataFlash `.BIN`) and write the fitted boat file,
+//! a report and the fit's figure;
 //! `sailmpc manoeuvre`: sail the identification manoeuvre on the emulator and write its log.
 
 use std::fs::File;
@@ -10,9 +11,9 @@ use anyhow::Context;
 use clap::Args;
 
 use sailmpc::identify::{
-    add_noise, fit_figure_svg, identified_boat_toml, identify, manoeuvre_wind, parse_csv_log,
-    report_markdown, sail_manoeuvre, BaseBoat, Coefficient, FitConfig, FitLog, LogRequirements,
-    ManoeuvreConfig, SensorNoise,
+    add_noise, fit_figure_svg, identified_boat_toml, identify, looks_like_dataflash,
+    manoeuvre_wind, parse_bin, parse_csv_log, report_markdown, sail_manoeuvre, BaseBoat,
+    Coefficient, FitConfig, FitLog, LogRequirements, ManoeuvreConfig, SensorNoise,
 };
 use sailmpc::model::Boat;
 
@@ -21,7 +22,8 @@ use super::progress;
 /// Arguments of `identify`.
 #[derive(Debug, Args)]
 pub struct IdentifyArgs {
-    /// The log: a `.tlog` (MAVLink telemetry) or the project's CSV (any other extension).
+    /// The log: the flight controller's DataFlash `.BIN` (known by its first bytes), a `.tlog`
+    /// (MAVLink telemetry) or the project's CSV (any other extension).
     log: PathBuf,
     /// Where to write the fitted boat file; the report (.md) and the figure (.svg) go beside it.
     #[arg(long)]
@@ -66,20 +68,30 @@ pub struct ManoeuvreArgs {
     no_noise: bool,
 }
 
-/// Reads a log file into the fit's log (the format from the extension).
+/// Reads a log file into the fit's log. A file that starts with a DataFlash record header
+/// (0xA3 0x95) is the flight controller's own log whatever its name; else `.tlog` is MAVLink
+/// telemetry, and anything else the project's CSV. A `.bin` that does not start as DataFlash
+/// is refused with its first bytes, not read as CSV.
 pub fn read_log(path: &Path) -> anyhow::Result<FitLog> {
-    let is_tlog = path
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("tlog"));
-    if is_tlog {
-        let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-        Ok(sailmpc::identify::parse_tlog(&bytes)
-            .with_context(|| format!("log {}", path.display()))?)
-    } else {
-        let text =
-            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        Ok(parse_csv_log(&text).with_context(|| format!("log {}", path.display()))?)
+    let ext = |e: &str| path.extension().is_some_and(|x| x.eq_ignore_ascii_case(e));
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    if looks_like_dataflash(&bytes) || ext("bin") {
+        let bin = parse_bin(&bytes).with_context(|| format!("log {}", path.display()))?;
+        eprintln!("{}: {}", path.display(), bin.summary());
+        return Ok(bin.log);
     }
+    if ext("tlog") {
+        return sailmpc::identify::parse_tlog(&bytes)
+            .with_context(|| format!("log {}", path.display()));
+    }
+    let text = String::from_utf8(bytes).map_err(|e| {
+        anyhow::anyhow!(
+            "{}: not UTF-8 text (byte {})",
+            path.display(),
+            e.utf8_error().valid_up_to()
+        )
+    })?;
+    parse_csv_log(&text).with_context(|| format!("log {}", path.display()))
 }
 
 fn read_base(path: &Path) -> anyhow::Result<BaseBoat> {

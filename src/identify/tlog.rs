@@ -3,12 +3,9 @@
 //! GLOBAL_POSITION_INT / LOCAL_POSITION_NED, WIND, NAMED_VALUE_FLOAT AppWndSpd / AppWndDir,
 //! SERVO_OUTPUT_RAW), so a log is read exactly as the companion reads the live link; the
 //! servo pulses become angles through the emulator's (ArduPilot sailboat SITL's) servo maps.
-//! The rudder is the output whose SERVOn_FUNCTION is 26 (ground steering) and the mainsail the
-//! one with 89, as the log's PARAM_VALUEs say (a ground station fetches every parameter when it
-//! connects, so ArduPilot's tlogs hold them); without them SERVO1 and SERVO4, the SITL
-//! sailboat's outputs (ArduPilot's `sailboat.parm`). A log whose parameters give the default
-//! output another function and no output the one sought is refused: its pulses would be some
-//! other servo's. A sample is taken when attitude and velocity have
+//! The rudder's and the sail's outputs come from the log's PARAM_VALUEs (`servo_outputs`; a
+//! ground station fetches every parameter when it connects, so ArduPilot's tlogs hold them).
+//! A sample is taken when attitude and velocity have
 //! both been updated, at most one every `SAMPLE_INTERVAL_MS`, from the first instant every
 //! stream has been heard; a channel that stops or never comes is NaN, which the log check
 //! reports.
@@ -34,12 +31,13 @@ use crate::link::Decoder;
 use crate::model::{Input, State, TrueWind};
 use crate::protocol::named_value::float_name;
 use crate::protocol::params::param_name;
-use crate::protocol::servo::{ServoMap, RUDDER_CHANNEL, SAIL_CHANNEL};
+use crate::protocol::servo::ServoMap;
 use crate::vehicle_link::view::{VehicleView, AUTOPILOT_COMPONENT};
 use crate::vehicle_link::COMPANION_COMPONENT;
 
 use super::log::{FitLog, LogSample};
 use super::reported_inputs::{interval_inputs, Reported};
+use super::servo_outputs::{NoServoFunction, OutputFunctions, Pulses};
 
 /// Shortest time between two samples, ms (the CSV logs' interval).
 pub const SAMPLE_INTERVAL_MS: u64 = 100;
@@ -53,13 +51,6 @@ const SPARSE_SHARE: f64 = 0.05;
 const COMMAND_FRESH_MS: u64 = 2000;
 /// Two pulses within this many us are the same command.
 const PULSE_MATCH_US: f64 = 2.0;
-/// ArduPilot's SERVOn_FUNCTION for ground steering: a sailboat's rudder (SRV_Channel k_steering).
-pub const FUNCTION_GROUND_STEERING: i32 = 26;
-/// ArduPilot's SERVOn_FUNCTION for the mainsail sheet (SRV_Channel k_mainsail_sheet).
-pub const FUNCTION_MAINSAIL: i32 = 89;
-/// Outputs SERVO_OUTPUT_RAW reports (servo1_raw..servo16_raw).
-const OUTPUTS: u8 = 16;
-
 /// Why a tlog was refused.
 #[derive(Debug, thiserror::Error)]
 pub enum TlogError {
@@ -89,103 +80,13 @@ pub enum TlogError {
         max_s: f64,
     },
     /// The log's SERVOn_FUNCTION parameters give no output the rudder's or the sail's function.
-    #[error("tlog: the log's parameters give no output SERVOn_FUNCTION {function} ({role}), and SERVO{default}_FUNCTION is {found}: the {role}'s pulses are not in SERVO_OUTPUT_RAW where identify would look")]
-    NoServoFunction {
-        /// "rudder (ground steering)" or "mainsail".
-        role: &'static str,
-        /// The function sought.
-        function: i32,
-        /// The output used without parameters.
-        default: u8,
-        /// That output's function in the log.
-        found: i32,
-    },
+    #[error("tlog: {0}")]
+    NoServoFunction(#[from] NoServoFunction),
 }
 
-/// The outputs the rudder and the mainsail are on (1..=16).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct ServoChannels {
-    /// The rudder's output (SERVOn_FUNCTION 26).
-    pub rudder: u8,
-    /// The mainsail's output (SERVOn_FUNCTION 89).
-    pub sail: u8,
-}
-
-/// SERVOn_FUNCTION of each output as the log's PARAM_VALUEs give it (the last one of each).
-#[derive(Debug, Default)]
-struct OutputFunctions([Option<i32>; OUTPUTS as usize]);
-
-impl OutputFunctions {
-    fn fold(&mut self, name: &str, value: f32) {
-        let n = name
-            .strip_prefix("SERVO")
-            .and_then(|r| r.strip_suffix("_FUNCTION"))
-            .and_then(|n| n.parse::<u8>().ok());
-        if let Some(n) = n.filter(|n| (1..=OUTPUTS).contains(n)) {
-            if value.is_finite() {
-                // ArduPilot sends its integer parameters as floats holding the integer.
-                self.0[usize::from(n - 1)] = Some(value.round() as i32);
-            }
-        }
-    }
-
-    /// The output with `function` (the lowest, if several), else `default` unless the log says
-    /// `default` does something else.
-    fn channel(&self, function: i32, default: u8, role: &'static str) -> Result<u8, TlogError> {
-        if let Some(i) = self.0.iter().position(|&f| f == Some(function)) {
-            // i < OUTPUTS = 16, so it fits.
-            return Ok(i as u8 + 1);
-        }
-        match self.0[usize::from(default - 1)] {
-            Some(found) => Err(TlogError::NoServoFunction {
-                role,
-                function,
-                default,
-                found,
-            }),
-            None => Ok(default),
-        }
-    }
-
-    fn channels(&self) -> Result<ServoChannels, TlogError> {
-        Ok(ServoChannels {
-            rudder: self.channel(
-                FUNCTION_GROUND_STEERING,
-                RUDDER_CHANNEL,
-                "rudder (ground steering)",
-            )?,
-            sail: self.channel(FUNCTION_MAINSAIL, SAIL_CHANNEL, "mainsail")?,
-        })
-    }
-}
-
-/// Rudder and mainsail pulses at a vehicle time, us.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Pulses {
-    t_ms: u64,
-    rudder: f64,
-    sail: f64,
-}
-
-impl Pulses {
-    fn same(&self, other: &Pulses) -> bool {
-        (self.rudder - other.rudder).abs() <= PULSE_MATCH_US
-            && (self.sail - other.sail).abs() <= PULSE_MATCH_US
-    }
-
-    fn input(&self, rudder_map: &ServoMap, sail_map: &ServoMap) -> Input {
-        let angle = |map: &ServoMap, pwm: f64| {
-            if map.accepts(pwm) {
-                map.angle(pwm)
-            } else {
-                f64::NAN
-            }
-        };
-        Input {
-            rudder: angle(rudder_map, self.rudder),
-            sail: angle(sail_map, self.sail),
-        }
-    }
+/// Two pulse pairs within `PULSE_MATCH_US` of each other: the same command.
+fn same(a: &Pulses, b: &Pulses) -> bool {
+    (a.rudder - b.rudder).abs() <= PULSE_MATCH_US && (a.sail - b.sail).abs() <= PULSE_MATCH_US
 }
 
 /// The companion's commands (time order), paired rudder and sail by their time stamp.
@@ -234,7 +135,7 @@ impl Commands {
         };
         self.done[k.saturating_sub(1)..=k]
             .iter()
-            .any(|c| c.same(report))
+            .any(|c| same(c, report))
     }
 
     /// The command in force at `t_ms`, if the outputs last said they pass commands through.
@@ -324,11 +225,11 @@ pub fn parse_tlog(bytes: &[u8]) -> Result<FitLog, TlogError> {
             let from_autopilot = u8::try_from(h.system_id).ok() == Some(sysid)
                 && h.component_id == AUTOPILOT_COMPONENT;
             if let Some(name) = param_name(&p.param_id).filter(|_| from_autopilot) {
-                functions.fold(name, p.param_value);
+                functions.fold(name, f64::from(p.param_value));
             }
         }
     }
-    let channels = functions.channels()?;
+    let channels = functions.channels("SERVO_OUTPUT_RAW")?;
     let mut view = VehicleView::new(sysid);
     let (rudder_map, sail_map) = (ServoMap::rudder(), ServoMap::mainsail());
     let mut samples = Vec::new();
@@ -450,7 +351,8 @@ pub fn parse_tlog(bytes: &[u8]) -> Result<FitLog, TlogError> {
     Ok(FitLog { samples })
 }
 
-fn complete(s: &LogSample) -> bool {
+/// True when every channel of `s` has a value: a log starts at its first such sample.
+pub(super) fn complete(s: &LogSample) -> bool {
     s.state.is_finite()
         && s.input.sail.is_finite()
         && s.input.rudder.is_finite()
@@ -578,12 +480,12 @@ mod tests {
     fn a_log_whose_rudder_output_does_something_else_is_refused() {
         let bytes = log(&[("SERVO1_FUNCTION", 70.0), ("SERVO4_FUNCTION", 89.0)]);
         match parse_tlog(&bytes) {
-            Err(TlogError::NoServoFunction {
+            Err(TlogError::NoServoFunction(NoServoFunction {
                 function: 26,
                 default: 1,
                 found: 70,
                 ..
-            }) => {}
+            })) => {}
             other => panic!("expected NoServoFunction, got {other:?}"),
         }
         let msg = parse_tlog(&bytes).map(|_| ()).unwrap_err().to_string();

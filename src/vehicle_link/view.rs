@@ -50,6 +50,18 @@ const SPEED_MAX: f64 = 100.0;
 /// Largest believable angular rate, rad/s.
 const RATE_MAX: f64 = 50.0;
 
+/// Ground velocity (north, east), m/s, as the body's surge and sway at `heading` and heel
+/// `roll`, rad: the model's kinematics `x_dot = u cos psi - v cos phi sin psi`,
+/// `y_dot = u sin psi + v cos phi cos psi` inverted.
+pub fn body_velocity(v_north: f64, v_east: f64, heading: f64, roll: f64) -> (f64, f64) {
+    let (sin_psi, cos_psi) = heading.sin_cos();
+    let surge = v_north * cos_psi + v_east * sin_psi;
+    // The horizontal part of sway is v cos(phi); a boat on its beam ends gives no sway.
+    let cos_phi = roll.cos().max(0.1);
+    let sway = (-v_north * sin_psi + v_east * cos_psi) / cos_phi;
+    (surge, sway)
+}
+
 /// ATTITUDE, as the model reads it.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Attitude {
@@ -413,11 +425,7 @@ impl VehicleView {
     pub fn state(&self) -> Option<State> {
         let att = self.attitude?.value;
         let (north, east, v_north, v_east) = self.position_velocity()?;
-        let (sin_psi, cos_psi) = att.heading.sin_cos();
-        let surge = v_north * cos_psi + v_east * sin_psi;
-        // The horizontal part of sway is v cos(phi); a boat on its beam ends gives no sway.
-        let cos_phi = att.roll.cos().max(0.1);
-        let sway = (-v_north * sin_psi + v_east * cos_psi) / cos_phi;
+        let (surge, sway) = body_velocity(v_north, v_east, att.heading, att.roll);
         Some(State {
             north,
             east,
