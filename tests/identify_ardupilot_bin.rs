@@ -487,3 +487,31 @@ fn the_command_line_knows_a_dataflash_log_by_its_bytes_and_refuses_with_nothing_
     assert!(!ok && !wrote);
     assert!(err.contains("written by ArduCopter V4.5.7"), "{err}");
 }
+
+#[test]
+fn samples_stop_at_a_disarm() {
+    // The log opens armed (logging starts at arming, LOG_DISARMED 0) and its one ARM record is
+    // the disarm at 291.9 s. Copied to 120 s and put where the firmware would write it, the
+    // fit's log ends there.
+    let bytes = manoeuvre();
+    let df = DataFlash::read(&bytes);
+    let arm = df.messages("ARM").next().expect("an ARM record");
+    assert_eq!(arm.f64("ArmState"), Some(0.0));
+    assert_eq!(arm.format.chars.first(), Some(&b'Q'));
+    assert_eq!(arm.format.column("ArmState"), Some(1));
+    let mut disarm = bytes[arm.offset..arm.offset + arm.format.len].to_vec();
+    disarm[3..11].copy_from_slice(&120_000_000u64.to_le_bytes());
+    let at = df
+        .messages("ATT")
+        .find(|r| r.time_us().is_some_and(|t| t > 120_000_000))
+        .expect("ATT after 120 s")
+        .offset;
+    let mut edited = bytes[..at].to_vec();
+    edited.extend_from_slice(&disarm);
+    edited.extend_from_slice(&bytes[at..]);
+    let whole = parse_bin(&bytes).expect("reads").log;
+    let cut = parse_bin(&edited).expect("reads").log;
+    let last = cut.samples.last().expect("samples").t;
+    assert!(last <= 120.0 && last > 119.0, "last sample at {last} s");
+    assert!(whole.samples.last().expect("samples").t > 180.0);
+}
