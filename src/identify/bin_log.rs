@@ -353,6 +353,12 @@ struct At<T> {
     v: T,
 }
 
+/// Whether an ATT at `t_us` is the next sample after one at `last_us` (ATT in time order, so
+/// `t_us >= last_us`; in differences, as a TimeUS can be anything up to u64::MAX).
+fn sample_due(last_us: Option<u64>, t_us: u64) -> bool {
+    last_us.is_none_or(|l| t_us.saturating_sub(l) + SAMPLE_SLACK_US >= SAMPLE_INTERVAL_MS * 1000)
+}
+
 /// The last of `x` (time-ordered) stamped at or before `now_us`.
 fn latest<T>(x: &[At<T>], now_us: u64) -> Option<&At<T>> {
     let k = x.partition_point(|a| a.t_us <= now_us);
@@ -614,10 +620,7 @@ pub fn parse_bin(bytes: &[u8]) -> Result<BinLog, BinLogError> {
     for a in &s.att {
         let t = a.t_us;
         let armed = latest(&s.arm, t).map_or(armed_before, |x| x.v);
-        let due = times_us
-            .last()
-            .is_none_or(|&l| t + SAMPLE_SLACK_US >= l + SAMPLE_INTERVAL_MS * 1000);
-        if !(armed && due) {
+        if !(armed && sample_due(times_us.last().copied(), t)) {
             continue;
         }
         let primary = latest(&s.primary, t).map_or(0, |p| p.v);
@@ -748,6 +751,16 @@ fn sample_at(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_sample_is_due_a_sample_interval_on_whatever_the_clock() {
+        assert!(sample_due(None, 0));
+        assert!(!sample_due(Some(1_000_000), 1_094_999));
+        assert!(sample_due(Some(1_000_000), 1_095_000));
+        // Found by the fuzz target `dataflash`: TimeUS near u64::MAX overflowed the sum.
+        assert!(sample_due(Some(u64::MAX - 100_000), u64::MAX));
+        assert!(!sample_due(Some(u64::MAX - 50_000), u64::MAX - 10));
+    }
 
     #[test]
     fn ekf_cores_run_on_the_imus_of_the_mask() {
