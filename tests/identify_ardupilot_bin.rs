@@ -360,6 +360,14 @@ fn missing_messages_are_named_with_the_setting_that_logs_them() {
         ),
         "{msg}"
     );
+    // As on the card, the log ends inside a record: still the lack is named, not the cut (a log
+    // of the firmware with LOG_BITMASK 65532 ends 33 bytes into a MAG record).
+    let cut = &bytes[..bytes.len() - 7];
+    assert!(
+        matches!(refusal(cut), BinLogError::Lacks(_)),
+        "{}",
+        refusal(cut)
+    );
     let no_wind = without(&manoeuvre(), &["WIND"]);
     assert!(refusal(&no_wind)
         .to_string()

@@ -24,7 +24,8 @@
 //! the SITL firmware's log ended 23 bytes into an XKF4 record).
 //!
 //! Refused, with the reason and nothing else done: bytes that are not a DataFlash log; a file
-//! cut short before it holds the flight (a message the fit needs not yet logged); more than `MAX_SKIPPED_SHARE` of the bytes skipped as
+//! cut short before it holds the flight (a message the fit needs not yet logged, under
+//! `CUT_SPAN_US` of TimeUS); more than `MAX_SKIPPED_SHARE` of the bytes skipped as
 //! corruption; a log written by another vehicle (VER / MSG name the firmware), or a Rover
 //! without a sail (SAIL_ENABLE 0); a message the fit needs that the log lacks, named with the
 //! setting that logs it (`NEEDED`); a unit the reader does not know.
@@ -42,6 +43,9 @@ use super::tlog::{complete, SAMPLE_INTERVAL_MS};
 /// Largest share of a log's bytes that may be skipped as corruption (resynchronised on the
 /// next header) before the log is refused, 1 %.
 pub const MAX_SKIPPED_SHARE: f64 = 0.01;
+/// A log cut short that spans less than this (TimeUS, us) and lacks a message the fit needs is
+/// refused as cut before its flight; a longer one as lacking the message.
+pub const CUT_SPAN_US: u64 = 5_000_000;
 /// A message older than this at a sample gives no value there, us.
 pub const STALE_US: u64 = 1_000_000;
 /// A sample is due this much before `SAMPLE_INTERVAL_MS` has passed, us: ATT's TimeUS jitters
@@ -422,9 +426,17 @@ pub fn parse_bin(bytes: &[u8]) -> Result<BinLog, BinLogError> {
     let df = DataFlash::read(bytes);
     let integ = df.integrity.clone();
     // A cut last record is how ArduPilot leaves its log (it writes 4 KiB blocks and keeps the
-    // file open after disarm): it is dropped and reported. A cut before the flight is refused.
+    // file open after disarm): it is dropped and reported. A cut before the flight is refused:
+    // a cut log shorter than `CUT_SPAN_US` that lacks what the fit needs lacks it for the cut,
+    // a longer one for its settings (every message read comes at 10 Hz or more from arming on).
+    let (lo, hi) = df
+        .records()
+        .filter_map(|r| r.time_us())
+        .fold((u64::MAX, 0), |(lo, hi), t| (lo.min(t), hi.max(t)));
+    let short = hi.saturating_sub(lo) < CUT_SPAN_US;
     let cut = |lacks: String| {
-        integ.truncated.as_ref().map(|t| BinLogError::Truncated {
+        let t = integ.truncated.as_ref().filter(|_| short)?;
+        Some(BinLogError::Truncated {
             offset: t.offset,
             name: if t.name.is_empty() {
                 "record header".to_string()
