@@ -40,6 +40,7 @@ pub fn param_tables() -> Vec<&'static [params::ParamDef]> {
         flight_controller::resume::RESUME_PARAMS,
         autopilot::failsafe::FAILSAFE_PARAMS,
         vehicle_link::VEHICLE_LINK_PARAMS,
+        link::capped::LOG_PARAMS,
     ]);
     tables
 }

@@ -25,7 +25,7 @@ pub use mode::{Decision, Event, Mode, NavStatus, Progress};
 
 use crate::control::{Controller, ControllerKind};
 use crate::guidance::geo::GeoOrigin;
-use crate::guidance::{Leg, Navigator, Point, SailingStats, Situation, WP_RADIUS};
+use crate::guidance::{Leg, Navigator, Phase, Point, SailingStats, Situation, WP_RADIUS};
 use crate::model::{Boat, Input, State, TrueWind};
 use crate::params::{ParamDef, ParamStore};
 use crate::protocol::mission::{Mission, MissionItem};
@@ -87,6 +87,8 @@ pub struct Autopilot {
     jumps: JumpCounts,
     /// The timed station hold AUTO is in, if any.
     hold: Option<StationHold>,
+    /// What the sailing guidance was doing in the latest step (None: it steered nothing).
+    sail_phase: Option<Phase>,
 }
 
 impl Autopilot {
@@ -124,6 +126,7 @@ impl Autopilot {
             fc_sequences: false,
             jumps: JumpCounts::default(),
             hold: None,
+            sail_phase: None,
         }
     }
 
@@ -182,6 +185,12 @@ impl Autopilot {
     /// What the sailing guidance has done so far (tacks, gybes, irons).
     pub fn sailing_stats(&self) -> SailingStats {
         self.nav.stats()
+    }
+
+    /// What the sailing guidance was doing in the latest step (beating, in irons since when,
+    /// ...); None when that step steered for nothing (disarmed in HOLD, no target).
+    pub fn sail_phase(&self) -> Option<Phase> {
+        self.sail_phase
     }
 
     /// Whether the companion may command the servos.
@@ -455,6 +464,7 @@ impl Autopilot {
         }
         self.end_hold(t);
         self.retarget();
+        self.sail_phase = None;
         let situation = Situation {
             t,
             position: self.position,
@@ -551,6 +561,7 @@ impl Autopilot {
     /// The heading to steer along `leg`; a tack or gybe the sailing guidance starts is an event.
     fn steer_along(&mut self, situation: &Situation, leg: &Leg) -> f64 {
         let n = self.nav.steer(situation, leg);
+        self.sail_phase = Some(n.course.phase);
         if let Some(e) = n.course.event {
             self.pending.push(Event::Sail(e));
         }

@@ -98,6 +98,7 @@ impl CompanionArgs {
             resume: true,
             initial_mission: None,
             tlog: self.tlog,
+            track: None,
             status_line: !self.quiet,
             stop: StopWhen {
                 duration_s: self.duration,

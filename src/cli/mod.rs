@@ -15,6 +15,11 @@ mod sweep;
 
 use clap::{Parser, Subcommand};
 
+/// The exit status of a `sim` whose mission did not complete (unattended, or at its time
+/// limit): 0 is a mission complete (or a run its user ended with Ctrl-C), 1 an error, 2 a bad
+/// command line.
+pub const EXIT_NOT_COMPLETE: u8 = 3;
+
 /// sailmpc: sail a boat along a waypoint mission with a sail-and-rudder MPC.
 #[derive(Debug, Parser)]
 #[command(name = "sailmpc", version, about)]
@@ -37,6 +42,12 @@ enum Command {
     /// write sweep.csv, SWEEP.md and the model's polar.svg.
     Sweep(sweep::SweepArgs),
     /// Run the emulator and the companion together: the paper's mission, GCS on UDP 14550.
+    #[command(
+        after_help = "Exit status: 0 the mission completed (or, without --auto, you \
+stopped the run with Ctrl-C); 3 the mission did not complete (--auto, or the time limit), said \
+on stderr and in the summary with the item, the time and why; 1 an error. No output file \
+grows past LOG_FILE_MAX_MB (--set LOG_FILE_MAX_MB=N): past it, logging stops, sailing goes on."
+    )]
     Sim(sim::SimArgs),
     /// Run the companion against a flight controller (ArduPilot Rover or `sailmpc physics`).
     Companion(companion::CompanionArgs),

@@ -1,9 +1,14 @@
 //! `sailmpc sim`: the emulator and the companion together, one command. The scenario's mission
 //! (the paper's four points by default) is loaded, the GCS link sends to UDP 14550, a status
 //! line runs, and the run leaves a `.tlog`, a CSV track, a summary and an SVG of the track.
+//!
+//! Every run ends or is yours to end: `--auto` stops when the mission completes or at the time
+//! limit (`--duration`, else the scenario's `duration_s`), and a mission not complete is said
+//! with where, when and why, and exits [`super::EXIT_NOT_COMPLETE`]; without `--auto` a
+//! ground station drives in real time until Ctrl-C (or `--duration`). Either way no output file
+//! grows past LOG_FILE_MAX_MB.
 
-use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
@@ -11,7 +16,9 @@ use clap::Args;
 
 use sailmpc::autopilot::scenario_mission;
 use sailmpc::companion::behind::{self, BehindConfig};
-use sailmpc::flight_controller::run::{run, CompanionConfig, CompanionPort, RunSummary, StopWhen};
+use sailmpc::flight_controller::run::{
+    run, CompanionConfig, CompanionPort, RunSummary, Stop, StopWhen,
+};
 use sailmpc::flight_controller::summary;
 use sailmpc::guidance::geo::GeoOrigin;
 use sailmpc::link::Endpoint;
@@ -40,10 +47,12 @@ pub struct SimArgs {
     /// Simulated time this many times faster than the wall clock (without --lockstep).
     #[arg(long, default_value_t = 1.0, conflicts_with = "lockstep")]
     speedup: f64,
-    /// Arm and start the mission at once, and stop when it completes (an unattended run).
+    /// Arm and start the mission at once, and stop when it completes or at the time limit (an
+    /// unattended run): exit 0 when the mission completed, 3 when it did not.
     #[arg(long)]
     auto: bool,
-    /// Stop after this much simulated time, s.
+    /// Stop after this much simulated time, s. Default: with --auto, the scenario's
+    /// duration_s; without, none (the run is a ground station's, until Ctrl-C).
     #[arg(long)]
     duration: Option<f64>,
     /// Folder for the tlog, track, summary and state.
@@ -76,12 +85,9 @@ pub struct SimArgs {
     signing: SigningArgs,
 }
 
+/// The summary and the track's SVG (the track CSV and the tlog are written as the run goes).
 fn write_outputs(dir: &Path, name: &str, s: &RunSummary) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let track = dir.join("track.csv");
-    let f = File::create(&track).with_context(|| format!("creating {}", track.display()))?;
-    summary::write_track_csv(s, BufWriter::new(f))
-        .with_context(|| format!("writing {}", track.display()))?;
     let title = format!("sailmpc sim: {name}");
     std::fs::write(dir.join("summary.md"), summary::markdown(s, &title))?;
     std::fs::write(dir.join("track.svg"), summary::track_svg(s, &title))?;
@@ -89,7 +95,10 @@ fn write_outputs(dir: &Path, name: &str, s: &RunSummary) -> anyhow::Result<()> {
 }
 
 impl SimArgs {
-    /// Runs emulator and companion until the mission completes (--auto), --duration, or Ctrl-C.
+    /// Runs emulator and companion until the mission completes (--auto), the time limit, or
+    /// Ctrl-C. A mission not complete is an error (`NotComplete`) when the run was
+    /// unattended (--auto) or reached its time limit; a run its user stopped with Ctrl-C says
+    /// the same and is not.
     pub fn run(self) -> anyhow::Result<()> {
         anyhow::ensure!(
             self.speedup.is_finite() && self.speedup > 0.0,
@@ -103,6 +112,8 @@ impl SimArgs {
             );
         }
         let scenario = Scenario::load(&self.scenario)?;
+        // An unattended run ends: at its mission's end, or at the scenario's duration.
+        let duration_s = self.duration.or(self.auto.then_some(scenario.duration_s));
         // The program's defaults, not the scenario's [params]: a sim is a boat to sail any
         // mission in (sailing guidance on); the paper's settings belong to the experiments.
         let params = self.params.store()?;
@@ -179,9 +190,10 @@ impl SimArgs {
                 resume: false,
                 initial_mission: Some(scenario_mission(&scenario, &home)),
                 tlog: Some(out.join("sim.tlog")),
+                track: Some(out.join("track.csv")),
                 status_line: !self.quiet,
                 stop: StopWhen {
-                    duration_s: self.duration,
+                    duration_s,
                     on_complete: self.auto,
                 },
                 auto_start: self.auto,
@@ -225,9 +237,10 @@ impl SimArgs {
             .iter()
             .map(|(s, t)| format!("#{s} {t:.1} s"))
             .collect();
+        let truncated = summary.truncated_text();
         println!(
-            "sim: {}; {:.1} s simulated in {:.2} s ({:.0}x); reached {}; max cross-track {:.2} m; heel max {:.1} deg mean {:.1} deg; companion sailed {} of {} control periods; {}",
-            if summary.completed { "mission complete" } else { "mission not complete" },
+            "sim: {}; {:.1} s simulated in {:.2} s ({:.0}x); reached {}; max cross-track {:.2} m; heel max {:.1} deg mean {:.1} deg; companion sailed {} of {} control periods; {}{}",
+            summary.outcome(),
             summary.sim_time_s,
             summary.wall_s,
             summary.speedup(),
@@ -236,10 +249,19 @@ impl SimArgs {
             summary.max_heel(),
             summary.mean_heel(),
             summary.companion_periods,
-            summary.track.len(),
-            summary.peak_rss_kb.map(|kb| format!("peak memory {:.1} MB", kb as f64 / 1024.0)).unwrap_or_default()
+            summary.periods,
+            summary.peak_rss_kb.map(|kb| format!("peak memory {:.1} MB", kb as f64 / 1024.0)).unwrap_or_default(),
+            if truncated.is_empty() { String::new() } else { format!("; {truncated}") }
         );
         std::io::stdout().flush()?;
-        Ok(())
+        match summary.not_complete {
+            // Unattended, or stopped by its time limit: the run did not do what it was for.
+            Some(n) if self.auto || n.stop == Stop::TimeLimit => Err(n.into()),
+            Some(n) => {
+                eprintln!("sailmpc: {n}");
+                Ok(())
+            }
+            None => Ok(()),
+        }
     }
 }

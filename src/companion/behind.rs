@@ -11,7 +11,8 @@
 //!
 //! With a `.tlog` path every frame of the link, both ways, is written there (the vehicle
 //! link's tap, drained each tick): the flight controller's telemetry and the companion's
-//! commands, what `sailmpc identify` fits a boat to.
+//! commands, what `sailmpc identify` fits a boat to. It holds at most LOG_FILE_MAX_MB; when it
+//! fills the companion says so once (stderr, a STATUSTEXT) and sails on.
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -21,7 +22,7 @@ use tokio::sync::mpsc;
 use mavlink::dialects::ardupilotmega::{MavMessage, MavSeverity};
 
 use crate::control::MPC_T;
-use crate::link::{Endpoint, Tlog};
+use crate::link::{capped, Endpoint, Tlog};
 use crate::model::Boat;
 use crate::params::ParamStore;
 use crate::protocol::mission_client::{MissionClient, Outcome};
@@ -78,9 +79,9 @@ struct LinkLog {
 }
 
 impl LinkLog {
-    fn create(path: &std::path::Path) -> anyhow::Result<LinkLog> {
+    fn create(path: &std::path::Path, max_bytes: u64) -> anyhow::Result<LinkLog> {
         // The tap's frames carry their own time: no epoch is added.
-        let out = Tlog::create(path, 0)
+        let out = Tlog::create(path, 0, max_bytes)
             .map_err(|e| anyhow::anyhow!("cannot create the tlog {}: {e}", path.display()))?;
         Ok(LinkLog {
             out,
@@ -134,7 +135,12 @@ pub async fn run(mut cfg: BehindConfig) -> anyhow::Result<BehindSummary> {
     let own = (params.read(&SYSID_THISMAV) as u8, COMPANION_COMPONENT);
     let mut link_cfg = LinkConfig::from_params(&params, own, cfg.lockstep)?;
     link_cfg.mission_stream = true;
-    let mut log = cfg.tlog.as_deref().map(LinkLog::create).transpose()?;
+    let max_bytes = capped::max_bytes(&params);
+    let mut log = cfg
+        .tlog
+        .as_deref()
+        .map(|p| LinkLog::create(p, max_bytes))
+        .transpose()?;
     if log.is_some() {
         link_cfg.tap_capacity = TAP_FRAMES;
     }
@@ -212,6 +218,14 @@ pub async fn run(mut cfg: BehindConfig) -> anyhow::Result<BehindSummary> {
             }
         }
         let mut out = Vec::new();
+        if let Some(full) = log.as_mut().and_then(|l| l.out.take_full()) {
+            // Printed with the other STATUSTEXTs below.
+            out.push(status_text(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                &full.status(),
+            ));
+            eprintln!("sailmpc: {}", full.text());
+        }
         if std::mem::take(&mut download_due) {
             out.extend(missions.start(now));
         }

@@ -65,7 +65,7 @@ impl Standby {
             Standby::NotEngaged => "Companion standby: FC not armed in AUTO",
             Standby::NoMission => "Companion standby: FC mission not read yet",
             Standby::NoData => "Companion standby: no fresh state or wind",
-            Standby::RudderStopToStop => "Rudder stop-to-stop: companion hands back to FC",
+            Standby::RudderStopToStop => crate::protocol::outputs::HANDED_BACK_TEXT,
             Standby::MissionComplete => "Companion standby: FC mission complete",
         }
     }
@@ -267,7 +267,10 @@ impl Follower {
                     },
                     s.text(),
                 ),
-                None => status_text(MavSeverity::MAV_SEVERITY_INFO, "Companion sailing"),
+                None => status_text(
+                    MavSeverity::MAV_SEVERITY_INFO,
+                    crate::protocol::outputs::COMPANION_SAILING_TEXT,
+                ),
             };
             out.push(text);
             self.standby = standby;

@@ -11,7 +11,7 @@ use mavlink::dialects::ardupilotmega::{MavMessage, MavSeverity};
 
 use crate::autopilot::guard::{Control, Readings};
 use crate::control::{MPC_T, SAIL_ANGLE_MAX};
-use crate::link::Endpoint;
+use crate::link::{Endpoint, Full};
 use crate::model::Input;
 use crate::params::ParamStore;
 use crate::protocol::{status_text, Outgoing};
@@ -20,12 +20,27 @@ use crate::vehicle_link::{LinkConfig, Tick, VehicleLink, VehicleLinkError};
 use super::companion_port::{fc_output, output_pwm, own_output, CompanionClock};
 use super::gcs::Link;
 use super::gcs_task::{Outbox, Via};
+use super::outcome::Stop;
 use super::run::CompanionConfig;
 use super::servo_gate::may_steer;
 use super::shared::{lock, Core};
 use super::status_line::StatusLine;
-use super::summary::{self, peak_rss_kb, RunSummary};
+use super::summary::{self, peak_rss_kb, RunSummary, TrackCsv, TrackPoint};
 use super::telemetry;
+
+/// What one tick's control step gathered under the lock.
+struct Gathered {
+    /// The period's input.
+    input: Option<Input>,
+    /// Messages for every link.
+    out: Vec<Outgoing>,
+    /// The ground stations' streams.
+    gcs_streams: Vec<Outgoing>,
+    /// For the companion's port.
+    to_port: Vec<Outgoing>,
+    /// The period's track point, when one was recorded.
+    point: Option<TrackPoint>,
+}
 
 /// Whether the loop goes on.
 pub(super) enum Next {
@@ -64,6 +79,12 @@ pub(super) struct ControlLoop {
     companion: CompanionClock,
     companion_met: bool,
     next_companion_heartbeat: u64,
+    /// The latest period's track point, filed when the next comes (its outputs are known only
+    /// later in its tick), and the CSV it goes to.
+    pending: Option<TrackPoint>,
+    track_csv: Option<TrackCsv>,
+    /// What ends the run, once it is decided; Ctrl-C until then.
+    stop: Stop,
 }
 
 impl ControlLoop {
@@ -78,6 +99,7 @@ impl ControlLoop {
         markers: tokio::sync::watch::Receiver<Option<u32>>,
         clock: Arc<AtomicU64>,
         started: Instant,
+        track_csv: Option<TrackCsv>,
     ) -> Self {
         let companion_lockstep =
             cfg.lockstep && cfg.companion_port.as_ref().is_some_and(|p| p.lockstep);
@@ -110,6 +132,9 @@ impl ControlLoop {
             },
             companion_met: false,
             next_companion_heartbeat: 0,
+            pending: None,
+            track_csv,
+            stop: Stop::default(),
         }
     }
 
@@ -138,7 +163,12 @@ impl ControlLoop {
                 let (change, safe) = {
                     let mut guard = lock(&self.core);
                     let c = &mut *guard;
-                    c.ap.without_data(&mut c.failsafe)
+                    let (change, safe) = c.ap.without_data(&mut c.failsafe);
+                    if let Some(ch) = change {
+                        c.watch
+                            .failsafe(self.clock.load(Ordering::Relaxed) as f64 / 1000.0, ch);
+                    }
+                    (change, safe)
                 };
                 if let Some(ch) = change {
                     eprintln!("sailmpc: {}", ch.text());
@@ -175,7 +205,19 @@ impl ControlLoop {
         if due {
             self.next_control = now + self.control_ms;
         }
-        let (mut input, out, gcs_streams, to_port) = self.control(tick, due);
+        let Gathered {
+            mut input,
+            mut out,
+            gcs_streams,
+            to_port,
+            point,
+        } = self.control(tick, due);
+        if let Some(p) = point {
+            if let Some(full) = self.settle() {
+                out.push(self.log_full(full));
+            }
+            self.pending = Some(p);
+        }
         // Events first (a MISSION_ITEM_REACHED before the MISSION_CURRENT that says COMPLETE),
         // then each link's streams; the lockstep marker last on the companion's.
         let _ = self.tx.send(out);
@@ -195,8 +237,17 @@ impl ControlLoop {
         if self.summary.completed && !self.completion_reported {
             self.completion_reported = true;
             if let Some(f) = cfg.on_complete.as_mut() {
+                // The outputs as they stand: this period's point filed, the CSV on disk.
+                if let Some(full) = self.settle() {
+                    let text = self.log_full(full);
+                    let _ = self.tx.send(vec![text]);
+                }
+                if let Some(csv) = self.track_csv.as_mut() {
+                    let _ = csv.flush();
+                }
                 self.summary.sim_time_s = now as f64 / 1000.0;
                 self.summary.wall_s = self.started.elapsed().as_secs_f64();
+                self.summary.truncated = lock(&self.core).logs_full.clone();
                 f(&self.summary);
             }
         }
@@ -225,10 +276,38 @@ impl ControlLoop {
             eprintln!("sailmpc: {e}");
         }
         Ok(if done || timed_out {
+            self.stop = if done {
+                Stop::Completed
+            } else {
+                Stop::TimeLimit
+            };
             Next::Stop
         } else {
             Next::Go
         })
+    }
+
+    /// Files the pending track point: the summary's figures and plot, the CSV. Returns the CSV
+    /// the first time it is full.
+    fn settle(&mut self) -> Option<Full> {
+        let p = self.pending.take()?;
+        self.summary.push(p);
+        let csv = self.track_csv.as_mut()?;
+        if let Err(e) = csv.row(&p) {
+            eprintln!("sailmpc: error: writing the track CSV: {e}; it stops here");
+            self.track_csv = None;
+            return None;
+        }
+        csv.take_full()
+    }
+
+    /// A log reached LOG_FILE_MAX_MB: said on stderr, noted for the summary; the STATUSTEXT
+    /// to send.
+    fn log_full(&mut self, full: Full) -> Outgoing {
+        eprintln!("sailmpc: {}", full.text());
+        let text = status_text(MavSeverity::MAV_SEVERITY_WARNING, &full.status());
+        lock(&self.core).logs_full.push(full);
+        text
     }
 }
 
@@ -250,13 +329,8 @@ impl ControlLoop {
     }
 
     /// Under the lock: folds the tick into the snapshot, runs the autopilot's guarded step,
-    /// and gathers what goes out. Returns the period's input and the messages for every
-    /// link, for the ground stations' streams and for the companion's port.
-    fn control(
-        &mut self,
-        tick: &Tick,
-        due: bool,
-    ) -> (Option<Input>, Vec<Outgoing>, Vec<Outgoing>, Vec<Outgoing>) {
+    /// and gathers what goes out.
+    fn control(&mut self, tick: &Tick, due: bool) -> Gathered {
         let now = tick.time_ms;
         let mut guard = lock(&self.core);
         let c = &mut *guard;
@@ -275,14 +349,19 @@ impl ControlLoop {
             wind: c.snap.wind,
             data_age_ms,
         };
-        let auto_start = self.auto_start && self.summary.track.is_empty();
+        let auto_start = self.auto_start && self.summary.periods == 0 && self.pending.is_none();
         let g =
             c.ap.guarded_step(&mut c.failsafe, &readings, due, auto_start, self.sail_max);
         if let Some(why) = g.start_refused {
             eprintln!("sailmpc: warning: could not start the mission: {why}");
         }
         let input = g.control.input();
+        let t = now as f64 / 1000.0;
+        for ch in &g.changes {
+            c.watch.failsafe(t, *ch);
+        }
         let mut events = Vec::new();
+        let mut point = None;
         match g.control {
             Control::Safe(u) => {
                 c.snap.input = u;
@@ -292,7 +371,8 @@ impl ControlLoop {
                 c.snap.input = d.input;
                 c.snap.nav = d.nav;
                 events = d.events;
-                summary::record(&mut self.summary, &c.ap, &c.snap, &events, now);
+                c.watch.period(t, c.ap.sail_phase());
+                point = summary::record(&mut self.summary, &c.ap, &c.snap, &events, now);
             }
             Control::NotDue | Control::NoData => {}
         }
@@ -358,7 +438,13 @@ impl ControlLoop {
             let marker = crate::protocol::lockstep::emulator_marker(now * 1000).message();
             to_port.push(Outgoing::broadcast(marker));
         }
-        (input, out, gcs_streams, to_port)
+        Gathered {
+            input,
+            out,
+            gcs_streams,
+            to_port,
+            point,
+        }
     }
 
     /// Playing the flight controller: what goes on the outputs this tick (the companion's
@@ -384,7 +470,7 @@ impl ControlLoop {
                 c.snap.input = output;
                 self.summary.companion_periods +=
                     u64::from(pulses.rudder.is_some() || pulses.sail.is_some());
-                if let (Some(p), Some(u)) = (self.summary.track.last_mut(), output) {
+                if let (Some(p), Some(u)) = (self.pending.as_mut(), output) {
                     p.sail_deg = u.sail.to_degrees();
                     p.rudder_deg = u.rudder.to_degrees();
                 }
@@ -400,19 +486,42 @@ impl ControlLoop {
     }
 
     /// The run is over: its progress marked finished when it stopped on purpose (`clean`),
-    /// and the summary completed.
+    /// the last track point filed, and the summary completed with how the mission ended.
     pub(super) fn finish(&mut self, clean: bool, params: &ParamStore) -> RunSummary {
         self.status.finish();
+        if let Some(full) = self.settle() {
+            let text = self.log_full(full);
+            let _ = self.tx.send(vec![text]);
+        }
+        if let Some(csv) = self.track_csv.as_mut() {
+            if let Err(e) = csv.flush() {
+                eprintln!("sailmpc: error: writing the track CSV: {e}");
+            }
+        }
         let mut summary = std::mem::take(&mut self.summary);
+        let time_s = self.clock.load(Ordering::Relaxed) as f64 / 1000.0;
+        summary.stop = self.stop;
         {
             let mut c = lock(&self.core);
             if clean {
                 c.stopped_on_purpose();
             }
             summary.fallbacks = c.ap.fallbacks();
-            summary.waypoints = summary::waypoints(&c.ap, c.gcs.missions.mission(), params);
+            let mission = c.gcs.missions.mission();
+            summary.waypoints = summary::waypoints(&c.ap, mission, params);
+            let items = u16::try_from(mission.items.len().saturating_sub(1)).unwrap_or(u16::MAX);
+            summary.not_complete = c.watch.verdict(
+                self.stop,
+                time_s,
+                c.ap.current_item(),
+                items,
+                c.ap.armed(),
+                c.ap.mode(),
+                c.ap.progress(),
+            );
+            summary.truncated = c.logs_full.clone();
         }
-        summary.sim_time_s = self.clock.load(Ordering::Relaxed) as f64 / 1000.0;
+        summary.sim_time_s = time_s;
         summary.wall_s = self.started.elapsed().as_secs_f64();
         summary.peak_rss_kb = peak_rss_kb();
         summary

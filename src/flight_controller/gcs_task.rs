@@ -1,7 +1,9 @@
 //! The flight controller's GCS task, on the wall clock: it answers the ground stations (and,
 //! with a companion port, routes between the two links as ArduPilot does), sends what the
 //! control loop queues in order, the 1 Hz HEARTBEAT, the paced parameter lists and mission
-//! re-requests, and writes the tlog of the ground-station link.
+//! re-requests, and writes the tlog of the ground-station link (saying once, on stderr and to
+//! the ground stations, when it reaches LOG_FILE_MAX_MB). It hands the companion's
+//! STATUSTEXTs to the [`super::outcome::Watch`] (the rudder guard is heard of only so).
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -188,6 +190,14 @@ pub(super) async fn gcs_loop(
             (r, from_port) = links.recv() => {
                 let Ok(mut msgs) = r else { continue };
                 if from_port {
+                    let t = clock.load(Ordering::Relaxed) as f64 / 1000.0;
+                    for (_, m) in &msgs {
+                        if let MavMessage::STATUSTEXT(s) = m {
+                            if let Ok(text) = s.text.to_str() {
+                                lock(&core).watch.companion_text(t, text);
+                            }
+                        }
+                    }
                     // The companion's lockstep answers are for the control loop alone, and
                     // only once what came before them is answered (below).
                     msgs.retain(|(_, m)| match crate::protocol::lockstep::Marker::parse(m) {
@@ -274,6 +284,15 @@ pub(super) async fn gcs_loop(
                     let _ = t.frame(now, &f);
                 }
             }
+        }
+        if let Some(full) = tlog.as_mut().and_then(Tlog::take_full) {
+            eprintln!("sailmpc: {}", full.text());
+            let text = [status_text(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                &full.status(),
+            )];
+            let _ = links.gcs.send(&text).await;
+            lock(&core).logs_full.push(full);
         }
         // The companion's answer lets time move on only now: the replies to what it sent
         // before it (a mission item it asked for) are out first, whatever the scheduling.

@@ -18,7 +18,8 @@
 //!   pulses over the flight controller's outputs only while armed in AUTO.
 //! - [`persist`] keeps the mission and parameters across restarts, [`resume`] the mission
 //!   progress (carrying on after a crash); [`summary`]
-//!   writes a run's track and report.
+//!   writes a run's track and report, [`outcome`] says how a run ended and why a mission did
+//!   not complete.
 //!
 //! It reaches the physics (or any vehicle stand-in) through [`crate::vehicle_link`]; it never
 //! imports [`crate::companion`].
@@ -29,6 +30,7 @@ pub mod gcs;
 pub mod gcs_link;
 pub mod gcs_signing;
 mod gcs_task;
+pub mod outcome;
 pub mod persist;
 pub mod resume;
 pub mod routing;

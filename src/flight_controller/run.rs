@@ -35,12 +35,14 @@ use super::gcs::GcsSession;
 use super::gcs_link::GcsLink;
 use super::gcs_signing::SigningOptions;
 use super::gcs_task::{gcs_loop, Links, Outbox, Via};
+pub use super::outcome::{NotComplete, Stop};
 use super::persist::StateDir;
 use super::resume::{self, Recorder};
 use super::shared::{lock, Core};
+use super::summary::TrackCsv;
 pub use super::summary::{RunSummary, TrackPoint};
 use super::telemetry::Snapshot;
-use crate::link::Tlog;
+use crate::link::{capped, Tlog};
 
 /// GCS_COMP_ID: the companion's component id on the GCS link.
 pub const GCS_COMP_ID: ParamDef = ParamDef::int(
@@ -88,8 +90,11 @@ pub struct CompanionConfig {
     pub resume: bool,
     /// A mission to load when the state directory holds none.
     pub initial_mission: Option<Mission>,
-    /// Telemetry log of the GCS link.
+    /// Telemetry log of the GCS link (at most LOG_FILE_MAX_MB).
     pub tlog: Option<PathBuf>,
+    /// The track CSV, one row per control period, written as the run goes (at most
+    /// LOG_FILE_MAX_MB).
+    pub track: Option<PathBuf>,
     /// Print a live status line on stderr.
     pub status_line: bool,
     /// When to stop.
@@ -129,7 +134,14 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
     // the select (most of the time, in lockstep) is kept until the loop next waits.
     let interrupted = Arc::new(tokio::sync::Notify::new());
     listen_for_ctrl_c(interrupted.clone())?;
-    let (links, tlog) = open_links(&mut cfg, own).await?;
+    let (links, tlog) = open_links(&mut cfg, own, &params).await?;
+    let track_csv = match &cfg.track {
+        Some(path) => Some(
+            TrackCsv::create(path, capped::max_bytes(&params))
+                .with_context(|| format!("creating {}", path.display()))?,
+        ),
+        None => None,
+    };
     let clock = Arc::new(AtomicU64::new(0));
     let (marker_tx, markers) = tokio::sync::watch::channel(None::<u32>);
     let (tx, rx) = mpsc::unbounded_channel::<Vec<(Via, Outgoing)>>();
@@ -167,7 +179,16 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
     };
     eprintln!("sailmpc: vehicle link {} connected", cfg.vehicle);
     let mut fc = ControlLoop::new(
-        &mut cfg, &params, link_cfg, plays_fc, core, tx, markers, clock, started,
+        &mut cfg,
+        &params,
+        link_cfg,
+        plays_fc,
+        core.clone(),
+        tx,
+        markers,
+        clock,
+        started,
+        track_csv,
     );
     let result: anyhow::Result<()> = loop {
         let tick = tokio::select! {
@@ -191,10 +212,12 @@ pub async fn run(mut cfg: CompanionConfig) -> anyhow::Result<RunSummary> {
             Err(e) => break Err(e),
         }
     };
-    let summary = fc.finish(result.is_ok(), &params);
+    let mut summary = fc.finish(result.is_ok(), &params);
     // Give the GCS task a moment to send what the last tick queued, then stop it.
     drop(fc);
     let _ = tokio::time::timeout(Duration::from_millis(500), gcs_task).await;
+    // The tlog may have filled with those last messages.
+    summary.truncated = lock(&core).logs_full.clone();
     result.map(|()| summary)
 }
 
@@ -251,6 +274,8 @@ fn boot(cfg: &CompanionConfig) -> anyhow::Result<(ParamStore, Arc<Mutex<Core>>, 
         progress: Recorder::default(),
         failsafe: Failsafe::new(&params),
         wall0: Instant::now(),
+        watch: Default::default(),
+        logs_full: Vec::new(),
     }));
     lock(&core).record_progress();
     Ok((params, core, boot_texts))
@@ -261,6 +286,7 @@ fn boot(cfg: &CompanionConfig) -> anyhow::Result<(ParamStore, Arc<Mutex<Core>>, 
 async fn open_links(
     cfg: &mut CompanionConfig,
     own: (u8, u8),
+    params: &ParamStore,
 ) -> anyhow::Result<(Links, Option<Tlog>)> {
     let gcs_link =
         GcsLink::bind_signed(&cfg.gcs, own, cfg.signing.clone(), cfg.state_dir.as_deref())
@@ -275,7 +301,7 @@ async fn open_links(
                 .map(|d| d.as_micros() as u64)
                 .unwrap_or(0);
             Some(
-                Tlog::create(path, epoch)
+                Tlog::create(path, epoch, capped::max_bytes(params))
                     .with_context(|| format!("creating {}", path.display()))?,
             )
         }

@@ -1,13 +1,16 @@
 //! What the flight controller's two tasks share behind one lock: the autopilot, its
-//! failsafes, the ground-station session, the snapshot of the vehicle, the state directory.
+//! failsafes, the ground-station session, the snapshot of the vehicle, the state directory,
+//! what bears on a mission not completing, and the logs that reached their bound.
 
 use std::sync::{Mutex, MutexGuard};
 use std::time::Instant;
 
 use crate::autopilot::failsafe::Failsafe;
 use crate::autopilot::Autopilot;
+use crate::link::Full;
 
 use super::gcs::GcsSession;
+use super::outcome::Watch;
 use super::persist::StateDir;
 use super::resume::Recorder;
 use super::telemetry::Snapshot;
@@ -22,6 +25,10 @@ pub(super) struct Core {
     pub(super) failsafe: Failsafe,
     /// The wall clock both tasks measure GCS silence on.
     pub(super) wall0: Instant,
+    /// Irons, the companion's rudder guard, failsafes: why a mission may not complete.
+    pub(super) watch: Watch,
+    /// Output files that reached LOG_FILE_MAX_MB.
+    pub(super) logs_full: Vec<Full>,
 }
 
 impl Core {

@@ -185,6 +185,11 @@ pub fn missing_function_text(function: i32) -> String {
 pub const STEERING_TEXT: &str = "sailmpc: companion steering";
 /// The script's STATUSTEXT when the companion no longer holds them.
 pub const RELEASED_TEXT: &str = "sailmpc: companion released";
+/// The companion's STATUSTEXT when its rudder guard gives the boat back to the flight
+/// controller (`companion::rudder_watch`); the flight controller's summary reads it.
+pub const HANDED_BACK_TEXT: &str = "Rudder stop-to-stop: companion hands back to FC";
+/// The companion's STATUSTEXT when it commands the servos (again).
+pub const COMPANION_SAILING_TEXT: &str = "Companion sailing";
 
 /// A pulse held on one output until a simulated time, as `set_output_pwm_chan_timeout`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
