@@ -249,7 +249,17 @@ fn an_installed_binary_sails_its_main_job_from_any_folder() {
         "{}",
         String::from_utf8_lossy(&o.stdout)
     );
-    assert!(dir.join("out/sim/summary.md").exists());
+    // At the default LOG_FILE_MAX_MB the main job's logs are whole.
+    assert!(
+        !String::from_utf8_lossy(&o.stdout).contains("truncated"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    let md = std::fs::read_to_string(dir.join("out/sim/summary.md")).expect("summary.md");
+    assert!(
+        md.contains("- mission: complete") && !md.contains("truncated"),
+        "{md}"
+    );
     // A file that is really missing is still named.
     let o = sailmpc()
         .current_dir(&dir)
