@@ -156,6 +156,36 @@ def signing_sessions():
     return setup + signed + plain
 
 
+def servo_packet(rate, count, rudder, sail):
+    """ArduPilot's 40-byte JSON-backend servo packet: magic, frame rate, frame count, 16 pulses."""
+    pwm = [0] * 16
+    pwm[0], pwm[3] = rudder, sail
+    return struct.pack("<HHI16H", 18458, rate, count, *pwm)
+
+
+def json_packet_seeds():
+    """The JSON physics' two input forms (fuzz/fuzz_targets/json_packet.rs): raw datagrams
+    with a length byte each, and records [op] [the packet after its magic]."""
+    d = os.path.join(HERE, "corpus", "json_packet")
+    os.makedirs(d, exist_ok=True)
+    raw = bytearray([0x00])
+    for dgram in [servo_packet(200, 0, 1500, 1000), servo_packet(200, 1, 1800, 1300),
+                  servo_packet(200, 1, 1800, 1300), b"junk!", servo_packet(200, 0, 1500, 1000)[:39],
+                  servo_packet(1200, 2, 1200, 2000), servo_packet(200, 0, 1500, 1000)]:
+        raw += bytes([len(dgram)]) + dgram
+    with open(os.path.join(d, "seed-frames-raw"), "wb") as fh:
+        fh.write(bytes(raw))
+    rec = bytearray([0x01])
+    frames = [(0, 200, k, 1500 + 20 * k, 1000 + 40 * k) for k in range(12)]
+    frames[5] = (1, 200, 5, 1600, 1200)  # released before frame 5
+    frames += [(0, 1, 12, 2000, 2000), (0, 1, 12, 2000, 2000), (2, 200, 13, 1500, 1500),
+               (4 | (20 << 3), 200, 13, 1500, 1500), (0, 200, 0, 1500, 1000)]
+    for op, rate, count, rudder, sail in frames:
+        rec += bytes([op]) + servo_packet(rate, count, rudder, sail)[2:]
+    with open(os.path.join(d, "seed-frames-records"), "wb") as fh:
+        fh.write(bytes(rec))
+
+
 if __name__ == "__main__":
     write("gcs_inbound", "session", gcs_session(), GCS_IDS)
     write("gcs_inbound", "controllers", gcs_controllers(), GCS_IDS)
@@ -163,3 +193,4 @@ if __name__ == "__main__":
     # Records carry no signature, so the signing seeds are raw only.
     write("signing", "setup", signing_sessions(), None)
     write("signing", "gcs", gcs_session(), GCS_IDS)
+    json_packet_seeds()

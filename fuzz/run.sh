@@ -18,7 +18,7 @@ secs="${1:-20}"
 shift || true
 targets=("$@")
 if [ ${#targets[@]} -eq 0 ]; then
-    targets=(gcs_inbound vehicle_inbound signing)
+    targets=(gcs_inbound vehicle_inbound signing json_packet)
 fi
 host="$(rustc -vV | sed -n 's/^host: //p')"
 dir=target/plain

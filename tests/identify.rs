@@ -377,8 +377,7 @@ fn tlog_with_servo_after(series: &TimeSeries, servo_after_ms: u64) -> Vec<u8> {
             t_us: (s.t * 1e6).round() as u64,
             state: s.state,
             wind: s.wind,
-            rudder_pwm: rudder.pwm(s.input.rudder),
-            sail_pwm: sail.pwm(s.input.sail),
+            outputs: Truth::stock_outputs(rudder.pwm(s.input.rudder), sail.pwm(s.input.sail)),
             epoch_unix_us: 1_700_000_000_000_000,
         };
         if servo_after_ms == 0 {

@@ -40,7 +40,8 @@ enum Command {
     Sim(sim::SimArgs),
     /// Run the companion against a flight controller (ArduPilot Rover or `sailmpc physics`).
     Companion(companion::CompanionArgs),
-    /// Run the boat's physics: an ArduPilot Rover sailboat on a MAVLink endpoint.
+    /// Run the boat's physics: an ArduPilot Rover sailboat on a MAVLink endpoint, or the
+    /// physics behind ArduPilot's own SITL firmware (--json).
     Physics(physics::PhysicsArgs),
     /// The old spelling of `physics`: an error naming the new one.
     #[command(hide = true)]

@@ -386,8 +386,7 @@ mod tests {
                 ..Default::default()
             },
             wind: TrueWind::from_degrees(6.0, 315.0),
-            rudder_pwm: 1500,
-            sail_pwm: 1300,
+            outputs: Truth::stock_outputs(1500, 1300),
             epoch_unix_us: 1_700_000_000_000_000,
         };
         let origin = SimOrigin::from_degrees(HOME.0, HOME.1);

@@ -8,6 +8,8 @@
 //! - [`telemetry`]: the messages themselves, where SI units meet MAVLink's.
 //! - [`params`]: the `SIM_*` parameters (slew limits, noise levels).
 //! - [`server`]: TCP/UDP sockets and the clock, the only part that does I/O.
+//! - [`json`]: the same boat behind the real ArduPilot firmware instead, as SITL's JSON
+//!   physics backend (its own socket-free state machine and UDP edge).
 //!
 //! What the emulator shares with the flight controller and the companion lives below both, in
 //! [`crate::protocol`]: the command decoder (`commands`) and the stream scheduler (`streams`),
@@ -15,6 +17,7 @@
 //! the companion's MAV_CMD_USER_1 contract (`outputs`), the lockstep handshake (`lockstep`)
 //! and NAMED_VALUE_FLOAT names (`named_value`).
 
+pub mod json;
 pub mod params;
 pub mod sensors;
 pub mod server;

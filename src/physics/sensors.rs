@@ -7,6 +7,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
+use crate::model::{wrap_pi, ApparentWind};
+
 /// Standard deviations of the measurement noise (SI, radians).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Noise {
@@ -46,6 +48,14 @@ impl Sensors {
     pub fn gaussian(&mut self, std: f64) -> f64 {
         let z: f64 = self.rng.sample(StandardNormal);
         std * z
+    }
+
+    /// The wind vane's reading of `aw`: speed and angle each with their noise (speed drawn
+    /// first), the speed never below 0, the angle wrapped to (-pi, pi].
+    pub fn apparent_wind(&mut self, aw: ApparentWind) -> ApparentWind {
+        let speed = (aw.speed + self.gaussian(self.noise.wind_speed)).max(0.0);
+        let angle = wrap_pi(aw.angle + self.gaussian(self.noise.wind_direction));
+        ApparentWind { speed, angle }
     }
 }
 

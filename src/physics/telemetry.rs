@@ -27,15 +27,22 @@ pub struct Truth {
     pub state: State,
     /// True wind at the boat.
     pub wind: TrueWind,
-    /// SERVO1 (rudder) output, us.
-    pub rudder_pwm: u16,
-    /// SERVO4 (mainsail) output, us.
-    pub sail_pwm: u16,
+    /// The outputs SERVO1..SERVO16, us (the rudder's and the sail's where the boat file's
+    /// `[servos]` puts them, 0 elsewhere).
+    pub outputs: [u16; 16],
     /// Unix time at boot, us (SYSTEM_TIME).
     pub epoch_unix_us: u64,
 }
 
 impl Truth {
+    /// The outputs of the stock wiring: `rudder` on SERVO1, `sail` on SERVO4, 0 elsewhere.
+    pub fn stock_outputs(rudder: u16, sail: u16) -> [u16; 16] {
+        let mut out = [0; 16];
+        out[usize::from(crate::model::servos::DEFAULT_RUDDER_OUTPUT) - 1] = rudder;
+        out[usize::from(crate::model::servos::DEFAULT_SAIL_OUTPUT) - 1] = sail;
+        out
+    }
+
     fn time_boot_ms(&self) -> u32 {
         // Wraps after 49 days of simulated time, as the MAVLink field does.
         (self.t_us / 1000) as u32
@@ -151,10 +158,23 @@ pub fn messages(
         Stream::ServoOutputRaw => MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
             // The field is 32 bits of microseconds; it wraps after 71 minutes by definition.
             time_usec: truth.t_us as u32,
-            servo1_raw: truth.rudder_pwm,
-            servo4_raw: truth.sail_pwm,
+            servo1_raw: truth.outputs[0],
+            servo2_raw: truth.outputs[1],
+            servo3_raw: truth.outputs[2],
+            servo4_raw: truth.outputs[3],
+            servo5_raw: truth.outputs[4],
+            servo6_raw: truth.outputs[5],
+            servo7_raw: truth.outputs[6],
+            servo8_raw: truth.outputs[7],
+            servo9_raw: truth.outputs[8],
+            servo10_raw: truth.outputs[9],
+            servo11_raw: truth.outputs[10],
+            servo12_raw: truth.outputs[11],
+            servo13_raw: truth.outputs[12],
+            servo14_raw: truth.outputs[13],
+            servo15_raw: truth.outputs[14],
+            servo16_raw: truth.outputs[15],
             port: 0,
-            ..Default::default()
         }),
         Stream::Wind => {
             let speed = (truth.wind.speed + sensors.gaussian(noise.wind_speed)).max(0.0);
@@ -166,12 +186,10 @@ pub fn messages(
             })
         }
         Stream::AppWind => {
-            let aw = apparent_wind(s, &truth.wind);
-            let speed = (aw.speed + sensors.gaussian(noise.wind_speed)).max(0.0);
-            let angle = wrap_pi(aw.angle + sensors.gaussian(noise.wind_direction));
+            let aw = sensors.apparent_wind(apparent_wind(s, &truth.wind));
             return vec![
-                named_float(ms, "AppWndSpd", speed as f32),
-                named_float(ms, "AppWndDir", angle.to_degrees() as f32),
+                named_float(ms, "AppWndSpd", aw.speed as f32),
+                named_float(ms, "AppWndDir", aw.angle.to_degrees() as f32),
             ];
         }
     };

@@ -25,7 +25,7 @@ use super::sensors::{GeoOrigin, Sensors};
 use super::streams::{Stream, Streams};
 use super::telemetry::{self, info_text, Truth};
 use crate::protocol::outputs::{self, function, Holds};
-use crate::protocol::servo::{Servo, ServoMap, RUDDER_CHANNEL, SAIL_CHANNEL};
+use crate::protocol::servo::Servo;
 
 /// ArduPilot SITL's default home (Canberra Model Aircraft Club), used when nothing else says.
 pub const DEFAULT_HOME: (f64, f64) = (-35.363261, 149.165230);
@@ -114,8 +114,8 @@ impl Vehicle {
             t_us: 0,
             step_us,
             boot_us: 0,
-            rudder: Servo::new(ServoMap::rudder(), fixed.rudder),
-            sail: Servo::new(ServoMap::mainsail(), fixed.sail),
+            rudder: Servo::new(scenario.boat.servos.rudder.map, fixed.rudder),
+            sail: Servo::new(scenario.boat.servos.sail.map, fixed.sail),
             rudder_cmd: fixed.rudder,
             sail_cmd: fixed.sail,
             holds: Holds::default(),
@@ -163,9 +163,25 @@ impl Vehicle {
         }
     }
 
-    /// The servo positions, SERVO1 and SERVO4, us.
+    /// The servo positions, rudder and sail, us.
     pub fn servo_pwm(&self) -> (u16, u16) {
         (self.rudder.pwm(), self.sail.pwm())
+    }
+
+    /// SERVO1..SERVO16 as the outputs stand, us: the rudder and the sail on the outputs the
+    /// boat file gives them, 0 on the others.
+    fn outputs(&self) -> [u16; 16] {
+        let mut out = [0; 16];
+        let servos = &self.boat.servos;
+        for (output, pwm) in [
+            (servos.rudder.output, self.rudder.pwm()),
+            (servos.sail.output, self.sail.pwm()),
+        ] {
+            if let Some(slot) = out.get_mut(usize::from(output).wrapping_sub(1)) {
+                *slot = pwm;
+            }
+        }
+        out
     }
 
     /// The stream-rate table.
@@ -190,8 +206,7 @@ impl Vehicle {
             t_us: self.since_boot_us(),
             state: self.state,
             wind: self.wind.at(self.t_us as f64 * 1e-6),
-            rudder_pwm: self.rudder.pwm(),
-            sail_pwm: self.sail.pwm(),
+            outputs: self.outputs(),
             epoch_unix_us: self.config.epoch_unix_us + self.boot_us,
         }
     }
@@ -213,12 +228,16 @@ impl Vehicle {
         outputs::servo_functions(self.params.store())
     }
 
-    /// The servo an output drives on this boat, with the flight controller's command to it.
+    /// The servo an output drives on this boat (the boat file's `[servos]`), with the flight
+    /// controller's command to it.
     fn physical(&mut self, channel: u8) -> Option<(&mut Servo, &mut f64)> {
-        match channel {
-            RUDDER_CHANNEL => Some((&mut self.rudder, &mut self.rudder_cmd)),
-            SAIL_CHANNEL => Some((&mut self.sail, &mut self.sail_cmd)),
-            _ => None,
+        let servos = &self.boat.servos;
+        if channel == servos.rudder.output {
+            Some((&mut self.rudder, &mut self.rudder_cmd))
+        } else if channel == servos.sail.output {
+            Some((&mut self.sail, &mut self.sail_cmd))
+        } else {
+            None
         }
     }
 
@@ -235,8 +254,8 @@ impl Vehicle {
     fn hand_back(&mut self, channel: u8) {
         let f = self.functions()[usize::from(channel - 1)];
         let pwm = match f {
-            function::GROUND_STEERING => 1500.0,
-            function::MAINSAIL => f64::from(ServoMap::mainsail().pwm_max),
+            function::GROUND_STEERING => f64::from(self.rudder.map.pwm_trim),
+            function::MAINSAIL => f64::from(self.sail.map.pwm_max),
             // Another function since the hold began: leave the output's command as it was.
             _ => return,
         };
@@ -253,7 +272,8 @@ impl Vehicle {
         }
         let released = self.companion_steering && self.holds.is_empty();
         let now = self.t_us;
-        for channel in [RUDDER_CHANNEL, SAIL_CHANNEL] {
+        let servos = self.boat.servos;
+        for channel in [servos.rudder.output, servos.sail.output] {
             let held = self.holds.pulse(channel, now);
             if let Some((servo, cmd)) = self.physical(channel) {
                 servo.target = held.map_or(*cmd, |pwm| servo.map.angle(f64::from(pwm)));

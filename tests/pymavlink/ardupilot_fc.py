@@ -13,6 +13,11 @@ its arrival index, so a test waits for "the next X after this point" without mis
 Every wait is bounded; the process is killed at teardown, and with the test process
 (PR_SET_PDEATHSIG). A missing firmware folder is a test failure, not a skip: CI has it.
 
+The same class runs the firmware on sailmpc's own physics instead (`FC(model="JSON:127.0.0.1",
+defaults=[FUJIN_PARM], script=False, instance=N)`, ArduPilot's JSON backend), beside a
+`JsonPhysics` (`sailmpc physics --json` on 127.0.0.1:9002+10N, its track in a CSV file), and
+`FC.restart()` kills and starts the firmware again on the same instance and folder.
+
 The firmware runs at `SPEEDUP` times real time (wall-clock based). Its timeouts (the script's
 hold times, ArduPilot's protocol timeouts) run on its own clock, so the tests measure on
 SERVO_OUTPUT_RAW.time_usec, not wall time. Few streams are asked for: a pymavlink client that
@@ -40,6 +45,8 @@ REPO = Path(__file__).resolve().parents[2]
 ARDUPILOT = Path(os.environ.get("SAILMPC_ARDUPILOT", REPO.parent / "shared" / "ardupilot"))
 SCRIPT = REPO / "ardupilot" / "scripts" / "sailmpc_servo.lua"
 PARM = REPO / "ardupilot" / "sailmpc.parm"
+FUJIN_PARM = REPO / "ardupilot" / "fujin.parm"
+BIN = Path(os.environ.get("SAILMPC_BIN", REPO / "target" / "release" / "sailmpc"))
 
 SPEEDUP = 5
 HOME = (36.0664, 120.37, 0, 0)
@@ -206,9 +213,11 @@ class FcHelpers:
                 except Exception:
                     pass
 
+    servo_hz = 20
+
     def _connect_links(self, connect_companion, gcs_what, companion_what):
         """The ground station's link (its HEARTBEAT thread, no streams but SERVO_OUTPUT_RAW at
-        20 Hz of the FC's clock: the outputs and the FC's time), then, when asked, a pymavlink
+        `servo_hz` (20) of the FC's clock: the outputs and the FC's time), then, when asked, a pymavlink
         stand-in for the companion (without it the companion port is left for a real
         `sailmpc companion --behind-fc`)."""
         self.gcs = self._link(self.gcs_port, GCS_SYSID, GCS_COMPID)
@@ -216,7 +225,7 @@ class FcHelpers:
         self._hb_thread.start()
         self.gcs.wait("HEARTBEAT", 20, lambda m: m.get_srcComponent() == FC_COMPID, what=gcs_what)
         self._quiet_streams(self.gcs)
-        self.set_interval(self.gcs, M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, 20)
+        self.set_interval(self.gcs, M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, self.servo_hz)
         self.gcs.wait("SERVO_OUTPUT_RAW", 10, what="SERVO_OUTPUT_RAW after SET_MESSAGE_INTERVAL")
         if connect_companion:
             self.companion = self._link(self.companion_port, COMPANION_SYSID, COMPANION_COMPID)
@@ -373,9 +382,12 @@ class FcHelpers:
 
 
 class FC(FcHelpers):
-    """One running ArduPilot Rover SITL sailboat with the sailmpc script installed."""
+    """One running ArduPilot Rover SITL: by default ArduPilot's own sailboat with the sailmpc
+    script installed; `model`, `defaults`, `script` and `instance` put it on another physics
+    (the JSON backend) with other defaults files."""
 
-    def __init__(self, speedup=SPEEDUP, extra_defaults=(), connect_companion=True):
+    def __init__(self, speedup=SPEEDUP, extra_defaults=(), connect_companion=True, model="sailboat",
+                 defaults=None, script=True, instance=None, servo_hz=20, home=HOME):
         if not (ARDUPILOT / "bin" / "ardurover").exists():
             pytest.fail(
                 f"ArduPilot SITL firmware not found: {ARDUPILOT}/bin/ardurover missing "
@@ -383,36 +395,54 @@ class FC(FcHelpers):
                 pytrace=False,
             )
         self.speedup = speedup
+        self.servo_hz = servo_hz
+        self.connect_companion = connect_companion
         self.dir = Path(tempfile.mkdtemp(prefix="sailmpc-ardupilot-"))
-        scripts = self.dir / "scripts"
-        scripts.mkdir()
-        shutil.copy(SCRIPT, scripts / SCRIPT.name)
-        shutil.copytree(ARDUPILOT / "lua" / "modules" / "MAVLink", scripts / "modules" / "MAVLink")
-        defaults = [ARDUPILOT / "params" / "rover.parm", ARDUPILOT / "params" / "sailboat.parm", PARM]
-        defaults += [Path(p) for p in extra_defaults]
-        self.instance = free_instance()
+        if script:
+            scripts = self.dir / "scripts"
+            scripts.mkdir()
+            shutil.copy(SCRIPT, scripts / SCRIPT.name)
+            shutil.copytree(ARDUPILOT / "lua" / "modules" / "MAVLink", scripts / "modules" / "MAVLink")
+        if defaults is None:
+            defaults = [ARDUPILOT / "params" / "rover.parm", ARDUPILOT / "params" / "sailboat.parm", PARM]
+        defaults = list(defaults) + [Path(p) for p in extra_defaults]
+        self.instance = free_instance() if instance is None else instance
         self.gcs_port = 5760 + 10 * self.instance
         self.companion_port = 5762 + 10 * self.instance
-        args = [
-            str(ARDUPILOT / "bin" / "ardurover"), "--model", "sailboat", "--speedup", str(speedup),
+        self.args = [
+            str(ARDUPILOT / "bin" / "ardurover"), "--model", model, "--speedup", str(speedup),
             "-w", "-I", str(self.instance), "--defaults", ",".join(str(d) for d in defaults),
-            "--home", ",".join(str(x) for x in HOME),
+            "--home", ",".join(str(x) for x in home),
         ]
         self.log = open(self.dir / "ardurover.log", "w")
-        self.proc = subprocess.Popen(
-            args, cwd=self.dir, stdout=self.log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-            preexec_fn=_die_with_parent if sys.platform == "linux" else None,
-        )
         self.links = []
         self._hb_stop = threading.Event()
+        self._start()
+
+    def _start(self):
+        """Starts the firmware (line-buffered stdout, so its log is live) and connects."""
+        self.started = time.monotonic()
+        self.proc = subprocess.Popen(
+            ["stdbuf", "-o0"] + self.args, cwd=self.dir, stdout=self.log, stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL, preexec_fn=_die_with_parent if sys.platform == "linux" else None,
+        )
         self.gcs = None
         self.companion = None
         try:
-            self._connect_links(connect_companion, "HEARTBEAT from the FC on SERIAL0",
+            self._connect_links(self.connect_companion, "HEARTBEAT from the FC on SERIAL0",
                                 "HEARTBEAT from the FC on SERIAL1")
         except BaseException:
             self.stop()
             raise
+
+    def restart(self):
+        """Kills the firmware and starts it again: same instance, folder and arguments (`-w`:
+        its parameters from the defaults again)."""
+        self._close_links()
+        self.proc.kill()
+        self.proc.wait(timeout=10)
+        self._hb_stop = threading.Event()
+        self._start()
 
     # -- process and links ------------------------------------------------------------------
 
@@ -431,11 +461,14 @@ class FC(FcHelpers):
             self.log.flush()
         return (self.dir / "ardurover.log").read_text(errors="replace")[-2000:]
 
-    def stop(self):
+    def _close_links(self):
         self._hb_stop.set()
         for link in self.links:
             link.close()
         self.links = []
+
+    def stop(self):
+        self._close_links()
         if self.proc.poll() is None:
             self.proc.kill()
         self.proc.wait(timeout=10)
@@ -452,6 +485,75 @@ class FC(FcHelpers):
             extra.append(self.dir / "no_wind_speed_sensor.parm")
             extra[0].write_text("WNDVN_SPEED_TYPE 0\n")
         return FC(speedup=self.speedup, extra_defaults=extra)
+
+
+class JsonPhysics:
+    """`sailmpc physics --json 127.0.0.1:PORT` (PORT = 9002 + 10 * instance, where ArduPilot's
+    `-I instance` sends), writing its track to `track` every `track_every` s of physics time;
+    stdout and stderr kept in `lines` by a reader thread each. `release()` writes the line on
+    its standard input that releases the held boat; `stop()` ends it with SIGINT (its Ctrl-C,
+    which prints the counters) and returns its output."""
+
+    def __init__(self, instance, track, extra=(), track_every=0.05):
+        if not BIN.exists():
+            pytest.fail(f"{BIN} not built: run `cargo build --release` first", pytrace=False)
+        self.port = 9002 + 10 * instance
+        self.track = Path(track)
+        args = [str(BIN), "physics", "--json", f"127.0.0.1:{self.port}", "--track", str(self.track),
+                "--track-every", str(track_every), *extra]
+        self.lines = []
+        self.cv = threading.Condition()
+        self.proc = subprocess.Popen(
+            args, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.PIPE,
+            text=True, preexec_fn=_die_with_parent if sys.platform == "linux" else None,
+        )
+        self.readers = [threading.Thread(target=self._read, args=(f,), daemon=True)
+                        for f in (self.proc.stdout, self.proc.stderr)]
+        for r in self.readers:
+            r.start()
+        self.wait_line(lambda l: f" on 127.0.0.1:{self.port} " in l, 10, "the bound address")
+
+    def _read(self, f):
+        for line in f:
+            with self.cv:
+                self.lines.append(line.rstrip("\n"))
+                self.cv.notify_all()
+
+    def wait_line(self, cond, timeout, what):
+        deadline = time.monotonic() + timeout
+        with self.cv:
+            while True:
+                hit = next((l for l in self.lines if cond(l)), None)
+                if hit is not None:
+                    return hit
+                left = deadline - time.monotonic()
+                if left <= 0 or self.proc.poll() is not None:
+                    raise AssertionError(f"no line with {what} from sailmpc physics in {timeout} s "
+                                         f"(exit {self.proc.poll()}): {self.lines[-10:]}")
+                self.cv.wait(min(left, 0.2))
+
+    def release(self):
+        self.proc.stdin.write("release\n")
+        self.proc.stdin.flush()
+
+    def rows(self):
+        """The track so far: a dict of floats (and the phase) per row."""
+        import csv
+        with open(self.track, newline="") as f:
+            return [{k: (v if k == "phase" else float(v)) for k, v in r.items()} for r in csv.DictReader(f)]
+
+    def stop(self):
+        import signal
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=5)
+        for r in self.readers:
+            r.join(timeout=2)
+        return list(self.lines)
 
 
 @pytest.fixture(scope="module")

@@ -708,3 +708,45 @@ fn the_servo_contract_is_a_command_long_only() {
         MavResult::MAV_RESULT_ACCEPTED
     );
 }
+
+#[test]
+fn the_boat_files_servo_map_wires_the_outputs() {
+    // A boat whose rudder is on SERVO2, 1100..1900 us for +-30 deg, and sail on SERVO5.
+    let mut s = scenario(0.0, 2.0, 90.0);
+    s.boat.servos.rudder.output = 2;
+    s.boat.servos.rudder.map =
+        crate::model::ServoMap::from_degrees([1100, 1500, 1900], [-30.0, 0.0, 30.0]);
+    s.boat.servos.sail.output = 5;
+    let mut store = params::store();
+    params::silence(&mut store);
+    let mut v = Vehicle::new(&s, VehicleConfig::default(), store);
+    // SERVO2 and SERVO5 have no function: DO_SET_SERVO drives them.
+    for (ch, pwm) in [(2.0, 1700.0), (5.0, 1250.0)] {
+        let out = v.handle(GCS, &command(MavCmd::MAV_CMD_DO_SET_SERVO, ch, pwm));
+        assert_eq!(ack_of(&out).1, MavResult::MAV_RESULT_ACCEPTED, "SERVO{ch}");
+    }
+    let out = v.advance(0.5);
+    assert!(
+        (v.input().rudder.to_degrees() - 15.0).abs() < 1e-9,
+        "the boat's map"
+    );
+    assert!((v.input().sail.to_degrees() - 22.5).abs() < 1e-9);
+    let raw = out
+        .iter()
+        .rev()
+        .find_map(|o| match &o.msg {
+            MavMessage::SERVO_OUTPUT_RAW(r) => Some(r.clone()),
+            _ => None,
+        })
+        .expect("SERVO_OUTPUT_RAW");
+    assert_eq!(
+        (
+            raw.servo1_raw,
+            raw.servo2_raw,
+            raw.servo4_raw,
+            raw.servo5_raw
+        ),
+        (0, 1700, 0, 1250),
+        "reported on the outputs that drive them"
+    );
+}

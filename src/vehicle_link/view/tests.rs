@@ -15,8 +15,7 @@ fn truth(state: State, t_us: u64) -> Truth {
         t_us,
         state,
         wind: TrueWind::from_degrees(6.0, 200.0),
-        rudder_pwm: 1600,
-        sail_pwm: 1300,
+        outputs: Truth::stock_outputs(1600, 1300),
         epoch_unix_us: 1_700_000_000_000_000,
     }
 }

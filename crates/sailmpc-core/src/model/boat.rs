@@ -11,6 +11,7 @@ use serde::Deserialize;
 
 use super::lift_drag::LiftDrag;
 use super::sail_trim::TrimTable;
+use super::servos::{Servos, ServosFile};
 
 /// Main dimensions and mass of the hull.
 #[derive(Debug, Clone, Deserialize)]
@@ -175,6 +176,30 @@ struct BoatFile {
     resistance: Resistance,
     rudder: Rudder,
     sail: Sail,
+    #[serde(default)]
+    servos: ServosFile,
+    #[serde(default)]
+    wind_vane: WindVaneFile,
+}
+
+/// The `[wind_vane]` section as written: where the vane and its anemometer sit.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct WindVaneFile {
+    /// Height of the masthead vane above the CG along the mast, m; absent: twice the sail's
+    /// centre of effort (a triangular sail's centre of effort is near a third of its height).
+    height: Option<f64>,
+    /// The vane's distance ahead of the CG, m; absent: the sail's centre of effort's.
+    x: Option<f64>,
+}
+
+/// Where the wind vane is on the boat, in the body frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WindVane {
+    /// Height above the CG along the mast (the body's -z), m.
+    pub height: f64,
+    /// Distance ahead of the CG (the body's x), m.
+    pub x: f64,
 }
 
 /// A boat, checked and with its derived tables (smooth sail lift and drag, optimal sail trim).
@@ -198,6 +223,10 @@ pub struct Boat {
     pub rudder: Rudder,
     /// Sail.
     pub sail: Sail,
+    /// Which flight-controller outputs drive the rudder and the sail, and their pulse maps.
+    pub servos: Servos,
+    /// Where the masthead wind vane is.
+    pub wind_vane: WindVane,
     /// Rudder travel either side, rad.
     pub rudder_max: f64,
     /// Largest boom angle, rad.
@@ -267,12 +296,15 @@ impl Boat {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
-        validate(&file).map_err(|(field, value, reason)| BoatError::Invalid {
+        let invalid = |(field, value, reason): Violation| BoatError::Invalid {
             path: path.to_path_buf(),
             field,
             value,
             reason,
-        })?;
+        };
+        validate(&file).map_err(invalid)?;
+        let servos = file.servos.servos().map_err(invalid)?;
+        let wind_vane = wind_vane(&file).map_err(invalid)?;
         let lift_drag =
             LiftDrag::from_table(file.sail.alpha_step_deg, &file.sail.cl, &file.sail.cd);
         let sail_max = file.sail.max_angle_deg.to_radians();
@@ -289,6 +321,8 @@ impl Boat {
             resistance: file.resistance,
             rudder: file.rudder,
             sail: file.sail,
+            servos,
+            wind_vane,
             lift_drag,
             trim,
         })
@@ -312,7 +346,20 @@ impl Boat {
     }
 }
 
-type Violation = (String, String, String);
+use super::servos::Violation;
+
+fn wind_vane(f: &BoatFile) -> Result<WindVane, Violation> {
+    let height = f.wind_vane.height.unwrap_or(-2.0 * f.sail.z_ce);
+    check(
+        "wind_vane.height",
+        height,
+        height >= 0.0,
+        "must be zero or positive",
+    )?;
+    let x = f.wind_vane.x.unwrap_or(f.sail.x_ce);
+    check("wind_vane.x", x, true, "")?;
+    Ok(WindVane { height, x })
+}
 
 fn validate(f: &BoatFile) -> Result<(), Violation> {
     let positive = [

@@ -11,14 +11,16 @@ mod forces;
 mod integrate;
 mod lift_drag;
 mod sail_trim;
+pub mod servos;
 mod speed_polar;
 mod wind;
 
-pub use boat::{Boat, BoatError};
+pub use boat::{Boat, BoatError, WindVane};
 pub use dynamics::derivatives;
 pub use forces::{forces, Forces, GenForce};
 pub use integrate::{rk4_step, DEFAULT_STEP_S};
 pub use lift_drag::LiftDrag;
+pub use servos::{ServoMap, ServoOutput, Servos};
 pub use speed_polar::{PolarCurve, PolarPoint, SpeedPolar};
 pub use wind::{apparent_wind, true_wind, ApparentWind, TrueWind};
 
