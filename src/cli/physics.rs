@@ -231,7 +231,7 @@ impl PhysicsArgs {
                 .map_or_else(|| "(no -I sends to this port)".to_string(), |d| (d / 10).to_string());
             println!(
                 "sailmpc physics: run ardurover --model JSON:{} -I {instance} --home {lat:.6},{lon:.6},0,{heading:.0} \
-                 --defaults ardupilot/fujin.parm",
+                 --defaults ardupilot/fujin.parm -w",
                 bound.ip()
             );
             let release = match self.release_at {

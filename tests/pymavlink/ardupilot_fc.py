@@ -298,21 +298,32 @@ class FcHelpers:
 
     def wait_armable_and_arm(self, timeout=60.0):
         """Arms from the ground station, retrying while ArduPilot refuses (EKF/GPS not ready:
-        "Arm: System not initialised", ...), bounded. Returns the wall seconds it took."""
+        "Arm: System not initialised", ...), bounded. Returns the wall seconds it took. An arm
+        accepted and then at once undone ("Throttle disarmed" before an armed HEARTBEAT: seen on
+        the JSON backend at high speed-ups, cause unknown) is tried again at once and counted
+        in `self.undone_arms`."""
         t0 = time.monotonic()
         deadline = t0 + timeout
         last = None
+        self.undone_arms = 0
+
+        def armed_or_undone(m):
+            if m.get_type() == "STATUSTEXT":
+                return m.text == "Throttle disarmed"
+            return m.get_srcComponent() == FC_COMPID and m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+
         while time.monotonic() < deadline:
             self.check_alive()
             start = self.gcs.mark()
             ack = self.command(self.gcs, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
             last = ack.result
             if ack.result == M.MAV_RESULT_ACCEPTED:
-                hb, _ = self.gcs.wait(
-                    "HEARTBEAT", 5, lambda h: h.get_srcComponent() == FC_COMPID
-                    and h.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED, fail=False)
-                if hb is not None:
+                m, _ = self.gcs.wait(["HEARTBEAT", "STATUSTEXT"], 5, armed_or_undone, fail=False)
+                if m is not None and m.get_type() == "HEARTBEAT":
                     return time.monotonic() - t0
+                if m is not None:
+                    self.undone_arms += 1
+                    continue
             self.gcs.wait("STATUSTEXT", 1.0, start=start, fail=False)
             time.sleep(0.5)
         raise AssertionError(f"not armed within {timeout} s (last ACK result {last}); "

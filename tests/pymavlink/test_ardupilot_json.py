@@ -116,7 +116,8 @@ def test_boots_on_our_physics_uses_gps_and_arms(rig):
     armed_wall = time.monotonic() - fc.started
     t = rig.fc_time_s()
     print(f"EKF3 IMU0 using GPS {gps_wall:.2f} s wall after ardurover started; armed {armed_wall:.2f} s "
-          f"after it started ({took:.2f} s of arming attempts), ArduPilot's clock {t:.1f} s")
+          f"after it started ({took:.2f} s of arming attempts, {fc.undone_arms} undone at once), "
+          f"ArduPilot's clock {t:.1f} s")
     hello = rig.physics.wait_line(lambda l: "ArduPilot at 127.0.0.1:" in l, 5, "ArduPilot's address")
     assert "at 200 Hz" in hello or "at 1200 Hz" in hello, hello
     assert fc.armed()

@@ -204,7 +204,7 @@ impl JsonPhysics {
             accel,
         };
         let fixed = scenario.fixed().unwrap_or_default().clamped(&scenario.boat);
-        let mut p = JsonPhysics {
+        JsonPhysics {
             boat: scenario.boat.clone(),
             wind: scenario.wind.field(),
             initial,
@@ -216,11 +216,11 @@ impl JsonPhysics {
             reply: Vec::new(),
             sample: None,
             counters: Counters::default(),
-        };
-        p.yard.state = p.held_state();
-        p
+        }
     }
 
+    /// A boat at time 0, held (at rest, level, short of the start), its servos at the
+    /// scenario's fixed input, its noise from the seed.
     fn fresh_yard(
         boat: &Boat,
         ramp: &Ramp,
@@ -244,15 +244,6 @@ impl JsonPhysics {
             rudder,
             sail,
             sensors: Sensors::new(config.noise_seed, config.noise),
-        }
-    }
-
-    fn held_state(&self) -> State {
-        State {
-            north: self.ramp.hold.0,
-            east: self.ramp.hold.1,
-            heading: self.initial.heading,
-            ..Default::default()
         }
     }
 
