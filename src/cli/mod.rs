@@ -51,7 +51,8 @@ grows past LOG_FILE_MAX_MB (--set LOG_FILE_MAX_MB=N): past it, logging stops, sa
     Sim(sim::SimArgs),
     /// Run the companion against a flight controller (ArduPilot Rover or `sailmpc physics`).
     Companion(companion::CompanionArgs),
-    /// Run the boat's physics: an ArduPilot Rover sailboat on a MAVLink endpoint.
+    /// Run the boat's physics: an ArduPilot Rover sailboat on a MAVLink endpoint, or the
+    /// physics behind ArduPilot's own SITL firmware (--json).
     Physics(physics::PhysicsArgs),
     /// The old spelling of `physics`: an error naming the new one.
     #[command(hide = true)]
