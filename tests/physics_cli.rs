@@ -127,7 +127,8 @@ fn packet(frame_count: u32, rudder: u16, sail: u16) -> [u8; 40] {
 fn json_answers_frames_writes_its_track_and_stops_at_the_duration() {
     let dir = std::env::temp_dir().join(format!("sailmpc-json-cli-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
-    let track = dir.join("track.csv");
+    // In a folder that does not exist yet: the physics makes it.
+    let track = dir.join("new").join("track.csv");
     let child = sailmpc()
         .args([
             "physics",

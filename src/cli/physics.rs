@@ -205,10 +205,15 @@ impl PhysicsArgs {
         );
         let physics = JsonPhysics::new(scenario, JsonConfig::from_params(store, self.noise_seed));
         let track = match &self.track {
-            Some(path) => Some((
-                path.clone(),
-                File::create(path).with_context(|| format!("creating {}", path.display()))?,
-            )),
+            Some(path) => {
+                if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+                    std::fs::create_dir_all(dir)
+                        .with_context(|| format!("creating {}", dir.display()))?;
+                }
+                let file =
+                    File::create(path).with_context(|| format!("creating {}", path.display()))?;
+                Some((path.clone(), file))
+            }
             None => None,
         };
         let heading = wrap_2pi(scenario.initial.state().heading).to_degrees();

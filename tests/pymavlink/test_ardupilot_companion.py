@@ -24,7 +24,7 @@ from emulator_fc import EmulatorFC
 M = mavutil.mavlink
 REPO = Path(__file__).resolve().parents[2]
 BIN = Path(os.environ.get("SAILMPC_BIN", REPO / "target" / "release" / "sailmpc"))
-BOAT = REPO / "params" / "ardupilot_sailboat.toml"
+BOAT = REPO / "boats" / "ardupilot_sailboat.toml"
 COMPANION = 191
 # A reach east then a run south, about 400 m and 330 m, in the SITL's 3 m/s wind from the south
 # (SIM_WIND_DIR 180).
