@@ -93,6 +93,7 @@ fn the_mission_is_asked_for_in_the_first_tick_not_at_connect() {
         lockstep: true,
         tlog: None,
         pacer: None,
+        stop: None,
     }));
     listener.set_nonblocking(true).expect("nonblocking");
     let deadline = Instant::now() + Duration::from_secs(20);

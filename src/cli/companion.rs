@@ -74,6 +74,7 @@ impl CompanionArgs {
                 lockstep: self.lockstep,
                 tlog: self.tlog,
                 pacer: None,
+                stop: None,
             };
             let s = runtime.block_on(behind::run(cfg))?;
             println!(

@@ -29,6 +29,12 @@ pub enum Which {
     FourPoint,
     /// Both.
     All,
+    /// ArduPilot's own sailing tuned for the boat on its real firmware: the search of
+    /// --tuning (needs --ardupilot).
+    ArdupilotTune,
+    /// The side by side on ArduPilot's real firmware: ArduPilot tuned against the companion's
+    /// controllers, every scenario of the comparison (needs --ardupilot).
+    Ardupilot,
 }
 
 /// Arguments of `experiment`.
@@ -53,12 +59,19 @@ pub struct ExperimentArgs {
     tradeoff: bool,
     #[command(flatten)]
     params: ParamArgs,
+    #[command(flatten)]
+    firmware: super::experiment_firmware::FirmwareExperimentArgs,
 }
 
 impl ExperimentArgs {
     /// Runs the experiments and writes the outputs.
     pub fn run(self) -> anyhow::Result<()> {
         let kinds = controllers::parse(&self.controllers)?;
+        match self.which {
+            Which::ArdupilotTune => return self.firmware.tune(&self.out, &self.params),
+            Which::Ardupilot => return self.firmware.side_by_side(&self.out, &self.params, &kinds),
+            _ => {}
+        }
         std::fs::create_dir_all(&self.out)
             .with_context(|| format!("creating {}", self.out.display()))?;
         // Each scenario brings the parameters it is defined with (the paper's guidance and

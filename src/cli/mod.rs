@@ -4,6 +4,7 @@
 mod companion;
 mod controllers;
 mod experiment;
+mod experiment_firmware;
 mod identify;
 mod params;
 mod physics;
@@ -11,6 +12,7 @@ mod progress;
 mod scenario;
 mod signing;
 mod sim;
+mod sim_firmware;
 mod sweep;
 
 use clap::{Parser, Subcommand};

@@ -16,6 +16,7 @@ use clap::Args;
 
 use sailmpc::autopilot::scenario_mission;
 use sailmpc::companion::behind::{self, BehindConfig};
+use sailmpc::flight_controller::outcome::NotComplete;
 use sailmpc::flight_controller::run::{
     run, CompanionConfig, CompanionPort, RunSummary, Stop, StopWhen,
 };
@@ -28,6 +29,7 @@ use sailmpc::scenario::Scenario;
 
 use super::params::ParamArgs;
 use super::signing::SigningArgs;
+use super::sim_firmware::{FirmwareArgs, SimOnFirmware};
 
 /// Arguments of `sim`.
 #[derive(Debug, Args)]
@@ -44,9 +46,11 @@ pub struct SimArgs {
     /// Deterministic and as fast as the CPU allows: time advances on the companion's markers.
     #[arg(long)]
     lockstep: bool,
-    /// Simulated time this many times faster than the wall clock (without --lockstep).
-    #[arg(long, default_value_t = 1.0, conflicts_with = "lockstep")]
-    speedup: f64,
+    /// Simulated time this many times faster than the wall clock (without --lockstep; default
+    /// 1, real time). With --ardupilot: the firmware's --speedup, its pace at most (default: as
+    /// fast as it goes).
+    #[arg(long, conflicts_with = "lockstep")]
+    speedup: Option<f64>,
     /// Arm and start the mission at once, and stop when it completes or at the time limit (an
     /// unattended run): exit 0 when the mission completed, 3 when it did not.
     #[arg(long)]
@@ -79,10 +83,16 @@ pub struct SimArgs {
     /// controller until a companion connects to --companion-port.
     #[arg(long)]
     no_companion: bool,
+    /// The boat file the companion predicts with (default: the scenario's boat, the one the
+    /// physics sails).
+    #[arg(long, value_name = "FILE")]
+    boat: Option<PathBuf>,
     #[command(flatten)]
     params: ParamArgs,
     #[command(flatten)]
     signing: SigningArgs,
+    #[command(flatten)]
+    firmware: FirmwareArgs,
 }
 
 /// The summary and the track's SVG (the track CSV and the tlog are written as the run goes).
@@ -95,16 +105,57 @@ fn write_outputs(dir: &Path, name: &str, s: &RunSummary) -> anyhow::Result<()> {
 }
 
 impl SimArgs {
+    /// `--ardupilot`: the same mission with ArduPilot's firmware as the flight controller.
+    /// Always unattended (the ground station arms it and starts AUTO), so a mission not
+    /// complete exits as under `--auto`.
+    fn run_on_firmware(&self, scenario: Scenario) -> anyhow::Result<()> {
+        let mut physics = physics_params::store();
+        if self.no_noise {
+            physics_params::silence(&mut physics);
+        }
+        let duration_s = self.duration.unwrap_or(scenario.duration_s);
+        let items = scenario.course.waypoints.len() as u16;
+        let summary = self.firmware.run(SimOnFirmware {
+            scenario,
+            params: self.params.store()?,
+            physics_params: physics,
+            boat: self.boat.as_deref(),
+            no_companion: self.no_companion,
+            noise_seed: self.noise_seed,
+            duration_s,
+            speedup: self.speedup,
+            out: &self.out,
+            quiet: self.quiet,
+        })?;
+        if summary.completed {
+            return Ok(());
+        }
+        let reached = summary.arrivals.iter().map(|&(s, _)| s).max().unwrap_or(0);
+        Err(NotComplete {
+            item: (reached + 1).min(items),
+            items,
+            time_s: summary.fc_time_s - summary.mission_start_s,
+            reason: summary
+                .stopped
+                .clone()
+                .unwrap_or_else(|| "stopped".to_string()),
+            stop: Stop::TimeLimit,
+        }
+        .into())
+    }
+
     /// Runs emulator and companion until the mission completes (--auto), the time limit, or
     /// Ctrl-C. A mission not complete is an error (`NotComplete`) when the run was
     /// unattended (--auto) or reached its time limit; a run its user stopped with Ctrl-C says
     /// the same and is not.
     pub fn run(self) -> anyhow::Result<()> {
-        anyhow::ensure!(
-            self.speedup.is_finite() && self.speedup > 0.0,
-            "--speedup {}: must be a number > 0",
-            self.speedup
-        );
+        if let Some(x) = self.speedup {
+            anyhow::ensure!(
+                x.is_finite() && x > 0.0,
+                "--speedup {x}: must be a number > 0"
+            );
+        }
+        let speedup = self.speedup.unwrap_or(1.0);
         if let Some(d) = self.duration {
             anyhow::ensure!(
                 d.is_finite() && d > 0.0,
@@ -112,6 +163,9 @@ impl SimArgs {
             );
         }
         let scenario = Scenario::load(&self.scenario)?;
+        if self.firmware.enabled() {
+            return self.run_on_firmware(scenario);
+        }
         // An unattended run ends: at its mission's end, or at the scenario's duration.
         let duration_s = self.duration.or(self.auto.then_some(scenario.duration_s));
         // The program's defaults, not the scenario's [params]: a sim is a boat to sail any
@@ -168,7 +222,7 @@ impl SimArgs {
                 if self.lockstep {
                     "lockstep".to_string()
                 } else {
-                    format!("{}x real time", self.speedup)
+                    format!("{speedup}x real time")
                 },
                 cfg_gcs,
                 out.display()
@@ -183,7 +237,7 @@ impl SimArgs {
                 vehicle: vehicle_endpoint,
                 gcs: self.gcs,
                 lockstep: true,
-                speedup: (!self.lockstep).then_some(self.speedup),
+                speedup: (!self.lockstep).then_some(speedup),
                 boat: scenario.boat.clone(),
                 params: fc_params,
                 state_dir: Some(self.state_dir.unwrap_or_else(|| out.join("state"))),
@@ -219,6 +273,7 @@ impl SimArgs {
                     // stopped, not ended, when the run is over.
                     tlog: None,
                     pacer: None,
+                    stop: None,
                 }))),
                 // --no-companion, or the flight controller failed first.
                 Err(_) => None,

@@ -63,6 +63,8 @@ pub struct BehindConfig {
     /// physics ArduPilot runs on), instead of by the messages' arrival
     /// ([`crate::vehicle_link::pacing`]).
     pub pacer: Option<Pacer>,
+    /// Stops the run when notified (the caller that started it in-process); None: Ctrl-C does.
+    pub stop: Option<std::sync::Arc<tokio::sync::Notify>>,
 }
 
 /// Frames the tap holds between two ticks before it loses some (a tick is at most 100 ms
@@ -148,8 +150,14 @@ pub async fn run(mut cfg: BehindConfig) -> anyhow::Result<BehindSummary> {
         // A flight controller that falls silent pauses control; it does not end the program.
         link_cfg.tick_timeout = Duration::from_secs_f64(params.read(&FS_SENS_TIMEOUT));
     }
-    let interrupted = std::sync::Arc::new(tokio::sync::Notify::new());
-    listen_for_ctrl_c(interrupted.clone())?;
+    let interrupted = match cfg.stop.clone() {
+        Some(stop) => stop,
+        None => {
+            let n = std::sync::Arc::new(tokio::sync::Notify::new());
+            listen_for_ctrl_c(n.clone())?;
+            n
+        }
+    };
     let mut summary = BehindSummary::default();
     let Some(mut link) = VehicleLink::reconnect(&cfg.vehicle, link_cfg, &interrupted).await else {
         return Ok(summary);

@@ -3,6 +3,7 @@
 //! the paper's metrics, figures and a comparison report.
 
 mod figures;
+pub mod firmware;
 mod leeway;
 mod metrics;
 mod pilot;

@@ -5,12 +5,15 @@
 //! The phases, each entered once:
 //!
 //! 1. **Heartbeat**: the first HEARTBEAT of the flight controller (system `fc.0`, component 1)
-//!    starts everything: the streams this station needs (SYSTEM_TIME at 50 Hz, so that every
-//!    event is stamped on the flight controller's clock within 20 ms; MISSION_CURRENT at 2 Hz)
+//!    starts everything: the streams this station needs (SYSTEM_TIME at 25 Hz, so that every
+//!    event is stamped on the flight controller's clock within 40 ms, the fastest Rover's 50 Hz
+//!    loop sends it; MISSION_CURRENT at 2 Hz)
 //!    and the mission upload ([`MissionUploader`]).
 //! 2. **Arming**: MAV_CMD_COMPONENT_ARM_DISARM every second of vehicle time until the
-//!    HEARTBEAT says armed. ArduPilot refuses until its EKF uses GPS ("Arm: System not
-//!    initialised", "PreArm: ..."); the last refusal is kept for the error.
+//!    HEARTBEAT says armed, then waiting for the EKF to say it uses GPS (Rover arms in HOLD
+//!    without a position, but refuses AUTO until it has one). ArduPilot refuses an arm at
+//!    first ("Arm: System not initialised", "PreArm: ..."); the last refusal is kept for the
+//!    error. [`GcsEvent::Armed`] comes when both hold.
 //! 3. **Engaging**: MAV_CMD_DO_SET_MODE AUTO every second until it is ACCEPTED or the
 //!    HEARTBEAT says AUTO: the mission starts ([`GcsEvent::AutoEngaged`]).
 //! 4. **Sailing**: MISSION_ITEM_REACHED stamps each arrival; the last item ends the mission.
@@ -34,8 +37,13 @@ use crate::vehicle_link::view::VehicleView;
 pub const AUTO_MODE: u32 = 10;
 /// MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: DO_SET_MODE's param1 for a custom (ArduPilot) mode.
 const CUSTOM_MODE_ENABLED: f32 = 1.0;
-/// Vehicle time between arming or mode attempts, ms.
+/// Vehicle time between arming, mode or upload attempts, ms.
 pub const RETRY_MS: u64 = 1000;
+/// What ArduPilot says once its EKF has a position (EKF3's STATUSTEXT "EKF3 IMU0 is using
+/// GPS"): AUTO is refused before.
+pub const POSITION_TEXT: &str = "is using GPS";
+/// Uploads refused before the run fails.
+pub const UPLOAD_TRIES: u32 = 10;
 /// The default limit for being armed in AUTO, vehicle time since boot, ms: ArduPilot's EKF
 /// takes about 41 s of physics time to use GPS; five times that is a firmware that will not
 /// arm.
@@ -120,10 +128,19 @@ pub struct GroundStation {
     mission: Mission,
     uploader: MissionUploader,
     next_try_ms: u64,
+    upload_tries: u32,
+    /// The HEARTBEAT said armed (while arming).
+    armed_seen: bool,
+    /// When the EKF said it uses GPS.
+    position_at: Option<u64>,
     last_refusal: Option<String>,
     was_auto: bool,
     /// Vehicle time by which the flight controller must be armed in AUTO, ms.
     pub engage_by_ms: u64,
+    /// AUTO is asked for only once [`Self::engage_now`] says so (the caller first stops the
+    /// flight controller's clock, so the mission starts at a frame of its choosing).
+    pub engage_on_request: bool,
+    engage_requested: bool,
     events: Vec<GcsEvent>,
 }
 
@@ -139,9 +156,14 @@ impl GroundStation {
             mission,
             uploader: MissionUploader::new(own, fc),
             next_try_ms: 0,
+            upload_tries: 0,
+            armed_seen: false,
+            position_at: None,
             last_refusal: None,
             was_auto: false,
             engage_by_ms: ENGAGE_BY_MS,
+            engage_on_request: false,
+            engage_requested: false,
             events: Vec::new(),
         }
     }
@@ -202,11 +224,15 @@ impl GroundStation {
                 if text.starts_with("Arm") || text.starts_with("PreArm") {
                     self.last_refusal = Some(text.clone());
                 }
+                if text.contains(POSITION_TEXT) && self.position_at.is_none() {
+                    self.position_at = Some(now);
+                    self.armed_and_positioned(now);
+                }
                 self.events.push(GcsEvent::Text { text, time_ms: now });
             }
             MavMessage::HEARTBEAT(_) if from == self.fc => {
                 if self.phase == Phase::Heartbeat {
-                    out.push(self.interval(SYSTEM_TIME_DATA::ID, 50.0));
+                    out.push(self.interval(SYSTEM_TIME_DATA::ID, 25.0));
                     out.push(self.interval(MISSION_CURRENT_DATA::ID, 2.0));
                     out.extend(self.uploader.start(self.mission.clone(), now));
                     self.phase = Phase::Uploading;
@@ -253,7 +279,26 @@ impl GroundStation {
                 self.phase = Phase::Arming;
                 self.next_try_ms = now;
             }
-            UploadOutcome::Failed(e) => self.fail(e.to_string()),
+            // ArduPilot refuses an upload while it is still starting (MAV_MISSION_NO_SPACE
+            // in its first instants): try again a second later, a few times.
+            UploadOutcome::Failed(e) if self.upload_tries < UPLOAD_TRIES => {
+                self.last_refusal = Some(e.to_string());
+                self.upload_tries += 1;
+                self.next_try_ms = now + RETRY_MS;
+            }
+            UploadOutcome::Failed(e) => {
+                self.fail(format!("{e} (after {} attempts)", self.upload_tries + 1))
+            }
+        }
+    }
+
+    /// Armed with the EKF using GPS: AUTO can be asked for (Rover arms in HOLD before its EKF
+    /// has a position, and refuses AUTO until it has one).
+    fn armed_and_positioned(&mut self, now: u64) {
+        if self.phase == Phase::Arming && self.armed_seen && self.position_at.is_some() {
+            self.events.push(GcsEvent::Armed(now));
+            self.phase = Phase::Engaging;
+            self.next_try_ms = now;
         }
     }
 
@@ -270,11 +315,16 @@ impl GroundStation {
         let (armed, mode) = (hb.value.armed, hb.value.custom_mode);
         match self.phase {
             Phase::Arming if armed => {
-                self.events.push(GcsEvent::Armed(now));
-                self.phase = Phase::Engaging;
-                self.next_try_ms = now;
+                self.armed_seen = true;
+                self.armed_and_positioned(now);
             }
             Phase::Engaging if armed && mode == AUTO_MODE => self.engaged(now),
+            // ArduPilot now and then undoes an arm at once ("Throttle disarmed"): again.
+            Phase::Engaging if !armed => {
+                self.phase = Phase::Arming;
+                self.armed_seen = false;
+                self.next_try_ms = now;
+            }
             Phase::Sailing | Phase::Complete => {
                 let auto = armed && mode == AUTO_MODE;
                 if self.was_auto && !auto {
@@ -310,6 +360,9 @@ impl GroundStation {
         }
         let mut out = Vec::new();
         match self.phase {
+            Phase::Uploading if !self.uploader.is_running() && now >= self.next_try_ms => {
+                out.extend(self.uploader.start(self.mission.clone(), now));
+            }
             Phase::Uploading => {
                 let step = self.uploader.poll(now);
                 out.extend(step.out);
@@ -324,7 +377,10 @@ impl GroundStation {
                     [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
                 ));
             }
-            Phase::Engaging if now >= self.next_try_ms => {
+            Phase::Engaging
+                if now >= self.next_try_ms
+                    && (self.engage_requested || !self.engage_on_request) =>
+            {
                 self.next_try_ms = now + RETRY_MS;
                 out.push(self.command(
                     MavCmd::MAV_CMD_DO_SET_MODE,
@@ -347,6 +403,17 @@ impl GroundStation {
     /// Our (system, component) ids.
     pub fn own(&self) -> Address {
         self.own
+    }
+
+    /// With [`Self::engage_on_request`]: ask for AUTO now (armed, its clock stopped by the
+    /// caller); later attempts follow every [`RETRY_MS`] until it is accepted.
+    pub fn engage_now(&mut self) -> Vec<Outgoing> {
+        if self.phase != Phase::Engaging {
+            return Vec::new();
+        }
+        self.engage_requested = true;
+        self.next_try_ms = 0;
+        self.poll()
     }
 
     /// Where the station is, in words (for errors).
@@ -394,13 +461,24 @@ mod tests {
         })
     }
 
-    /// A stand-in flight controller: the real mission server, arming once its "EKF" is ready
-    /// at `ready_ms`, AUTO only when armed.
+    /// A stand-in flight controller: the real mission server, arming from `ready_ms` on (in
+    /// HOLD, before its "EKF" has a position), saying it uses GPS at `gps_ms`, AUTO only when
+    /// armed.
     struct Fc {
         missions: MissionServer,
         armed: bool,
         mode: u32,
         ready_ms: u32,
+        gps_ms: u32,
+    }
+
+    fn text(s: &str) -> MavMessage {
+        MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+            severity: mavlink::dialects::ardupilotmega::MavSeverity::MAV_SEVERITY_INFO,
+            text: s.into(),
+            id: 0,
+            chunk_seq: 0,
+        })
     }
 
     impl Fc {
@@ -444,18 +522,30 @@ mod tests {
     }
 
     fn run_until_sailing(ready_ms: u32, limit_ms: u32) -> (GroundStation, Vec<GcsEvent>, Fc) {
+        run_with_gps_at(ready_ms, ready_ms, limit_ms)
+    }
+
+    fn run_with_gps_at(
+        ready_ms: u32,
+        gps_ms: u32,
+        limit_ms: u32,
+    ) -> (GroundStation, Vec<GcsEvent>, Fc) {
         let mut gcs = GroundStation::new(GCS, FC, plan());
         let mut fc = Fc {
             missions: MissionServer::new(FC),
             armed: false,
             mode: 4,
             ready_ms,
+            gps_ms,
         };
         let mut events = Vec::new();
         for now in (0..limit_ms).step_by(20) {
             let mut inbound = vec![time(now)];
             if now % 1000 == 0 {
                 inbound.push(heartbeat(fc.armed, fc.mode));
+            }
+            if now == fc.gps_ms {
+                inbound.push(text("EKF3 IMU0 is using GPS"));
             }
             let mut out = Vec::new();
             for m in inbound {
@@ -500,6 +590,17 @@ mod tests {
         assert!(events
             .iter()
             .any(|e| matches!(e, GcsEvent::Uploaded(n) if usize::from(*n) == plan().items.len())));
+    }
+
+    #[test]
+    fn auto_waits_for_the_ekf_to_use_gps_though_the_fc_arms_before() {
+        let (gcs, events, _) = run_with_gps_at(2_000, 41_000, 100_000);
+        assert_eq!(gcs.phase(), Phase::Sailing, "{events:?}");
+        let armed = events.iter().find_map(|e| match e {
+            GcsEvent::Armed(t) => Some(*t),
+            _ => None,
+        });
+        assert_eq!(armed, Some(41_000), "armed and positioned: {events:?}");
     }
 
     #[test]

@@ -8,3 +8,5 @@
 pub mod gcs;
 pub mod metrics;
 pub mod process;
+pub mod report;
+pub mod run;

@@ -3,6 +3,7 @@
 
 #![allow(dead_code)]
 
+pub mod firmware;
 pub mod gcs;
 
 use std::net::SocketAddr;

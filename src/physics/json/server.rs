@@ -5,7 +5,7 @@
 //! The hooks a driver (`sailmpc sim --ardupilot`, a test) plugs in:
 //! - a pace gate: a `watch` value in physics microseconds; a frame whose time after the step
 //!   is beyond it is answered once the value has grown to it (ArduPilot's clock stands
-//!   meanwhile). After [`GATE_PATIENCE`] of wall time without that, the server says so once on
+//!   meanwhile), and the frame's time goes out on `waiting` when it starts to wait. After [`GATE_PATIENCE`] of wall time without that, the server says so once on
 //!   stderr and answers ungated until the value grows again;
 //! - commands ([`Command`]): release the boat, stop;
 //! - the truth samples out, never waited for: a full channel drops the sample and counts it.
@@ -42,6 +42,9 @@ pub enum Command {
 pub struct Hooks {
     /// Answer only frames whose physics time after the step is <= this, us.
     pub pace: Option<watch::Receiver<u64>>,
+    /// Where the server says which frame (its physics time after the step, us) waits at the
+    /// gate, each time one starts waiting: how a driver knows the firmware's clock stands.
+    pub waiting: Option<watch::Sender<u64>>,
     /// Commands.
     pub commands: Option<mpsc::Receiver<Command>>,
     /// Truth samples out (dropped and counted when the channel is full).
@@ -110,6 +113,7 @@ impl JsonServer {
             socket: self.socket,
             buf: vec![0u8; 65_536],
             gate: hooks.pace.map(Gate::new),
+            waiting: hooks.waiting,
             commands: hooks.commands,
             truth: hooks.truth,
             truth_every_s: hooks.truth_every_s.max(0.0),
@@ -232,6 +236,7 @@ struct Run {
     socket: UdpSocket,
     buf: Vec<u8>,
     gate: Option<Gate>,
+    waiting: Option<watch::Sender<u64>>,
     commands: Option<mpsc::Receiver<Command>>,
     truth: Option<mpsc::Sender<TruthSample>>,
     truth_every_s: f64,
@@ -331,6 +336,7 @@ impl Run {
         mut src: SocketAddr,
     ) -> io::Result<(Option<SocketAddr>, bool)> {
         let deadline = Instant::now() + GATE_PATIENCE;
+        let mut said = None;
         loop {
             let Some(gate) = self.gate.as_mut() else {
                 return Ok((Some(src), false));
@@ -338,6 +344,12 @@ impl Run {
             let t_us = physics.time_us();
             if gate.allows(t_us) {
                 return Ok((Some(src), false));
+            }
+            if said != Some(t_us) {
+                said = Some(t_us);
+                if let Some(w) = &self.waiting {
+                    w.send_replace(t_us);
+                }
             }
             enum Woke {
                 Gate(bool),

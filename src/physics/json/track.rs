@@ -74,6 +74,13 @@ impl<W: Write> TrackWriter<W> {
     pub fn flush(&mut self) -> io::Result<()> {
         self.csv.flush()
     }
+
+    /// The writer underneath, flushed.
+    pub fn into_inner(self) -> io::Result<W> {
+        self.csv
+            .into_inner()
+            .map_err(|e| io::Error::other(e.to_string()))
+    }
 }
 
 #[cfg(test)]
